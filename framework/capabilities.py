@@ -1,0 +1,44 @@
+"""Capability checks: refuse an impossible plugin combination before any work is done."""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+from framework.errors import CapabilityError
+from framework.interfaces import Plugin
+
+
+def combination_problems(selected: Mapping[str, type[Plugin]]) -> list[str]:
+    """Every unmet requirement among the selected plugins (kind -> class), as sentences.
+
+    A plugin's ``requires`` maps another kind to the capabilities it needs from the plugin
+    selected for that kind. Each problem names both plugins and the missing capabilities.
+    """
+    problems = []
+    for kind, cls in selected.items():
+        for other_kind, needed in cls.requires.items():
+            other = selected.get(other_kind)
+            if other is None:
+                problems.append(f"{kind} '{cls.name}' needs a {other_kind} plugin with "
+                                f"{_listing(needed)}, but no {other_kind} is selected")
+                continue
+            missing = frozenset(needed) - frozenset(other.capabilities)
+            if missing:
+                offered = _listing(other.capabilities) if other.capabilities else "none"
+                problems.append(
+                    f"{kind} '{cls.name}' cannot work with {other_kind} '{other.name}': "
+                    f"it needs {_listing(missing)}, which '{other.name}' does not declare "
+                    f"(it declares: {offered})")
+    return problems
+
+
+def check_combination(selected: Mapping[str, type[Plugin]]) -> None:
+    """Raise :class:`CapabilityError` naming every unmet requirement, if there is one."""
+    problems = combination_problems(selected)
+    if problems:
+        raise CapabilityError("impossible plugin combination: " + "; ".join(problems))
+
+
+def _listing(capabilities: frozenset[str] | set[str]) -> str:
+    names = sorted(capabilities)
+    return ", ".join(f"'{name}'" for name in names)

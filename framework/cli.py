@@ -1,0 +1,98 @@
+"""The ``bayesmotion`` command: Hydra experiment runs, and ``bayesmotion plugins``.
+
+``bayesmotion [OVERRIDES]`` composes the config (``configs/config.yaml`` plus overrides such
+as ``prior=pca_gaussian prior.n_components=30``) and runs the experiment into Hydra's run
+directory; ``-m`` sweeps. ``bayesmotion plugins`` lists the discovered plugins.
+
+Errors that are the user's input (:class:`framework.errors.BayesmotionError`) are printed as
+one line without a traceback and exit with status 2; Hydra's own config errors exit with 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from framework.errors import BayesmotionError
+from framework.plugin_manager import PluginRegistry, discover
+
+log = logging.getLogger("bayesmotion")
+
+CONFIG_PATH = "pkg://framework.configs"
+EXIT_USAGE = 2
+
+
+def _print_plugins(registry: PluginRegistry, stream=sys.stdout) -> None:
+    rows = [(info.kind, info.name, info.distribution,
+             ", ".join(sorted(info.capabilities)) or "-",
+             "; ".join(f"{kind}: {', '.join(sorted(caps))}"
+                       for kind, caps in info.cls.requires.items()) or "-")
+            for info in registry]
+    header = ("kind", "name", "distribution", "capabilities", "requires")
+    widths = [max(len(str(row[i])) for row in rows + [header]) for i in range(4)]
+    print("  ".join(h.ljust(w) for h, w in zip(header, widths)) + "  " + header[4], file=stream)
+    for row in rows:
+        print("  ".join(str(c).ljust(w) for c, w in zip(row, widths)) + "  " + row[4],
+              file=stream)
+    if registry.broken:
+        print(f"\nbroken plugins ({len(registry.broken)}):", file=stream)
+        for broken in registry.broken:
+            print(f"  {broken.name} ({broken.distribution}): {broken.reason}", file=stream)
+
+
+def plugins_command(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(
+        prog="bayesmotion plugins",
+        description="List the discovered plugins, their distribution and capabilities, and "
+                    "the plugins that failed to load.")
+    parser.parse_args(argv)
+    _print_plugins(discover())
+    return 0
+
+
+def _run_hydra(registry: PluginRegistry) -> None:
+    import hydra
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+    from omegaconf import DictConfig
+
+    from framework.runner import run_experiment
+    from framework.schema import store_schema
+
+    store_schema()
+    registry.store_configs()
+
+    @hydra.main(config_path=CONFIG_PATH, config_name="config", version_base="1.3")
+    def experiment(cfg: DictConfig) -> float | None:
+        hydra_cfg = HydraConfig.get()
+        run_dir = Path(hydra_cfg.runtime.output_dir)
+        try:
+            results = run_experiment(cfg, registry, run_dir)
+        except BayesmotionError as exc:
+            log.error("%s", exc)
+            if hydra_cfg.mode == RunMode.MULTIRUN:
+                raise
+            print(f"bayesmotion: error: {exc}", file=sys.stderr)
+            sys.exit(EXIT_USAGE)
+        metric = results["metrics"]["bayes"]["mpjpe_depth_aligned_mm"]
+        print(f"bayesmotion: depth-aligned MPJPE {metric:.1f} mm; outputs in {run_dir}")
+        return metric
+
+    experiment()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``bayesmotion`` console script."""
+    if argv is not None:
+        sys.argv = [sys.argv[0] if sys.argv else "bayesmotion", *argv]
+    args = sys.argv[1:]
+    if args[:1] == ["plugins"]:
+        return plugins_command(args[1:])
+    _run_hydra(discover())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,59 @@
+"""Every extension point of bayesmotion, in one place.
+
+A plugin is a Python module (or any object) that implements some of the hooks below,
+marked with :data:`hookimpl`. bayesmotion finds plugin modules through the entry-point group
+``bayesmotion`` of any installed distribution (its own built-ins included), and through the
+environment variable ``BAYESMOTION_PLUGINS`` (comma-separated module names, for plugins that
+are not packaged yet). A minimal plugin module::
+
+    from framework.hookspecs import hookimpl
+
+    @hookimpl
+    def bayesmotion_plugins():
+        return [MyPrior]
+
+and in its distribution's ``pyproject.toml``::
+
+    [project.entry-points.bayesmotion]
+    my_prior = "my_package.my_module"
+
+Hook names start with ``bayesmotion_`` so a typo in an implementation is reported by
+pluggy's validation rather than silently ignored.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pluggy
+
+PROJECT_NAME = "bayesmotion"
+ENTRY_POINT_GROUP = "bayesmotion"
+
+hookspec = pluggy.HookspecMarker(PROJECT_NAME)
+hookimpl = pluggy.HookimplMarker(PROJECT_NAME)
+
+
+@hookspec
+def bayesmotion_plugins() -> list[type]:
+    """Return the plugin classes this module provides.
+
+    Each class subclasses one of the interfaces in :mod:`framework.interfaces` (``Source``,
+    ``Prior``, ``Observation``, ``Renderer``, ``Solver``), sets a ``name`` unique within its
+    kind, a ``Config`` dataclass derived from ``PluginConfig``, and its ``capabilities`` and
+    ``requires``. The framework stores each ``Config`` in Hydra's ConfigStore under the
+    kind's group (``prior/NAME``), so ``prior=NAME prior.option=value`` works on the command
+    line and is type-checked by Hydra.
+
+    Called once, at discovery, before the config is composed.
+    """
+
+
+@hookspec
+def bayesmotion_run_complete(run_dir: Path, results: dict[str, Any]) -> None:
+    """Called after a run has written its outputs into ``run_dir``.
+
+    ``results`` is the content of ``results.json``. A plugin may add files of its own to
+    ``run_dir`` (an export, a notification); it must not change the files already there.
+    """

@@ -1,0 +1,68 @@
+"""Prior plugins: probability models of motion segments, learnt from training segments."""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from framework.interfaces.base import Plugin
+
+
+@dataclass(frozen=True)
+class GaussianMixture:
+    """A mixture of Gaussians over a prior's coefficients: what exact solvers need.
+
+    Shapes: ``weights (C,)`` summing to one, ``means (C, K)``, ``covariances (C, K, K)``.
+    A single Gaussian is the mixture with C = 1.
+    """
+
+    weights: np.ndarray
+    means: np.ndarray
+    covariances: np.ndarray
+
+
+class Prior(Plugin):
+    """A prior over segments ``x in R^D`` through coefficients: ``x = mean_ + basis_ @ coeffs``.
+
+    Like a scikit-learn estimator, ``fit`` learns the state (``mean_ (D,)``, ``basis_ (D, K)``,
+    ``variances_ (K,)`` for Gaussian priors) and returns ``self``. Capabilities a prior may
+    declare: ``"gaussian"`` (one Gaussian, ``gaussian_mixture()`` has C = 1),
+    ``"gaussian_mixture"`` (``gaussian_mixture()`` is exact), ``"sampling"``, ``"density"``.
+    """
+
+    kind: ClassVar[str] = "prior"
+
+    mean_: np.ndarray
+    basis_: np.ndarray
+
+    @abstractmethod
+    def fit(self, segments: np.ndarray, rng: np.random.Generator) -> "Prior":
+        """Learn the prior from training segments ``(N, D)``; return ``self``."""
+
+    @abstractmethod
+    def log_density(self, coeffs: np.ndarray) -> np.ndarray:
+        """Log density of coefficients ``(N, K)`` under the prior, ``(N,)``."""
+
+    @abstractmethod
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` draws of coefficients from the prior, ``(n, K)``."""
+
+    def gaussian_mixture(self) -> GaussianMixture:
+        """The prior over coefficients as a Gaussian mixture, for exact solvers."""
+        raise NotImplementedError(f"prior '{self.name}' is not a Gaussian or mixture")
+
+    @property
+    def n_components(self) -> int:
+        """K, the number of coefficients."""
+        return int(self.basis_.shape[1])
+
+    def encode(self, segments: np.ndarray) -> np.ndarray:
+        """Coefficients of segments ``(N, D)`` by orthogonal projection on the basis."""
+        return (np.asarray(segments) - self.mean_) @ self.basis_
+
+    def decode(self, coeffs: np.ndarray) -> np.ndarray:
+        """Segments ``(N, D)`` from coefficients ``(N, K)``."""
+        return self.mean_ + np.asarray(coeffs) @ self.basis_.T

@@ -1,0 +1,41 @@
+"""Solver plugins: estimate a prior's coefficients from observations."""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+
+from framework.interfaces.base import Plugin
+from framework.interfaces.observation import Observation, ObservationBatch
+from framework.interfaces.prior import Prior
+from framework.segments import SegmentLayout
+
+
+@dataclass
+class Solution:
+    """What a solver returns for a batch of N segments.
+
+    ``coeffs (N, K)``: the solver's estimate. ``alternatives``: other estimates of the same
+    shape under their names (the closed form adds ``"likelihood_only"``, the paper's
+    Fig. 5c). ``converged (N,)``: False where the solver did not reach its tolerance.
+    ``info``: anything else worth recording in results.json (JSON-serialisable).
+    """
+
+    coeffs: np.ndarray
+    alternatives: dict[str, np.ndarray] = field(default_factory=dict)
+    converged: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+
+class Solver(Plugin):
+    """Estimates coefficients for a batch of segments at once."""
+
+    kind: ClassVar[str] = "solver"
+
+    @abstractmethod
+    def solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
+              layout: SegmentLayout) -> Solution:
+        """Estimate the coefficients of every segment of ``batch``."""

@@ -1,0 +1,93 @@
+"""Exact Bayesian estimation for a Gaussian prior and a linear Gaussian observation.
+
+With coefficients ``alpha ~ N(0, Lam)`` and observations ``r = A alpha + e``,
+``e ~ N(0, diag(noise_var))`` (``r`` is ``y - P m``, ``A = P U``), the posterior is Gaussian
+with mean ``G r`` and covariance ``Q`` (paper Eq. 5 and 6, DESIGN section 1). The gain
+``G`` does not depend on the data, so one gain serves every segment of a batch.
+
+Two exact forms: the covariance form inverts an R x R matrix (R observed values), the
+information form a K x K one (K coefficients); ``"auto"`` takes the smaller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+FORMS = ("auto", "covariance", "information")
+
+
+@dataclass(frozen=True)
+class LinearGaussianPosterior:
+    """``gain (K, R)``: posterior mean = gain @ r; ``covariance (K, K)``; the form used."""
+
+    gain: np.ndarray
+    covariance: np.ndarray
+    form: str
+
+
+def _as_covariance(prior_cov: np.ndarray) -> np.ndarray:
+    prior_cov = np.asarray(prior_cov, dtype=np.float64)
+    return np.diag(prior_cov) if prior_cov.ndim == 1 else prior_cov
+
+
+def choose_form(n_coeffs: int, n_observed: int, form: str = "auto") -> str:
+    if form not in FORMS:
+        raise ValueError(f"unknown form '{form}', expected one of {FORMS}")
+    if form != "auto":
+        return form
+    return "information" if n_coeffs <= n_observed else "covariance"
+
+
+def posterior(design: np.ndarray, prior_cov: np.ndarray, noise_var: np.ndarray,
+              form: str = "auto") -> LinearGaussianPosterior:
+    """Gain and covariance of the posterior over coefficients.
+
+    Args:
+        design: ``A (R, K)``, the observation of each coefficient.
+        prior_cov: ``Lam``, either its diagonal ``(K,)`` or the full ``(K, K)`` matrix.
+        noise_var: the noise variance of each observed value, ``(R,)`` (or a scalar).
+        form: ``"covariance"`` (Eq. 5/6 as printed), ``"information"``, or ``"auto"``.
+    """
+    design = np.asarray(design, dtype=np.float64)
+    n_obs, n_coeffs = design.shape
+    noise_var = np.broadcast_to(np.asarray(noise_var, dtype=np.float64), (n_obs,))
+    lam = _as_covariance(prior_cov)
+    form = choose_form(n_coeffs, n_obs, form)
+    if form == "covariance":
+        lam_at = lam @ design.T                                  # (K, R)
+        innovation = design @ lam_at + np.diag(noise_var)        # A Lam A^T + Sigma
+        factor = scipy.linalg.cho_factor(innovation)
+        gain = scipy.linalg.cho_solve(factor, lam_at.T).T        # Lam A^T S^-1
+        covariance = lam - gain @ lam_at.T
+    else:
+        weighted = design / noise_var[:, None]                   # Sigma^-1 A
+        precision = np.linalg.inv(lam) if prior_cov.ndim == 2 else np.diag(1.0 / np.diag(lam))
+        precision = precision + design.T @ weighted              # Lam^-1 + A^T Sigma^-1 A
+        factor = scipy.linalg.cho_factor(precision)
+        covariance = scipy.linalg.cho_solve(factor, np.eye(n_coeffs))
+        gain = scipy.linalg.cho_solve(factor, weighted.T)        # Q A^T Sigma^-1
+    covariance = 0.5 * (covariance + covariance.T)
+    return LinearGaussianPosterior(gain, covariance, form)
+
+
+def log10_volume_ratio(prior_cov: np.ndarray, posterior_cov: np.ndarray) -> float:
+    """log10 of ``sqrt(det Q / det Lam)``, the posterior's volume relative to the prior's."""
+    _, logdet_q = np.linalg.slogdet(_as_covariance(posterior_cov))
+    _, logdet_lam = np.linalg.slogdet(_as_covariance(prior_cov))
+    return float(0.5 * (logdet_q - logdet_lam) / np.log(10.0))
+
+
+def likelihood_only(design: np.ndarray, residuals: np.ndarray,
+                    noise_var: np.ndarray | float = 1.0) -> np.ndarray:
+    """The maximum-likelihood coefficients without the prior (paper Fig. 5c).
+
+    ``pinv(A) r`` for equal noise (the paper's), weighted by ``1 / noise_var`` otherwise.
+    ``residuals`` is ``(N, R)``; the result ``(N, K)``.
+    """
+    design = np.asarray(design, dtype=np.float64)
+    scale = 1.0 / np.sqrt(np.broadcast_to(np.asarray(noise_var, dtype=np.float64),
+                                          (design.shape[0],)))
+    return (residuals * scale) @ np.linalg.pinv(design * scale[:, None]).T

@@ -1,0 +1,183 @@
+"""The run directory's contents: results.json, prior.npz, estimates.npz, figures, report.md.
+
+The layout is the contract of DESIGN section 3. Arrays are saved so that the estimates can
+be recomputed outside the project: for segment i of fold f, with ``U = basis[f]``,
+``Lam = diag(variances[f])``, ``A = projection @ U`` and ``S = diag(noise_std**2)``,
+``coeffs[i] = Lam A^T (A Lam A^T + S)^-1 (observations[i] - projection @ mean[f])`` (Eq. 5).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+from omegaconf import OmegaConf
+
+import framework
+from framework import report
+from framework.outputs import write_json, write_npz, write_text
+
+log = logging.getLogger(__name__)
+
+SCHEMA_VERSION = 1
+
+
+def _padded(rows: list[np.ndarray], width: int) -> np.ndarray:
+    """Stack 1-D or 2-D arrays along a new first axis, zero-padding their last axis."""
+    out = np.zeros((len(rows),) + rows[0].shape[:-1] + (width,))
+    for index, row in enumerate(rows):
+        out[index, ..., :row.shape[-1]] = row
+    return out
+
+
+def prior_arrays(state) -> dict[str, np.ndarray]:
+    """prior.npz: ``mean (F, D)``, ``basis (F, D, K)``, ``variances (F, K)`` and more.
+
+    With K differing between folds, basis and variances are zero-padded to the largest K
+    (a zero-variance mode contributes nothing to Eq. 5)."""
+    priors = [f.prior for f in state.folds]
+    k_max = max(p.n_components for p in priors)
+    arrays = {
+        "mean": np.stack([p.mean_ for p in priors]),
+        "basis": _padded([p.basis_ for p in priors], k_max),
+        "variances": _padded([np.diag(p.gaussian_mixture().covariances[0])
+                              if "gaussian" in p.capabilities else np.zeros(p.n_components)
+                              for p in priors], k_max),
+        "n_components": np.array([p.n_components for p in priors]),
+        "test_sequences": np.array([",".join(f.fold.test) for f in state.folds]),
+    }
+    if all(hasattr(p, "singular_values_") for p in priors):
+        width = max(len(p.singular_values_) for p in priors)
+        arrays["singular_values"] = _padded([p.singular_values_ for p in priors], width)
+    return arrays
+
+
+def estimate_arrays(state) -> dict[str, np.ndarray]:
+    """estimates.npz: per test segment the observation, coefficients, estimate, truth."""
+    folds = state.folds
+    k_max = max(f.prior.n_components for f in folds)
+    arrays = {
+        "observations": np.concatenate([f.batch.values for f in folds]),
+        "mask": np.concatenate([f.batch.mask for f in folds]),
+        "coeffs": np.concatenate([_padded([f.solution.coeffs], k_max)[0] for f in folds]),
+        "estimate": np.concatenate([f.estimates["bayes"] for f in folds]),
+        "truth": np.concatenate([f.test.segments for f in folds]),
+        "projection": (state.observation.matrix(state.layout)
+                       if "linear" in state.observation.capabilities else np.zeros((0, 0))),
+        "noise_std": state.observation.noise_std(state.layout),
+        "fold": np.concatenate([np.full(len(f.test), i) for i, f in enumerate(folds)]),
+        "sequence": np.concatenate([f.test.sequence.astype(str) for f in folds]),
+        "start": np.concatenate([f.test.start for f in folds]),
+        "marker_names": np.array(state.layout.marker_names),
+        "frames_per_segment": np.array(state.layout.n_frames),
+    }
+    for name in folds[0].solution.alternatives:
+        arrays[f"{name}_coeffs"] = np.concatenate(
+            [_padded([f.solution.alternatives[name]], k_max)[0] for f in folds])
+        arrays[f"{name}_estimate"] = np.concatenate([f.estimates[name] for f in folds])
+    return arrays
+
+
+def _findings(posterior: list[dict], metrics: dict) -> dict:
+    """The paper's section-3 findings, stated with this run's numbers."""
+    if not posterior:
+        return {}
+    below_half = float(np.median([p["fraction_reduced_below_half"] for p in posterior]))
+    below_tenth = float(np.median([p["fraction_reduced_below_tenth"] for p in posterior]))
+    volume = [p["log10_volume_ratio"] for p in posterior]
+    first = posterior[0]
+    findings = {
+        "median_fraction_of_modes_reduced_below_half": below_half,
+        "median_fraction_of_modes_reduced_below_tenth": below_tenth,
+        "most_modes_reduced_by_far_more_than_half": bool(below_tenth > 0.5),
+        "log10_volume_ratio_mean": float(np.mean(volume)),
+        "log10_volume_ratio_range": [float(np.min(volume)), float(np.max(volume))],
+        "least_reduced_modes_first_fold": first["least_reduced_modes"],
+        "least_reduced_mode_is_rigid_depth_share_mean": float(np.mean(
+            [p["least_reduced_modes"][0]["rigid_depth_share"] for p in posterior])),
+    }
+    if "likelihood_only" in metrics and "bayes" in metrics:
+        bayes, ml = metrics["bayes"], metrics["likelihood_only"]
+        findings["bayes_no_worse_than_likelihood_only"] = bool(
+            bayes["mpjpe_depth_aligned_mm"] <= ml["mpjpe_depth_aligned_mm"])
+        findings["bayes_vs_likelihood_only_depth_aligned_mm"] = [
+            bayes["mpjpe_depth_aligned_mm"], ml["mpjpe_depth_aligned_mm"]]
+    return findings
+
+
+def build_results(state, metrics: dict) -> dict:
+    """The content of results.json (DESIGN section 3)."""
+    cfg = state.cfg
+    folds = state.folds
+    posterior = []
+    for f in folds:
+        if f.analysis is None:
+            continue
+        entry = {"test": list(f.fold.test)}
+        entry.update(f.analysis.summary(int(cfg.analysis.n_least_reduced), f.prior.basis_,
+                                        state.layout, state.observation.view_direction()))
+        posterior.append(entry)
+    prior_info = []
+    for f in folds:
+        p = f.prior
+        item = {"test": list(f.fold.test), "n_components": p.n_components}
+        if hasattr(p, "explained_variance_ratio_"):
+            item["explained_variance"] = float(p.explained_variance_ratio_[:p.n_components].sum())
+        if hasattr(p, "singular_values_"):
+            item["singular_values"] = p.singular_values_.tolist()
+        prior_info.append(item)
+    failed = [{"fold": f.index, "sequence": str(f.test.sequence[i]), "start": int(f.test.start[i])}
+              for f in folds if f.solution.converged is not None
+              for i in np.flatnonzero(~np.asarray(f.solution.converged))]
+    n_components = sorted({p["n_components"] for p in prior_info})
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "bayesmotion_version": framework.__version__,
+        "plugins": {kind: sel.cls.name for kind, sel in state.plugins.items()},
+        "config": OmegaConf.to_container(cfg, resolve=True, enum_to_str=True),
+        "data": {
+            "source": state.plugins["source"].cls.name,
+            "sequences": list(state.clips),
+            "frames": {name: clip.n_frames for name, clip in state.clips.items()},
+            "fps": float(cfg.fps),
+            "markers": list(state.layout.marker_names),
+            "frames_per_segment": state.layout.n_frames,
+            "stride": int(cfg.segments.stride),
+            "normalize": str(getattr(cfg.segments.normalize, "value", cfg.segments.normalize)),
+            "augment_angles_deg": [float(a) for a in cfg.segments.augment_angles_deg],
+            "folds": [{"train": list(f.fold.train), "test": list(f.fold.test),
+                       "train_segments": f.n_train, "test_segments": len(f.test)}
+                      for f in folds],
+            "train_segments_per_fold_mean": float(np.mean([f.n_train for f in folds])),
+            "test_segments": int(sum(len(f.test) for f in folds)),
+            "dimension": state.layout.dim,
+        },
+        "prior": {"name": state.plugins["prior"].cls.name,
+                  "n_components": n_components[0] if len(n_components) == 1 else n_components,
+                  "folds": prior_info},
+        "posterior": posterior,
+        "findings": _findings(posterior, metrics),
+        "metrics": metrics,
+        "solver": {"name": state.plugins["solver"].cls.name,
+                   "segments_solved": int(sum(len(f.test) for f in folds)),
+                   "failed": failed,
+                   "info": [f.solution.info for f in folds][:1]},
+        "timings": dict(state.timings, segments_solved=int(sum(len(f.test) for f in folds))),
+    }
+
+
+def write_outputs(state, results: dict, run_dir: Path) -> None:
+    """Write figures, arrays and the report, then results.json last, each atomically."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    figures = []
+    if state.cfg.analysis.figures:
+        from framework import figures as run_figures
+
+        figures = run_figures.write_figures(state, results, run_dir / "figures")
+    write_npz(run_dir / "prior.npz", prior_arrays(state))
+    write_npz(run_dir / "estimates.npz", estimate_arrays(state))
+    results["figures"] = [str(path.relative_to(run_dir)) for path in figures]
+    write_text(run_dir / "report.md", report.render(results))
+    write_json(run_dir / "results.json", results)
+    log.info("wrote %s", run_dir)

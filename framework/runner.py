@@ -1,0 +1,294 @@
+"""The experiment runner: config -> plugins -> data -> folds -> estimates -> outputs.
+
+One run (DESIGN section 2): check the plugin combination, load the source's clips, split
+them by sequence into folds, and for each fold fit the prior on the (augmented) training
+segments, observe the test segments, solve, and score. Outputs are written only when
+everything has been computed, each file atomically, results.json last.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from framework.analysis import PosteriorAnalysis, analyse_posterior
+from framework.capabilities import check_combination
+from framework.clip import Clip
+from framework.errors import ConfigError, DataError, ObservationError
+from framework.folds import Fold, make_folds
+from framework.interfaces import (Observation, ObservationBatch, Plugin, Prior, Solution,
+                                  Solver, Source)
+from framework.metrics import mpjpe_summary
+from framework.plugin_manager import PluginRegistry
+from framework.segments import (SegmentLayout, SegmentSet, augment_by_rotation, cut_segments,
+                                normalize_segments)
+
+log = logging.getLogger(__name__)
+
+SCHEMA_VERSION = 1
+PLUGIN_KINDS = ("source", "prior", "observation", "solver", "renderer")
+PRIMARY_ESTIMATOR = "bayes"
+
+
+@dataclass
+class SelectedPlugin:
+    cls: type[Plugin]
+    config: Any
+
+    def make(self) -> Any:
+        return self.cls(self.config)
+
+
+def plugin_config(kind: str, node: Any, cls: type[Plugin]) -> Any:
+    """The plugin's dataclass config from the composed config node."""
+    obj = OmegaConf.to_object(node) if isinstance(node, DictConfig) else node
+    if isinstance(obj, cls.Config):
+        return obj
+    if isinstance(obj, dict):
+        try:
+            return cls.Config(**obj)
+        except TypeError as exc:
+            raise ConfigError(kind, f"does not fit plugin '{cls.name}': {exc}") from None
+    raise ConfigError(kind, f"expected the config of plugin '{cls.name}', got {obj!r}")
+
+
+def select_plugins(cfg: DictConfig, registry: PluginRegistry) -> dict[str, SelectedPlugin]:
+    """The plugin class and config of every kind in ``cfg``; an impossible combination is
+    refused here, before any data is touched."""
+    selected = {}
+    for kind in PLUGIN_KINDS:
+        node = cfg.get(kind)
+        if node is None:
+            continue
+        name = node.get("plugin") if isinstance(node, DictConfig) else None
+        if not name:
+            raise ConfigError(kind, f"no plugin selected; choose one with {kind}=NAME "
+                                    f"(available: {', '.join(registry.names(kind))})")
+        cls = registry.get(kind, name)
+        selected[kind] = SelectedPlugin(cls, plugin_config(kind, node, cls))
+    for kind in ("source", "prior", "observation", "solver"):
+        if kind not in selected:
+            raise ConfigError(kind, f"an experiment needs a {kind}; choose one with "
+                                    f"{kind}=NAME (available: {', '.join(registry.names(kind))})")
+    check_combination({kind: s.cls for kind, s in selected.items()})
+    return selected
+
+
+@dataclass
+class FoldResult:
+    """Everything one fold produced."""
+
+    index: int
+    fold: Fold
+    prior: Prior
+    n_train: int
+    test: SegmentSet
+    batch: ObservationBatch
+    solution: Solution
+    analysis: PosteriorAnalysis | None
+    estimates: dict[str, np.ndarray] = field(default_factory=dict)   # name -> (N, D)
+
+
+@dataclass
+class RunState:
+    """What the outputs are made from."""
+
+    cfg: DictConfig
+    plugins: dict[str, SelectedPlugin]
+    observation: Observation
+    clips: dict[str, Clip]
+    layout: SegmentLayout
+    folds: list[FoldResult]
+    timings: dict[str, float]
+
+
+def _load_clips(source: Source, fps: float) -> dict[str, Clip]:
+    clips = source.load(fps)
+    if not clips:
+        raise ConfigError("source", f"source '{source.name}' produced no clips")
+    by_name: dict[str, Clip] = {}
+    for clip in clips:
+        if clip.name in by_name:
+            raise DataError(clip.origin or source.name,
+                            f"two clips are called '{clip.name}'; sequence names must be "
+                            f"unique")
+        by_name[clip.name] = clip
+    return by_name
+
+
+def _cut(clips: list[Clip], cfg: DictConfig) -> SegmentSet:
+    segments = cut_segments(clips, cfg.segments.length, cfg.segments.stride)
+    normalized = normalize_segments(segments.segments, segments.layout,
+                                    _value(cfg.segments.normalize))
+    return SegmentSet(normalized, segments.sequence, segments.start, segments.layout)
+
+
+def _value(option: Any) -> str:
+    return getattr(option, "value", option)
+
+
+def _check_segment_config(cfg: DictConfig) -> None:
+    if cfg.segments.length < 2:
+        raise ConfigError("segments.length", f"must be at least 2 frames, got "
+                                             f"{cfg.segments.length}")
+    if cfg.segments.stride < 1:
+        raise ConfigError("segments.stride", f"must be at least 1, got {cfg.segments.stride}")
+    if not cfg.segments.augment_angles_deg:
+        raise ConfigError("segments.augment_angles_deg",
+                          "needs at least one angle (0 keeps the data as it is)")
+    if not cfg.fps > 0:
+        raise ConfigError("fps", f"must be positive, got {cfg.fps}")
+
+
+def load_observations_file(path: str, n_segments: int, n_values: int) -> ObservationBatch:
+    """Observations saved by an earlier run (or by hand): ``observations (N, R)`` and an
+    optional boolean ``mask``; without a mask every value must be finite."""
+    try:
+        with np.load(path) as data:
+            if "observations" not in data:
+                raise DataError(path, f"no array 'observations' (it has: "
+                                      f"{', '.join(data.files)})")
+            values = np.asarray(data["observations"], dtype=np.float64)
+            mask = np.asarray(data["mask"], dtype=bool) if "mask" in data else None
+    except DataError:
+        raise
+    except (OSError, ValueError) as exc:
+        raise DataError(path, f"cannot read as an npz file: {exc}") from None
+    if values.shape != (n_segments, n_values):
+        raise DataError(path, f"'observations' has shape {values.shape}, but this run's "
+                              f"test segments need ({n_segments}, {n_values})")
+    if mask is None:
+        mask = np.ones(values.shape, dtype=bool)
+    elif mask.shape != values.shape:
+        raise DataError(path, f"'mask' has shape {mask.shape}, 'observations' {values.shape}")
+    batch = ObservationBatch(values, mask)
+    batch.validate(source=str(path))
+    return batch
+
+
+def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
+    """Compute every fold of the experiment; nothing is written."""
+    started = time.perf_counter()
+    timings = {"load_s": 0.0, "fit_s": 0.0, "observe_s": 0.0, "solve_s": 0.0,
+               "analysis_s": 0.0}
+    plugins = select_plugins(cfg, registry)
+    _check_segment_config(cfg)
+    source: Source = plugins["source"].make()
+    observation: Observation = plugins["observation"].make()
+    solver: Solver = plugins["solver"].make()
+
+    tick = time.perf_counter()
+    clips = _load_clips(source, float(cfg.fps))
+    timings["load_s"] = time.perf_counter() - tick
+    folds = make_folds(list(clips), _value(cfg.split.mode), list(cfg.split.test))
+    angles = [float(a) for a in cfg.segments.augment_angles_deg]
+
+    tests = []
+    for fold in folds:
+        test = _cut([clips[name] for name in fold.test], cfg)
+        if len(test) == 0:
+            log.warning("test sequence(s) %s are shorter than a segment; fold skipped",
+                        ", ".join(fold.test))
+            continue
+        tests.append((fold, test))
+    if not tests:
+        raise ConfigError("segments.length", f"no test sequence is as long as a segment "
+                                             f"({cfg.segments.length} frames)")
+    layout = tests[0][1].layout
+    file_batch = None
+    if cfg.observations_file:
+        n_values = observation.predict(np.zeros((1, layout.dim)), layout).shape[1]
+        file_batch = load_observations_file(cfg.observations_file,
+                                            sum(len(t) for _, t in tests), n_values)
+    view = observation.view_direction()
+    seeds = np.random.SeedSequence(int(cfg.seed)).spawn(len(tests))
+    results: list[FoldResult] = []
+    offset = 0
+    for index, ((fold, test), seed) in enumerate(
+            zip(tqdm(tests, desc="folds", unit="fold", disable=None, leave=False), seeds)):
+        fit_rng, observe_rng = (np.random.default_rng(s) for s in seed.spawn(2))
+        tick = time.perf_counter()
+        train = _cut(augment_by_rotation([clips[name] for name in fold.train], angles), cfg)
+        prior: Prior = plugins["prior"].make()
+        prior.fit(train.segments, fit_rng)
+        timings["fit_s"] += time.perf_counter() - tick
+
+        tick = time.perf_counter()
+        if file_batch is not None:
+            rows = slice(offset, offset + len(test))
+            batch = ObservationBatch(file_batch.values[rows], file_batch.mask[rows])
+        else:
+            batch = observation.simulate(test.segments, layout, observe_rng)
+        batch.validate(source=f"observations of {', '.join(fold.test)}")
+        offset += len(test)
+        timings["observe_s"] += time.perf_counter() - tick
+
+        tick = time.perf_counter()
+        solution = solver.solve(prior, observation, batch, layout)
+        timings["solve_s"] += time.perf_counter() - tick
+        _check_solution(solution, len(test), prior.n_components, solver.name)
+
+        tick = time.perf_counter()
+        analysis = None
+        if "gaussian" in prior.capabilities and "linear" in observation.capabilities \
+                and view is not None:
+            analysis = analyse_posterior(
+                prior.gaussian_mixture().covariances[0],
+                observation.matrix(layout) @ prior.basis_,
+                observation.noise_std(layout) ** 2, prior.basis_, layout, view)
+        timings["analysis_s"] += time.perf_counter() - tick
+
+        estimates = {PRIMARY_ESTIMATOR: prior.decode(solution.coeffs)}
+        estimates.update({name: prior.decode(c) for name, c in solution.alternatives.items()})
+        results.append(FoldResult(index, fold, prior, len(train), test, batch, solution,
+                                  analysis, estimates))
+        log.info("fold %d/%d: test %s, %d train / %d test segments", index + 1, len(tests),
+                 ", ".join(fold.test), len(train), len(test))
+    timings["compute_s"] = time.perf_counter() - started
+    return RunState(cfg, plugins, observation, clips, layout, results, timings)
+
+
+def _check_solution(solution: Solution, n_segments: int, n_coeffs: int, solver: str) -> None:
+    for name, coeffs in [("coeffs", solution.coeffs), *solution.alternatives.items()]:
+        if np.shape(coeffs) != (n_segments, n_coeffs):
+            raise ObservationError(f"solver '{solver}' returned {name} of shape "
+                                   f"{np.shape(coeffs)}, expected ({n_segments}, {n_coeffs})")
+
+
+def estimator_metrics(state: RunState) -> dict:
+    """MPJPE per estimator, raw and depth-aligned, over all folds and per sequence."""
+    layout = state.layout
+    truth = layout.unflatten(np.concatenate([f.test.segments for f in state.folds]))
+    sequence = np.concatenate([f.test.sequence for f in state.folds])
+    names = list(state.folds[0].estimates)
+    view = state.observation.view_direction()
+    return {name: mpjpe_summary(
+        layout.unflatten(np.concatenate([f.estimates[name] for f in state.folds])),
+        truth, sequence, view) for name in names}
+
+
+def run_experiment(cfg: DictConfig, registry: PluginRegistry, run_dir: Path) -> dict:
+    """Run the experiment of ``cfg`` and write its outputs into ``run_dir``."""
+    from framework import run_outputs
+
+    started = time.perf_counter()
+    state = run_folds(cfg, registry)
+    metrics = estimator_metrics(state)
+    results = run_outputs.build_results(state, metrics)
+    results["timings"]["total_s"] = time.perf_counter() - started
+    run_outputs.write_outputs(state, results, Path(run_dir))
+    try:
+        registry.manager.hook.bayesmotion_run_complete(run_dir=Path(run_dir), results=results)
+    except Exception:  # a reporting plugin must not turn a finished run into a failure
+        log.exception("a bayesmotion_run_complete hook failed")
+    return results
+
+
+__all__ = ["FoldResult", "RunState", "run_experiment", "run_folds", "select_plugins"]

@@ -1,0 +1,91 @@
+"""The experiment's config schema, as Hydra structured configs.
+
+The dataclasses below are stored in Hydra's ConfigStore as ``experiment_schema``; the primary
+config ``configs/config.yaml`` builds on it, so Hydra type-checks every value and rejects a
+misspelt key with its own clear message. Each plugin group (``source``, ``prior``,
+``observation``, ``renderer``, ``solver``) holds the selected plugin's own dataclass config.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any, Optional
+
+from omegaconf import MISSING
+
+
+class Normalization(str, Enum):
+    """How training and test segments are normalised before the prior sees them.
+
+    ``none``: world coordinates, the paper's choice. The prior then models where the figure
+    is as well as how it moves, and its least observable mode is a rigid translation along
+    the line of sight. ``center``: each segment's 3-D centroid (over frames and markers) is
+    subtracted, which removes the rigid translation modes from the prior; the test truth is
+    centred the same way, so the raw MPJPE no longer includes the global depth offset.
+    """
+
+    none = "none"
+    center = "center"
+
+
+class SplitMode(str, Enum):
+    """``leave_one_out``: one fold per sequence, tested on it, trained on the others.
+    ``named``: one fold, tested on the sequences in ``split.test``, trained on the rest."""
+
+    leave_one_out = "leave_one_out"
+    named = "named"
+
+
+@dataclass
+class SegmentsConfig:
+    length: int = 10
+    stride: int = 5
+    normalize: Normalization = Normalization.none
+    # Training copies turned about the vertical axis; the paper added one turned by 90.
+    augment_angles_deg: list[float] = field(default_factory=lambda: [0.0, 90.0])
+
+
+@dataclass
+class SplitConfig:
+    mode: SplitMode = SplitMode.leave_one_out
+    test: list[str] = field(default_factory=list)
+
+
+@dataclass
+class AnalysisConfig:
+    # How many of the modes the observation reduces least to report (paper Fig. 6).
+    n_least_reduced: int = 3
+    # The test sequence drawn in the figures; null takes the first fold's.
+    sequence: Optional[str] = None
+    n_prior_draws: int = 3
+    # Consecutive overlapping segments blended for the Fig. 5 comparison.
+    n_figure_segments: int = 3
+    # The 3-D figures are seen from this many degrees off the camera's azimuth.
+    view_offset_deg: float = 60.0
+    figures: bool = True
+
+
+@dataclass
+class ExperimentConfig:
+    seed: int = 0
+    # Frames per second every source is resampled to (the paper worked at about 20).
+    fps: float = 20.0
+    # An npz file with `observations (N, R)` and optionally `mask (N, R)` to use instead of
+    # simulated observations, for example the estimates.npz of an earlier run.
+    observations_file: Optional[str] = None
+    segments: SegmentsConfig = field(default_factory=SegmentsConfig)
+    split: SplitConfig = field(default_factory=SplitConfig)
+    analysis: AnalysisConfig = field(default_factory=AnalysisConfig)
+    source: Any = MISSING
+    prior: Any = MISSING
+    observation: Any = MISSING
+    solver: Any = MISSING
+    renderer: Any = None
+
+
+def store_schema() -> None:
+    """Store :class:`ExperimentConfig` in Hydra's ConfigStore as ``experiment_schema``."""
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(name="experiment_schema", node=ExperimentConfig)

@@ -1,0 +1,115 @@
+"""Observation ``orthographic``: the paper's simplified rendering domain.
+
+Every marker is seen orthographically by a camera at ``azimuth_deg`` about the vertical:
+its two image-plane coordinates (along the camera's right axis, and up) are kept, its depth
+dropped, and independent Gaussian noise is added. With ``P`` the matrix that does this for
+every marker of every frame of a segment, ``y = P x + e`` (DESIGN section 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+
+from framework.errors import ConfigError
+from framework.hookspecs import hookimpl
+from framework.interfaces import Observation, ObservationBatch, PluginConfig
+from framework.segments import SegmentLayout
+
+
+@dataclass
+class OrthographicConfig(PluginConfig):
+    # Camera azimuth about the vertical: 0 looks along +y; 90 looks along -x.
+    azimuth_deg: float = 0.0
+    # Standard deviation of the image noise, metres.
+    noise_std: float = 0.005
+    # Per-marker standard deviations overriding noise_std, by marker name.
+    marker_noise_std: dict[str, float] = field(default_factory=dict)
+    # Markers never observed (their rows are removed from P and y).
+    missing_markers: list[str] = field(default_factory=list)
+    # Probability that a marker is missing in a frame, independently (occlusion).
+    missing_fraction: float = 0.0
+
+
+def camera_axes(azimuth_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(right, depth, up) unit vectors of a camera turned ``azimuth_deg`` about +z."""
+    a = np.deg2rad(azimuth_deg)
+    right = np.array([np.cos(a), np.sin(a), 0.0])
+    depth = np.array([-np.sin(a), np.cos(a), 0.0])
+    return right, depth, np.array([0.0, 0.0, 1.0])
+
+
+class OrthographicObservation(Observation):
+    """Orthographic projection of every marker with i.i.d. (or per-marker) Gaussian noise.
+
+    Observed values are ordered frame, marker, then (image x, image z): R = L * M * 2.
+    """
+
+    name: ClassVar[str] = "orthographic"
+    Config: ClassVar[type] = OrthographicConfig
+    capabilities: ClassVar[frozenset[str]] = frozenset({"linear", "gaussian_noise"})
+
+    def _check(self, layout: SegmentLayout) -> None:
+        cfg = self.config
+        if not (np.isfinite(cfg.noise_std) and cfg.noise_std > 0):
+            raise ConfigError("observation.noise_std",
+                              f"must be a positive number of metres, got {cfg.noise_std}")
+        if not 0 <= cfg.missing_fraction < 1:
+            raise ConfigError("observation.missing_fraction",
+                              f"must be in [0, 1), got {cfg.missing_fraction}")
+        for key, names in (("observation.missing_markers", cfg.missing_markers),
+                           ("observation.marker_noise_std", list(cfg.marker_noise_std))):
+            unknown = [n for n in names if n not in layout.marker_names]
+            if unknown:
+                raise ConfigError(key, f"unknown marker(s) {unknown}; the markers are "
+                                       f"{', '.join(layout.marker_names)}")
+        for marker, std in cfg.marker_noise_std.items():
+            if not (np.isfinite(std) and std > 0):
+                raise ConfigError(f"observation.marker_noise_std.{marker}",
+                                  f"must be a positive number of metres, got {std}")
+
+    def matrix(self, layout: SegmentLayout) -> np.ndarray:
+        right, _, up = camera_axes(self.config.azimuth_deg)
+        per_marker = np.stack([right, up])                      # (2, 3)
+        return np.kron(np.eye(layout.n_frames * layout.n_markers), per_marker)
+
+    def view_direction(self) -> np.ndarray:
+        return camera_axes(self.config.azimuth_deg)[1]
+
+    def noise_std(self, layout: SegmentLayout) -> np.ndarray:
+        self._check(layout)
+        per_marker = np.array([self.config.marker_noise_std.get(name, self.config.noise_std)
+                               for name in layout.marker_names], dtype=np.float64)
+        return np.tile(np.repeat(per_marker, 2), layout.n_frames)
+
+    def predict(self, segments: np.ndarray, layout: SegmentLayout) -> np.ndarray:
+        frames = layout.unflatten(segments)
+        right, _, up = camera_axes(self.config.azimuth_deg)
+        image = np.stack([frames @ right, frames @ up], axis=-1)     # (N, L, M, 2)
+        return image.reshape(image.shape[0], -1)
+
+    def observed_mask(self, n_segments: int, layout: SegmentLayout,
+                      rng: np.random.Generator) -> np.ndarray:
+        """``(N, R)`` True where a value is observed, from the missing-marker options."""
+        seen = np.ones((n_segments, layout.n_frames, layout.n_markers), dtype=bool)
+        for name in self.config.missing_markers:
+            seen[:, :, layout.marker_names.index(name)] = False
+        if self.config.missing_fraction > 0:
+            seen &= rng.random(seen.shape) >= self.config.missing_fraction
+        return np.repeat(seen, 2, axis=-1).reshape(n_segments, -1)
+
+    def simulate(self, segments: np.ndarray, layout: SegmentLayout,
+                 rng: np.random.Generator) -> ObservationBatch:
+        std = self.noise_std(layout)
+        clean = self.predict(segments, layout)
+        values = clean + rng.standard_normal(clean.shape) * std
+        mask = self.observed_mask(len(values), layout, rng) & np.isfinite(clean)
+        values[~mask] = np.nan
+        return ObservationBatch(values, mask)
+
+
+@hookimpl
+def bayesmotion_plugins() -> list[type]:
+    return [OrthographicObservation]
