@@ -71,9 +71,9 @@ def _run_hydra(registry: PluginRegistry) -> None:
         try:
             results = run_experiment(cfg, registry, run_dir)
         except BayesmotionError as exc:
-            log.error("%s", exc)
             if hydra_cfg.mode == RunMode.MULTIRUN:
                 raise
+            # One line, no traceback: the message names the file, key or plugin to fix.
             print(f"bayesmotion: error: {exc}", file=sys.stderr)
             sys.exit(EXIT_USAGE)
         metric = results["metrics"]["bayes"]["mpjpe_depth_aligned_mm"]

@@ -64,7 +64,8 @@ def posterior(design: np.ndarray, prior_cov: np.ndarray, noise_var: np.ndarray,
         covariance = lam - gain @ lam_at.T
     else:
         weighted = design / noise_var[:, None]                   # Sigma^-1 A
-        precision = np.linalg.inv(lam) if prior_cov.ndim == 2 else np.diag(1.0 / np.diag(lam))
+        diagonal = np.ndim(prior_cov) == 1
+        precision = np.diag(1.0 / np.diag(lam)) if diagonal else np.linalg.inv(lam)
         precision = precision + design.T @ weighted              # Lam^-1 + A^T Sigma^-1 A
         factor = scipy.linalg.cho_factor(precision)
         covariance = scipy.linalg.cho_solve(factor, np.eye(n_coeffs))

@@ -122,7 +122,8 @@ def draw_stick_figures(ax: Axes, frames: np.ndarray, sticks: Sticks, *,
     """Draw a sequence stroboscopically on ``ax``: stick people side by side.
 
     Every ``every``-th frame is drawn, the i-th drawn one shifted right by ``i * spacing``
-    (default: 0.6 x the widest drawn frame), with hollow circles at the markers and lines for
+    (default: 0.6 x the widest drawn frame, or 0.21 x the tallest if that is more, so an
+    edge-on figure still gets room), with hollow circles at the markers and lines for
     the sticks. ``(T, M, 3)`` frames are projected from ``view_azimuth_deg``; ``(T, M, 2)``
     frames are drawn as they are. Non-finite markers, and the sticks touching them, are
     skipped, so partly tracked data draws what it has. The axes get equal aspect, no ticks,

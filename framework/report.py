@@ -43,6 +43,10 @@ def render(results: dict) -> str:
                 f"mode {m['mode']} keeps {m['reduction']:.0%} of its variance, "
                 f"{m['rigid_depth_share']:.0%} of it a rigid translation along the line of "
                 f"sight" for m in modes) + ".",
+            f"- The direction the view leaves most uncertain (the top eigenvector of the "
+            f"posterior covariance) is {findings['most_uncertain_axis_rigid_depth_share_mean']:.0%} "
+            f"a rigid translation along the line of sight on average, with a posterior "
+            f"standard deviation of {findings['most_uncertain_axis_std_m_mean']:.2f} m.",
             "",
         ]
     lines += ["## Reconstruction error", "",

@@ -94,8 +94,14 @@ def _findings(posterior: list[dict], metrics: dict) -> dict:
         "log10_volume_ratio_mean": float(np.mean(volume)),
         "log10_volume_ratio_range": [float(np.min(volume)), float(np.max(volume))],
         "least_reduced_modes_first_fold": first["least_reduced_modes"],
-        "least_reduced_mode_is_rigid_depth_share_mean": float(np.mean(
+        "least_reduced_mode_rigid_depth_share_mean": float(np.mean(
             [p["least_reduced_modes"][0]["rigid_depth_share"] for p in posterior])),
+        # The direction the view leaves most uncertain (top eigenvector of Q), in every fold.
+        "most_uncertain_axis_rigid_depth_share_mean": float(np.mean(
+            [p["posterior_principal_axes"][0]["rigid_depth_share"] for p in posterior])),
+        "most_uncertain_axis_std_m_mean": float(np.mean(
+            [np.sqrt(p["posterior_principal_axes"][0]["posterior_variance"])
+             for p in posterior])),
     }
     if "likelihood_only" in metrics and "bayes" in metrics:
         bayes, ml = metrics["bayes"], metrics["likelihood_only"]

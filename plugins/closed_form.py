@@ -21,6 +21,20 @@ from framework.interfaces import (Observation, ObservationBatch, PluginConfig, P
 from framework.segments import SegmentLayout
 
 
+def mask_patterns(mask: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The distinct rows of ``mask (N, R)``, each with the indices of the rows that have it.
+
+    Rows are compared as packed bytes: sorting 10,000 boolean rows with ``np.unique(axis=0)``
+    costs more than the whole solve.
+    """
+    if mask.all():
+        return [(mask[0], np.arange(len(mask)))]
+    groups: dict[bytes, list[int]] = {}
+    for index, key in enumerate(np.packbits(mask, axis=1)):
+        groups.setdefault(key.tobytes(), []).append(index)
+    return [(mask[rows[0]], np.asarray(rows)) for rows in groups.values()]
+
+
 class GainForm(str, Enum):
     """``covariance``: Eq. 5 as printed (an R x R solve); ``information``: the K x K form;
     ``auto``: whichever is smaller. Both are exact."""
@@ -42,7 +56,7 @@ class ClosedFormSolver(Solver):
 
     name: ClassVar[str] = "closed_form"
     Config: ClassVar[type] = ClosedFormConfig
-    capabilities: ClassVar[frozenset[str]] = frozenset({"batched", "posterior_covariance"})
+    capabilities: ClassVar[frozenset[str]] = frozenset({"batched", "exact"})
     requires: ClassVar[dict] = {
         "prior": frozenset({"gaussian"}),
         "observation": frozenset({"linear", "gaussian_noise"}),
@@ -58,12 +72,14 @@ class ClosedFormSolver(Solver):
         offset = projection @ prior.mean_
         coeffs = np.zeros((len(batch), prior.n_components))
         ml = np.zeros_like(coeffs)
-        patterns, which = np.unique(batch.mask, axis=0, return_inverse=True)
         forms = set()
-        for index, pattern in enumerate(patterns):
-            rows = np.flatnonzero(which.ravel() == index)
+        patterns = mask_patterns(batch.mask)
+        for pattern, rows in patterns:
             design = design_all[pattern]
-            residuals = batch.values[np.ix_(rows, np.flatnonzero(pattern))] - offset[pattern]
+            if pattern.all():   # the usual case: a view, not a gathered copy
+                residuals = batch.values[rows] - offset
+            else:
+                residuals = batch.values[np.ix_(rows, np.flatnonzero(pattern))] - offset[pattern]
             post = linear_gaussian.posterior(design, prior_var, noise_var[pattern],
                                              GainForm(self.config.form).value)
             forms.add(post.form)
@@ -73,7 +89,8 @@ class ClosedFormSolver(Solver):
                                                            noise_var[pattern])
         alternatives = {"likelihood_only": ml} if self.config.likelihood_only else {}
         return Solution(coeffs, alternatives, np.ones(len(batch), dtype=bool),
-                        {"forms": sorted(forms), "missing_patterns": int(len(patterns))})
+                        {"forms": sorted(forms),
+                         "missing_patterns": len(patterns)})
 
 
 @hookimpl

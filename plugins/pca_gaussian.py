@@ -49,6 +49,9 @@ class PcaGaussianPrior(Prior):
         self.mean_ = segments.mean(axis=0)
         _, singular_values, vt = np.linalg.svd(segments - self.mean_, full_matrices=False)
         variances = singular_values**2 / (n_samples - 1)
+        if not variances[0] > 0:
+            raise ConfigError("segments", f"the {n_samples} training segments are all the "
+                                          f"same; a prior needs varied motion")
         self.singular_values_ = singular_values
         self.explained_variance_ratio_ = variances / variances.sum()
         rank = int(np.sum(variances > RANK_TOLERANCE * variances[0]))

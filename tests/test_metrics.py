@@ -1,0 +1,81 @@
+"""MPJPE, raw and with the unobservable per-segment depth offset removed."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from framework.metrics import mpjpe_summary, per_segment_mpjpe, remove_depth_offset
+
+VIEW = np.array([0.0, 1.0, 0.0])
+
+
+def truth(seed=0, n=4, frames=3, markers=5):
+    return np.random.default_rng(seed).normal(size=(n, frames, markers, 3))
+
+
+def test_mpjpe_known_numbers():
+    t = np.zeros((2, 1, 2, 3))
+    e = t.copy()
+    e[0, 0, 0] = [3.0, 4.0, 0.0]      # 5 m off
+    e[0, 0, 1] = [0.0, 0.0, 1.0]      # 1 m off -> mean 3
+    e[1, 0, 0] = [1.0, 1.0, 1.0]      # sqrt(3)
+    e[1, 0, 1] = [0.0, 0.0, 0.0]      # 0 -> mean sqrt(3) / 2
+    np.testing.assert_allclose(per_segment_mpjpe(e, t), [3.0, np.sqrt(3) / 2], rtol=1e-15)
+    summary = mpjpe_summary(e, t, np.array(["walk", "run"], dtype=object), None)
+    assert summary["mpjpe_mm"] == pytest.approx(1000 * (3 + np.sqrt(3) / 2) / 2)
+    assert summary["per_sequence"]["walk"] == {"mpjpe_mm": pytest.approx(3000.0),
+                                               "mpjpe_depth_aligned_mm": pytest.approx(3000.0),
+                                               "segments": 1}
+    assert list(summary["per_sequence"]) == ["walk", "run"]
+
+
+def test_missing_truth_markers_are_left_out_of_the_mean():
+    t = np.zeros((1, 1, 3, 3))
+    e = np.ones((1, 1, 3, 3))           # every marker sqrt(3) off
+    e[0, 0, 2] = 10.0
+    t[0, 0, 2] = np.nan
+    np.testing.assert_allclose(per_segment_mpjpe(e, t), [np.sqrt(3)], rtol=1e-15)
+
+
+def test_depth_offset_removal_removes_exactly_a_constant_depth_shift():
+    t = truth()
+    shift = np.array([0.3, -1.2, 0.0, 2.0])           # one depth offset per segment
+    e = t + shift[:, None, None, None] * VIEW
+    assert per_segment_mpjpe(e, t) == pytest.approx(np.abs(shift))
+    np.testing.assert_allclose(remove_depth_offset(e, t, VIEW), t, atol=1e-14)
+    np.testing.assert_allclose(per_segment_mpjpe(remove_depth_offset(e, t, VIEW), t), 0.0,
+                               atol=1e-14)
+    # Any length of the view vector and any view direction.
+    view = np.array([-0.6, 0.8, 0.0])
+    e = t + shift[:, None, None, None] * view
+    np.testing.assert_allclose(remove_depth_offset(e, t, 5.0 * view), t, atol=1e-14)
+
+
+def test_depth_offset_removal_keeps_lateral_and_vertical_shifts_and_non_rigid_depth():
+    t = truth(seed=1)
+    lateral = t + np.array([0.1, 0.0, -0.2])
+    np.testing.assert_allclose(remove_depth_offset(lateral, t, VIEW), lateral, atol=1e-15)
+    np.testing.assert_allclose(per_segment_mpjpe(remove_depth_offset(lateral, t, VIEW), t),
+                               np.hypot(0.1, 0.2), rtol=1e-12)
+    # Depth errors of +d and -d on two markers average to zero offset: nothing moves.
+    d = np.zeros_like(t)
+    d[:, :, 0, 1] = 0.5
+    d[:, :, 1, 1] = -0.5
+    assert np.allclose(d[..., 1].sum(axis=(1, 2)), 0.0)
+    np.testing.assert_allclose(remove_depth_offset(t + d, t, VIEW), t + d, atol=1e-15)
+    # A mix: the constant part goes, the rest stays.
+    both = t + d + 0.7 * VIEW + np.array([0.2, 0.0, 0.0])
+    np.testing.assert_allclose(remove_depth_offset(both, t, VIEW),
+                               t + d + np.array([0.2, 0.0, 0.0]), atol=1e-14)
+
+
+def test_summary_reports_raw_and_aligned_per_sequence():
+    t = truth(seed=2, n=3)
+    e = t + np.array([0.0, 0.01, 0.0]) + np.array([0.002, 0.0, 0.0])
+    sequence = np.array(["walk", "walk", "run"], dtype=object)
+    summary = mpjpe_summary(e, t, sequence, VIEW)
+    assert summary["mpjpe_mm"] == pytest.approx(1000 * np.hypot(0.01, 0.002))
+    assert summary["mpjpe_depth_aligned_mm"] == pytest.approx(2.0)
+    assert summary["per_sequence"]["walk"]["segments"] == 2
+    assert summary["per_sequence"]["run"]["mpjpe_depth_aligned_mm"] == pytest.approx(2.0)

@@ -1,0 +1,78 @@
+"""The README's third-party plugin, installed as a real distribution and used in a run."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import re
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import REPO
+
+pytestmark = pytest.mark.slow
+
+
+def readme_blocks() -> tuple[str, str]:
+    """The ``toml`` and ``python`` blocks of the README's "Writing a plugin" section."""
+    text = (REPO / "README.md").read_text()
+    section = text.split("## Writing a plugin", 1)[1].split("\n## ", 1)[0]
+    toml = re.findall(r"```toml\n(.*?)```", section, flags=re.S)
+    python = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    assert len(toml) == 1 and len(python) == 1, "one toml and one python block expected"
+    return toml[0], python[0]
+
+
+@pytest.fixture(scope="module")
+def installed_example(tmp_path_factory) -> Path:
+    """pip-install the README's package into a folder of its own; return that folder."""
+    toml_text, python_text = readme_blocks()
+    meta = tomllib.loads(toml_text)
+    package = tmp_path_factory.mktemp("example_package")
+    (package / "pyproject.toml").write_text(toml_text)
+    (module,) = meta["tool"]["setuptools"]["py-modules"]
+    (package / f"{module}.py").write_text(python_text)
+    target = tmp_path_factory.mktemp("example_site")
+    command = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
+               "--target", str(target), str(package)]
+    if all(importlib.util.find_spec(name) for name in ("setuptools", "wheel")):
+        command.insert(4, "--no-build-isolation")   # no download when the backend is here
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert list(target.glob("bayesmotion_independent_prior-*.dist-info"))
+    return target
+
+
+def test_example_is_discovered_through_its_entry_point(cli, installed_example):
+    result = cli(["plugins"], extra_path=[installed_example])
+    assert result.returncode == 0, result.output
+    line = next(l for l in result.stdout.splitlines()
+                if l.split()[:2] == ["prior", "independent_gaussian"])
+    assert "bayesmotion-independent-prior 0.1.0" in line
+    assert "gaussian" in line
+    assert "broken" not in result.stdout
+
+
+def test_example_prior_is_used_in_a_run(cli, installed_example):
+    result = cli(["source.clips=[walk,run,jump,kick]", "prior=independent_gaussian"],
+                 extra_path=[installed_example])
+    assert result.returncode == 0, result.output
+    results = json.loads((result.run_dir / "results.json").read_text())
+    assert results["plugins"]["prior"] == "independent_gaussian"
+    dim = results["data"]["dimension"]
+    assert results["prior"]["n_components"] == dim       # the identity basis
+    prior = np.load(result.run_dir / "prior.npz")
+    estimates = np.load(result.run_dir / "estimates.npz")
+    # Under orthography an independent prior learns nothing about depth from the image:
+    # every depth coordinate of the estimate is the prior mean's.
+    frames = estimates["estimate"].reshape(len(estimates["estimate"]), -1, 3)
+    for fold in range(len(prior["mean"])):
+        rows = estimates["fold"] == fold
+        mean_depth = prior["mean"][fold].reshape(-1, 3)[:, 1]
+        np.testing.assert_allclose(frames[rows][..., 1], np.broadcast_to(
+            mean_depth, frames[rows][..., 1].shape), atol=1e-9)
