@@ -33,13 +33,20 @@ def real_segments(count: int):
 
 
 def per_segment_eq5(prior, projection, noise_var, values):
-    """Eq. 5 as printed, one segment at a time."""
+    """Eq. 5 as printed, one segment at a time: an R x R solve per segment.
+
+    The matrices that do not depend on the segment (``A``, ``Lam A^T`` and the innovation
+    ``A Lam A^T + sigma^2 I``) are built once, so the loop is as cheap as a per-segment
+    solve can be; only the solve and the products with the segment's data repeat.
+    """
     lam = np.diag(prior.variances_)
     a = projection @ prior.basis_
+    lam_at = lam @ a.T
+    innovation = a @ lam_at + np.diag(noise_var)
+    offset = projection @ prior.mean_
     out = np.empty((len(values), prior.n_components))
     for i, y in enumerate(values):
-        innovation = a @ lam @ a.T + np.diag(noise_var)
-        out[i] = lam @ a.T @ np.linalg.solve(innovation, y - projection @ prior.mean_)
+        out[i] = lam_at @ np.linalg.solve(innovation, y - offset)
     return out
 
 

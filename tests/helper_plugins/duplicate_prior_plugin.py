@@ -1,0 +1,13 @@
+"""A test plugin that claims a name a built-in already has, and one hook with a typo."""
+
+from framework.hookspecs import hookimpl
+from plugins.pca_gaussian import PcaGaussianPrior
+
+
+class AnotherPca(PcaGaussianPrior):
+    pass
+
+
+@hookimpl
+def bayesmotion_plugins():
+    return [AnotherPca]

@@ -1,0 +1,89 @@
+"""Plugin discovery, registry, config store and capability checks, in process."""
+
+from __future__ import annotations
+
+import sys
+
+import pytest
+from hydra import compose, initialize_config_module
+from hydra.core.global_hydra import GlobalHydra
+
+from conftest import HELPER_PLUGINS
+from framework.capabilities import check_combination, combination_problems
+from framework.errors import CapabilityError, PluginError
+from framework.plugin_manager import discover
+from framework.schema import store_schema
+
+BUILTINS = {("source", "deepmimic"), ("prior", "pca_gaussian"),
+            ("observation", "orthographic"), ("solver", "closed_form")}
+
+
+@pytest.fixture
+def helper_path(monkeypatch):
+    monkeypatch.syspath_prepend(str(HELPER_PLUGINS))
+    yield
+    for name in list(sys.modules):
+        if name.endswith("_plugin") or name == "perspective_observation":
+            sys.modules.pop(name, None)
+
+
+def test_builtins_come_through_this_projects_entry_points():
+    registry = discover({})
+    found = {(info.kind, info.name): info for info in registry}
+    assert BUILTINS <= set(found)
+    for key in BUILTINS:
+        assert found[key].distribution.startswith("bayesmotion ")
+    assert registry.broken == []
+
+
+def test_unknown_name_lists_the_available():
+    registry = discover({})
+    with pytest.raises(PluginError, match="available prior plugins: pca_gaussian"):
+        registry.get("prior", "pca")
+
+
+def test_broken_plugins_are_reported_and_the_rest_still_load(helper_path):
+    registry = discover({"BAYESMOTION_PLUGINS": "broken_import_plugin, invalid_class_plugin,"
+                                                "duplicate_prior_plugin,misspelt_hook_plugin,"
+                                                "perspective_observation,no_such_module"})
+    reasons = {b.name: b.reason for b in registry.broken}
+    assert "ModuleNotFoundError" in reasons["broken_import_plugin"]
+    assert "not a subclass" in reasons["not_a_plugin"]
+    assert "already provided by bayesmotion" in reasons["pca_gaussian"]
+    assert "bayesmotion_plugin" in reasons["misspelt_hook_plugin"]
+    assert "no_such_module" in reasons
+    assert registry.get("observation", "perspective").name == "perspective"
+    assert registry.get("prior", "pca_gaussian").__name__ == "PcaGaussianPrior"
+    assert BUILTINS <= {(i.kind, i.name) for i in registry}
+
+
+def test_capability_refusal_names_both_plugins_and_the_missing_capability(helper_path):
+    registry = discover({"BAYESMOTION_PLUGINS": "perspective_observation"})
+    selected = {"prior": registry.get("prior", "pca_gaussian"),
+                "observation": registry.get("observation", "perspective"),
+                "solver": registry.get("solver", "closed_form")}
+    (problem,) = combination_problems(selected)
+    assert "solver 'closed_form'" in problem and "observation 'perspective'" in problem
+    assert "'linear'" in problem and "'gaussian_noise'" not in problem.split("declares")[0]
+    with pytest.raises(CapabilityError):
+        check_combination(selected)
+    selected["observation"] = registry.get("observation", "orthographic")
+    check_combination(selected)
+
+
+def test_configs_are_stored_and_type_checked_by_hydra():
+    registry = discover({})
+    store_schema()
+    registry.store_configs()
+    GlobalHydra.instance().clear()
+    with initialize_config_module("framework.configs", version_base="1.3"):
+        cfg = compose("config", overrides=["prior.n_components=7",
+                                           "observation.azimuth_deg=30"])
+        assert cfg.prior.plugin == "pca_gaussian" and cfg.prior.n_components == 7
+        assert cfg.observation.plugin == "orthographic"
+        assert cfg.solver.form.value == "auto"
+        with pytest.raises(Exception, match="n_componets"):
+            compose("config", overrides=["prior.n_componets=7"])
+        with pytest.raises(Exception, match="azimuth_deg"):
+            compose("config", overrides=["observation.azimuth_deg=north"])
+    GlobalHydra.instance().clear()
