@@ -36,7 +36,8 @@ class PosteriorAnalysis:
                 view_direction: np.ndarray) -> dict:
         """The JSON-ready findings: reductions, volume ratio, least-reduced modes, axes."""
         reduction = self.reduction
-        modes = [{"mode": int(k), "prior_variance": float(self.prior_variances[k]),
+        # Modes are numbered from 1, as in the paper (and the figures).
+        modes = [{"mode": int(k) + 1, "prior_variance": float(self.prior_variances[k]),
                   "posterior_variance": float(self.posterior_variances[k]),
                   "reduction": float(reduction[k]),
                   "rigid_depth_share": float(self.rigid_depth_share[k])}

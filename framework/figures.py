@@ -87,7 +87,7 @@ def write_figures(state, results: dict, folder: Path) -> list[Path]:
         modes = []
         for k in fold.analysis.least_reduced(int(state.cfg.analysis.n_least_reduced)):
             share = fold.analysis.rigid_depth_share[k]
-            modes.append((f"mode {k}: keeps {fold.analysis.reduction[k]:.0%} of its variance, "
+            modes.append((f"mode {k + 1}: keeps {fold.analysis.reduction[k]:.0%} of its variance, "
                           f"{share:.0%} rigid depth", layout.unflatten(prior.basis_[:, k]),
                           2.0 * np.sqrt(fold.analysis.prior_variances[k])))
         paths.append(plots.plot_modes(mean, modes, sticks, folder / "least_reduced_modes.png",

@@ -106,7 +106,7 @@ def test_the_rigid_depth_mode_is_reduced_least_and_reported_as_such():
     summary = analysis.summary(2, prior.basis_, LAYOUT, obs.view_direction())
     json.dumps(summary, allow_nan=False)          # JSON-ready
     first = summary["least_reduced_modes"][0]
-    assert first["mode"] == 0 and first["rigid_depth_share"] == pytest.approx(1.0)
+    assert first["mode"] == 1 and first["rigid_depth_share"] == pytest.approx(1.0)  # from 1
     assert first["reduction"] == pytest.approx(analysis.reduction[0])
     assert summary["log10_volume_ratio"] == analysis.log10_volume_ratio
     assert summary["fraction_reduced_below_half"] == pytest.approx(4 / 5)
