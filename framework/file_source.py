@@ -1,0 +1,148 @@
+"""The common half of every source that reads motion files (BVH, ASF/AMC, C3D, ...).
+
+A file source plugin only says how to read one file into a :class:`ParsedMotion` (positions
+in metres, project axes, at the file's own rate); this base class does the rest the same way
+for every format: expanding ``paths`` (files, folders, globs), caching the parse on disk,
+trimming, resampling to the experiment's rate, and naming the clips.
+"""
+
+from __future__ import annotations
+
+import glob
+import logging
+from abc import abstractmethod
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar, Optional
+
+import numpy as np
+
+from framework.cache import cached_arrays
+from framework.clip import Clip
+from framework.errors import ConfigError, DataError
+from framework.interfaces.base import PluginConfig
+from framework.interfaces.source import Source
+from framework.resample import resample_positions, trim
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class ParsedMotion:
+    """One file's motion: ``positions (T, M, 3)`` in metres, project axes (x right, y depth,
+    z up), NaN where a marker is not seen; the point names; sticks as index pairs; the
+    file's frame rate; and the file's own units (for ``bayesmotion-data info``)."""
+
+    positions: np.ndarray
+    names: tuple[str, ...]
+    fps: float
+    sticks: tuple[tuple[int, int], ...] = ()
+    units: str = "m"
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        return {"positions": np.asarray(self.positions, dtype=np.float64),
+                "names": np.array(self.names, dtype=str),
+                "fps": np.array(float(self.fps)),
+                "sticks": np.array(self.sticks, dtype=np.int64).reshape(-1, 2),
+                "units": np.array(self.units)}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "ParsedMotion":
+        return cls(arrays["positions"], tuple(str(n) for n in arrays["names"]),
+                   float(arrays["fps"]), tuple(tuple(int(i) for i in s) for s in arrays["sticks"]),
+                   str(arrays["units"]))
+
+
+@dataclass
+class FileSourceConfig(PluginConfig):
+    """Options every file source has.
+
+    Attributes:
+        paths: files, folders (every file of the format in them) or glob patterns; each
+            file is one sequence, named by its file stem.
+        scale: file units to metres; null takes the format's own rule (see each source).
+        trim_start_s, trim_end_s: keep only this part of every file (seconds; null: to the end).
+        cache: keep parsed files on disk (keyed by content and options) for the next run.
+    """
+
+    paths: list[str] = field(default_factory=list)
+    scale: Optional[float] = None
+    trim_start_s: float = 0.0
+    trim_end_s: Optional[float] = None
+    cache: bool = True
+
+
+class FileSource(Source):
+    """A source of motion files of one format; subclasses implement :meth:`read_file`."""
+
+    #: File name extensions of this format, lower case with the dot (".bvh").
+    file_extensions: ClassVar[tuple[str, ...]] = ()
+    Config: ClassVar[type] = FileSourceConfig
+
+    @abstractmethod
+    def read_file(self, path: Path) -> ParsedMotion:
+        """Parse one file; raise :class:`DataError` naming the file and line or frame."""
+
+    def cache_options(self) -> dict[str, Any]:
+        """The options that change what :meth:`read_file` returns (part of the cache key)."""
+        return {"scale": getattr(self.config, "scale", None)}
+
+    def read_cached(self, path: Path) -> ParsedMotion:
+        """:meth:`read_file` through the on-disk cache."""
+        enabled = bool(getattr(self.config, "cache", True))
+        arrays = cached_arrays(path, self.name, self.cache_options(),
+                               lambda: self.read_file(path).to_arrays(), enabled=enabled)
+        return ParsedMotion.from_arrays(arrays)
+
+    def files(self) -> list[Path]:
+        """The files ``paths`` names, sorted, each once."""
+        patterns = list(getattr(self.config, "paths", []) or [])
+        if not patterns:
+            raise ConfigError("source.paths", f"source '{self.name}' needs files: "
+                                              f"source.paths=[FILE, FOLDER or GLOB, ...]")
+        found: dict[Path, None] = {}
+        for pattern in patterns:
+            path = Path(pattern).expanduser()
+            if path.is_dir():
+                matches = [p for p in sorted(path.iterdir())
+                           if p.suffix.lower() in self.file_extensions]
+            elif path.is_file():
+                matches = [path]
+            else:
+                matches = [Path(p) for p in sorted(glob.glob(str(path), recursive=True))
+                           if Path(p).is_file()]
+            if not matches:
+                raise ConfigError("source.paths", f"'{pattern}' names no "
+                                                  f"{'/'.join(self.file_extensions)} file")
+            for match in matches:
+                found[match.resolve()] = None
+        return list(found)
+
+    def clip_from(self, path: Path, motion: ParsedMotion, fps: float | None) -> Clip:
+        """Trim and resample one parsed file into a clip at ``fps`` (None: the file's)."""
+        cfg = self.config
+        positions = trim(motion.positions, motion.fps, float(getattr(cfg, "trim_start_s", 0.0)),
+                         getattr(cfg, "trim_end_s", None))
+        if positions.shape[0] == 0:
+            raise DataError(path, f"no frames left after trimming to "
+                                  f"[{cfg.trim_start_s}, {cfg.trim_end_s}] s")
+        rate = motion.fps if fps is None else float(fps)
+        positions = resample_positions(positions, motion.fps, rate)
+        return Clip(path.stem, positions, rate, motion.names, motion.sticks, str(path),
+                    {"source_fps": motion.fps, "units": motion.units, **motion.metadata})
+
+    def load(self, fps: float) -> list[Clip]:
+        clips = []
+        names: dict[str, Path] = {}
+        for path in self.files():
+            clip = self.clip_from(path, self.read_cached(path), fps)
+            if clip.name in names:
+                raise ConfigError("source.paths", f"{names[clip.name]} and {path} are both "
+                                                  f"called '{clip.name}'; sequence names "
+                                                  f"come from file names and must differ")
+            names[clip.name] = path
+            clips.append(clip)
+        log.info("%s: %d file(s), %d frames at %g fps", self.name, len(clips),
+                 sum(c.n_frames for c in clips), fps)
+        return clips
