@@ -11,6 +11,7 @@ defaults:
   - prior: pca_gaussian
   - observation: orthographic
   - solver: closed_form
+  - test_source: null
   - experiment: null
   - _self_
 

@@ -36,6 +36,11 @@ def _print_plugins(registry: PluginRegistry, stream=sys.stdout) -> None:
     for row in rows:
         print("  ".join(str(c).ljust(w) for c, w in zip(row, widths)) + "  " + row[4],
               file=stream)
+    if registry.marker_sets:
+        print("\nmarker sets (markers.set=NAME):", file=stream)
+        for name, (marker_set, distribution) in sorted(registry.marker_sets.items()):
+            print(f"  {name} ({distribution}): {len(marker_set.markers)} markers, namings "
+                  f"{', '.join(marker_set.namings)}; {marker_set.description}", file=stream)
     if registry.broken:
         print(f"\nbroken plugins ({len(registry.broken)}):", file=stream)
         for broken in registry.broken:

@@ -132,11 +132,15 @@ class FileSource(Source):
         return Clip(path.stem, positions, rate, motion.names, motion.sticks, str(path),
                     {"source_fps": motion.fps, "units": motion.units, **motion.metadata})
 
+    def load_file(self, path: Path, fps: float | None = None) -> Clip:
+        path = Path(path)
+        return self.clip_from(path, self.read_cached(path), fps)
+
     def load(self, fps: float) -> list[Clip]:
         clips = []
         names: dict[str, Path] = {}
         for path in self.files():
-            clip = self.clip_from(path, self.read_cached(path), fps)
+            clip = self.load_file(path, fps)
             if clip.name in names:
                 raise ConfigError("source.paths", f"{names[clip.name]} and {path} are both "
                                                   f"called '{clip.name}'; sequence names "

@@ -51,6 +51,16 @@ def bayesmotion_plugins() -> list[type]:
 
 
 @hookspec
+def bayesmotion_marker_sets() -> list:
+    """Return the marker sets (:class:`framework.markersets.MarkerSet`) this module provides.
+
+    A marker set names the markers an experiment uses and where each comes from in the
+    points of a source, under one or more namings; ``markers.set=NAME`` selects one. Names
+    must be unique across all plugins.
+    """
+
+
+@hookspec
 def bayesmotion_run_complete(run_dir: Path, results: dict[str, Any]) -> None:
     """Called after a run has written its outputs into ``run_dir``.
 

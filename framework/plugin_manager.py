@@ -18,8 +18,9 @@ from typing import Any, Iterable, Iterator
 import pluggy
 
 from framework import hookspecs
-from framework.errors import PluginError
+from framework.errors import ConfigError, PluginError
 from framework.interfaces import KINDS, Plugin, PluginConfig
+from framework.markersets import MarkerSet
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +59,29 @@ class PluginRegistry:
         self.manager = manager or new_manager()
         self._plugins: dict[str, dict[str, PluginInfo]] = {kind: {} for kind in KINDS}
         self.broken: list[BrokenPlugin] = []
+        self.marker_sets: dict[str, tuple[MarkerSet, str]] = {}   # name -> (set, distribution)
+
+    def add_marker_set(self, marker_set: Any, distribution: str) -> None:
+        """Register one marker set; an invalid or duplicate one is recorded as broken."""
+        label = str(getattr(marker_set, "name", marker_set))
+        if not isinstance(marker_set, MarkerSet):
+            problem = f"{marker_set!r} is not a framework.markersets.MarkerSet"
+        elif marker_set.name in self.marker_sets:
+            problem = (f"marker set '{marker_set.name}' is already provided by "
+                       f"{self.marker_sets[marker_set.name][1]}")
+        else:
+            self.marker_sets[marker_set.name] = (marker_set, distribution)
+            return
+        self.broken.append(BrokenPlugin(label, distribution, problem))
+
+    def marker_set(self, name: str) -> MarkerSet:
+        """The marker set called ``name``; an unknown name lists the available ones."""
+        try:
+            return self.marker_sets[name][0]
+        except KeyError:
+            available = ", ".join(sorted(self.marker_sets)) or "none installed"
+            raise ConfigError("markers.set", f"unknown marker set '{name}'; available: "
+                                             f"{available}") from None
 
     def add(self, cls: type, distribution: str, module: str = "") -> None:
         """Register one plugin class; an invalid or duplicate one is recorded as broken."""
@@ -113,6 +137,9 @@ class PluginRegistry:
             node.plugin = info.name
             store.store(group=info.kind, name=info.name, node=node,
                         provider=info.distribution)
+            if info.kind == "source":   # any source can also be the test source
+                store.store(group="test_source", name=info.name, node=node,
+                            provider=info.distribution)
 
 
 def new_manager() -> pluggy.PluginManager:
@@ -197,17 +224,24 @@ def discover(environment: dict[str, str] | None = None) -> PluginRegistry:
             registry.broken.append(BrokenPlugin(name, distribution,
                                                 f"{type(exc).__name__}: {exc}"))
             continue
-        impl = getattr(module, "bayesmotion_plugins", None)
-        if impl is None:
-            continue
-        try:
-            classes = list(impl() or [])
-        except Exception as exc:
-            registry.broken.append(BrokenPlugin(name, distribution,
-                                                f"bayesmotion_plugins() raised "
-                                                f"{type(exc).__name__}: {exc}"))
-            registry.manager.unregister(module)
-            continue
-        for cls in classes:
+        classes = _call_hook(registry, module, name, distribution, "bayesmotion_plugins")
+        for cls in classes or []:
             registry.add(cls, distribution, getattr(module, "__name__", name))
+        for marker_set in _call_hook(registry, module, name, distribution,
+                                     "bayesmotion_marker_sets") or []:
+            registry.add_marker_set(marker_set, distribution)
     return registry
+
+
+def _call_hook(registry: PluginRegistry, module: Any, name: str, distribution: str,
+               hook: str) -> list | None:
+    """Call one module's implementation of a discovery hook; a failure marks it broken."""
+    impl = getattr(module, hook, None)
+    if impl is None:
+        return None
+    try:
+        return list(impl() or [])
+    except Exception as exc:
+        registry.broken.append(BrokenPlugin(name, distribution,
+                                            f"{hook}() raised {type(exc).__name__}: {exc}"))
+        return None

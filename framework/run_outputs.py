@@ -144,8 +144,14 @@ def build_results(state, metrics: dict) -> dict:
         "config": OmegaConf.to_container(cfg, resolve=True, enum_to_str=True),
         "data": {
             "source": state.plugins["source"].cls.name,
+            "test_source": (state.plugins["test_source"].cls.name
+                            if "test_source" in state.plugins else None),
+            "marker_set": state.cfg.markers.set,
+            "normalize_bones": bool(state.cfg.markers.normalize_bones),
             "sequences": list(state.clips),
-            "frames": {name: clip.n_frames for name, clip in state.clips.items()},
+            "test_sequences": list(state.test_clips),
+            "frames": {name: clip.n_frames for name, clip in
+                       {**state.clips, **state.test_clips}.items()},
             "fps": float(cfg.fps),
             "markers": list(state.layout.marker_names),
             "frames_per_segment": state.layout.n_frames,
@@ -153,7 +159,8 @@ def build_results(state, metrics: dict) -> dict:
             "normalize": str(getattr(cfg.segments.normalize, "value", cfg.segments.normalize)),
             "augment_angles_deg": [float(a) for a in cfg.segments.augment_angles_deg],
             "folds": [{"train": list(f.fold.train), "test": list(f.fold.test),
-                       "train_segments": f.n_train, "test_segments": len(f.test)}
+                       "train_segments": f.n_train, "test_segments": len(f.test),
+                       "train_segments_left_out_for_missing_markers": f.train_dropped}
                       for f in folds],
             "train_segments_per_fold_mean": float(np.mean([f.n_train for f in folds])),
             "test_segments": int(sum(len(f.test) for f in folds)),

@@ -19,6 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from framework.analysis import PosteriorAnalysis, analyse_posterior
+from framework.bones import bone_lengths, rescale_bones
 from framework.capabilities import check_combination
 from framework.clip import Clip
 from framework.errors import ConfigError, DataError, ObservationError
@@ -33,7 +34,7 @@ from framework.segments import (SegmentLayout, SegmentSet, augment_by_rotation, 
 log = logging.getLogger(__name__)
 
 SCHEMA_VERSION = 1
-PLUGIN_KINDS = ("source", "prior", "observation", "solver", "renderer")
+PLUGIN_KINDS = ("source", "test_source", "prior", "observation", "solver", "renderer")
 PRIMARY_ESTIMATOR = "bayes"
 
 
@@ -68,10 +69,11 @@ def select_plugins(cfg: DictConfig, registry: PluginRegistry) -> dict[str, Selec
         if node is None:
             continue
         name = node.get("plugin") if isinstance(node, DictConfig) else None
+        plugin_kind = "source" if kind == "test_source" else kind
         if not name:
             raise ConfigError(kind, f"no plugin selected; choose one with {kind}=NAME "
-                                    f"(available: {', '.join(registry.names(kind))})")
-        cls = registry.get(kind, name)
+                                    f"(available: {', '.join(registry.names(plugin_kind))})")
+        cls = registry.get(plugin_kind, name)
         selected[kind] = SelectedPlugin(cls, plugin_config(kind, node, cls))
     for kind in ("source", "prior", "observation", "solver"):
         if kind not in selected:
@@ -94,6 +96,7 @@ class FoldResult:
     solution: Solution
     analysis: PosteriorAnalysis | None
     estimates: dict[str, np.ndarray] = field(default_factory=dict)   # name -> (N, D)
+    train_dropped: int = 0          # training segments left out for missing markers
 
 
 @dataclass
@@ -103,7 +106,8 @@ class RunState:
     cfg: DictConfig
     plugins: dict[str, SelectedPlugin]
     observation: Observation
-    clips: dict[str, Clip]
+    clips: dict[str, Clip]          # the training source's clips
+    test_clips: dict[str, Clip]     # the test source's (the same dict without one)
     layout: SegmentLayout
     folds: list[FoldResult]
     timings: dict[str, float]
@@ -173,6 +177,46 @@ def load_observations_file(path: str, n_segments: int, n_values: int) -> Observa
     return batch
 
 
+def _map_markers(clips: dict[str, Clip], cfg: DictConfig,
+                 registry: PluginRegistry) -> dict[str, Clip]:
+    """Every clip mapped to the configured marker set (none configured: unchanged)."""
+    if not cfg.markers.set:
+        return clips
+    marker_set = registry.marker_set(cfg.markers.set)
+    return {name: marker_set.apply(clip) for name, clip in clips.items()}
+
+
+def _check_same_markers(train: dict[str, Clip], test: dict[str, Clip], cfg: DictConfig) -> None:
+    first_train, first_test = next(iter(train.values())), next(iter(test.values()))
+    if first_train.marker_names != first_test.marker_names:
+        raise ConfigError("markers.set", f"the training clips have the markers "
+                                         f"{', '.join(first_train.marker_names)} but the test "
+                                         f"clips have {', '.join(first_test.marker_names)}; "
+                                         f"choose a marker set both map to, such as "
+                                         f"markers.set=common")
+
+
+def _normalized_bones(train: list[Clip], test: list[Clip]) -> tuple[list[Clip], list[Clip]]:
+    """Every clip rescaled to the mean bone lengths of the training clips."""
+    sticks = train[0].sticks
+    if not sticks:
+        raise ConfigError("markers.normalize_bones", "the clips have no sticks, so they have "
+                                                     "no bones to rescale")
+    target = np.nanmean([bone_lengths(c.markers, sticks) for c in train], axis=0)
+
+    def rescaled(clip: Clip) -> Clip:
+        return Clip(clip.name, rescale_bones(clip.markers, sticks, target), clip.fps,
+                    clip.marker_names, clip.sticks, clip.origin, clip.metadata)
+
+    return [rescaled(c) for c in train], [rescaled(c) for c in test]
+
+
+def _without_nan(segments: SegmentSet) -> tuple[SegmentSet, int]:
+    """Training segments with a missing marker are left out (the prior needs whole ones)."""
+    complete = np.isfinite(segments.segments).all(axis=1)
+    return segments.select(complete), int((~complete).sum())
+
+
 def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
     """Compute every fold of the experiment; nothing is written."""
     started = time.perf_counter()
@@ -185,14 +229,33 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
     solver: Solver = plugins["solver"].make()
 
     tick = time.perf_counter()
-    clips = _load_clips(source, float(cfg.fps))
+    train_pool = _map_markers(_load_clips(source, float(cfg.fps)), cfg, registry)
+    if "test_source" in plugins:
+        test_source: Source = plugins["test_source"].make()
+        test_pool = _map_markers(_load_clips(test_source, float(cfg.fps)), cfg, registry)
+        _check_same_markers(train_pool, test_pool, cfg)
+        unknown = [name for name in cfg.split.test if name not in test_pool]
+        if unknown:
+            raise ConfigError("split.test", f"unknown test sequence(s) {unknown}; the test "
+                                            f"source has {', '.join(test_pool)}")
+        folds = [Fold(tuple(train_pool), tuple(cfg.split.test or test_pool))]
+    else:
+        test_pool = train_pool
+        _check_same_markers(train_pool, train_pool, cfg)
+        folds = make_folds(list(train_pool), _value(cfg.split.mode), list(cfg.split.test))
     timings["load_s"] = time.perf_counter() - tick
-    folds = make_folds(list(clips), _value(cfg.split.mode), list(cfg.split.test))
     angles = [float(a) for a in cfg.segments.augment_angles_deg]
+
+    def fold_clips(fold: Fold) -> tuple[list[Clip], list[Clip]]:
+        train = [train_pool[name] for name in fold.train]
+        test = [test_pool[name] for name in fold.test]
+        if cfg.markers.normalize_bones:
+            train, test = _normalized_bones(train, test)
+        return train, test
 
     tests = []
     for fold in folds:
-        test = _cut([clips[name] for name in fold.test], cfg)
+        test = _cut(fold_clips(fold)[1], cfg)
         if len(test) == 0:
             log.warning("test sequence(s) %s are shorter than a segment; fold skipped",
                         ", ".join(fold.test))
@@ -215,7 +278,11 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
             zip(tqdm(tests, desc="folds", unit="fold", disable=None, leave=False), seeds)):
         fit_rng, observe_rng = (np.random.default_rng(s) for s in seed.spawn(2))
         tick = time.perf_counter()
-        train = _cut(augment_by_rotation([clips[name] for name in fold.train], angles), cfg)
+        train, dropped = _without_nan(_cut(augment_by_rotation(fold_clips(fold)[0], angles),
+                                           cfg))
+        if dropped:
+            log.info("fold %d: %d training segment(s) with missing markers left out",
+                     index + 1, dropped)
         prior: Prior = plugins["prior"].make()
         prior.fit(train.segments, fit_rng)
         timings["fit_s"] += time.perf_counter() - tick
@@ -248,11 +315,11 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
         estimates = {PRIMARY_ESTIMATOR: prior.decode(solution.coeffs)}
         estimates.update({name: prior.decode(c) for name, c in solution.alternatives.items()})
         results.append(FoldResult(index, fold, prior, len(train), test, batch, solution,
-                                  analysis, estimates))
+                                  analysis, estimates, dropped))
         log.info("fold %d/%d: test %s, %d train / %d test segments", index + 1, len(tests),
                  ", ".join(fold.test), len(train), len(test))
     timings["compute_s"] = time.perf_counter() - started
-    return RunState(cfg, plugins, observation, clips, layout, results, timings)
+    return RunState(cfg, plugins, observation, train_pool, test_pool, layout, results, timings)
 
 
 def _check_solution(solution: Solution, n_segments: int, n_coeffs: int, solver: str) -> None:

@@ -53,6 +53,17 @@ class SplitConfig:
 
 
 @dataclass
+class MarkersConfig:
+    # A marker set (`bayesmotion plugins` lists them): the markers every clip is mapped to.
+    # null keeps each source's own points; a prior trained on one source and tested on
+    # another needs a set both map to, such as `common`.
+    set: Optional[str] = None
+    # Rescale every clip's bones to the mean lengths of the fold's training clips (people
+    # differ in size); off keeps each figure's own proportions.
+    normalize_bones: bool = False
+
+
+@dataclass
 class AnalysisConfig:
     # How many of the modes the observation reduces least to report (paper Fig. 6).
     n_least_reduced: int = 3
@@ -74,10 +85,14 @@ class ExperimentConfig:
     # An npz file with `observations (N, R)` and optionally `mask (N, R)` to use instead of
     # simulated observations, for example the estimates.npz of an earlier run.
     observations_file: Optional[str] = None
+    markers: MarkersConfig = field(default_factory=MarkersConfig)
     segments: SegmentsConfig = field(default_factory=SegmentsConfig)
     split: SplitConfig = field(default_factory=SplitConfig)
     analysis: AnalysisConfig = field(default_factory=AnalysisConfig)
     source: Any = MISSING
+    # A second source to test on: the prior is trained on every clip of `source` and
+    # tested on every clip of `test_source` (split.test may pick some of them).
+    test_source: Any = None
     prior: Any = MISSING
     observation: Any = MISSING
     solver: Any = MISSING

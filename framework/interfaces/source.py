@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from abc import abstractmethod
+from pathlib import Path
 from typing import ClassVar
 
 from framework.clip import Clip
@@ -19,7 +20,14 @@ class Source(Plugin):
     """
 
     kind: ClassVar[str] = "source"
+    #: File name extensions (lower case, with the dot) of the files :meth:`load_file` reads;
+    #: ``bayesmotion-data`` picks the source for a file by its extension.
+    file_extensions: ClassVar[tuple[str, ...]] = ()
 
     @abstractmethod
     def load(self, fps: float) -> list[Clip]:
         """Return every clip of this source, resampled to ``fps``."""
+
+    def load_file(self, path: Path, fps: float | None = None) -> Clip:
+        """One file of this source's format as a clip, at ``fps`` (None: the file's rate)."""
+        raise NotImplementedError(f"source '{self.name}' does not read single files")

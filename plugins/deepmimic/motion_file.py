@@ -80,6 +80,12 @@ class Motion:
         """Frames per second of the file, averaged (files may mix frame durations)."""
         return (self.n_frames - 1) / self.duration if self.duration > 0 else 0.0
 
+    @property
+    def nominal_fps(self) -> float:
+        """The rate of the file's typical frame: one over its median frame duration."""
+        steps = np.diff(self.times)
+        return float(1.0 / np.median(steps)) if steps.size else 1.0
+
 
 def _frame_array(path: str, frames: object) -> np.ndarray:
     """Check every frame's length and numbers; return the ``(T, FRAME_SIZE)`` array."""

@@ -97,6 +97,7 @@ class DeepMimicSource(Source):
     name: ClassVar[str] = "deepmimic"
     Config: ClassVar[type[PluginConfig]] = DeepMimicConfig
     capabilities: ClassVar[frozenset[str]] = frozenset({"markers", "sticks"})
+    file_extensions: ClassVar[tuple[str, ...]] = (".txt",)
 
     def _motions_dir(self) -> tuple[Path, bool]:
         configured = getattr(self.config, "motions_dir", None)
@@ -134,26 +135,37 @@ class DeepMimicSource(Source):
         names = sorted(set(wanted)) if wanted else sorted(available)
         return {name: available[name] for name in names}
 
+    def load_file(self, path: Path, fps: float | None = None) -> Clip:
+        """One DeepMimic motion file as a clip at ``fps``; None takes the file's own rate
+        (the nearest whole number of frames per second to its median frame duration)."""
+        path = Path(path)
+        motion = read_motion_file(path)
+        if fps is None:
+            fps = float(round(motion.nominal_fps))
+        if not fps > 0:
+            raise ValueError(f"fps must be positive, got {fps}")
+        model = self._model()
+        poses = forward_kinematics(model, resample_motion(motion, fps), URDF_SCALE)
+        markers = to_project_axes(marker_positions(model, poses, URDF_SCALE))
+        clip = Clip(name=clip_name(path), markers=markers, fps=float(fps),
+                    marker_names=MARKER_NAMES, sticks=STICKS, origin=str(path),
+                    metadata={"source_fps": motion.mean_fps, "source_frames": motion.n_frames,
+                              "source_duration": motion.duration, "loop": motion.loop,
+                              "urdf": model.path, "units": "m"})
+        logger.debug("deepmimic clip '%s': %d frames at %g fps from %s", clip.name,
+                     clip.n_frames, fps, path)
+        return clip
+
+    def _model(self):
+        if getattr(self, "_model_cache", None) is None:
+            self._model_cache = parse_urdf(self._urdf())
+        return self._model_cache
+
     def load(self, fps: float) -> list[Clip]:
         """The selected clips at ``fps``, sorted by name, markers in the project's axes."""
         if not fps > 0:
             raise ValueError(f"fps must be positive, got {fps}")
-        selected = self.selected_clips()
-        model = parse_urdf(self._urdf())
-        clips = []
-        for name, path in selected.items():
-            motion = read_motion_file(path)
-            resampled = resample_motion(motion, fps)
-            poses = forward_kinematics(model, resampled, URDF_SCALE)
-            markers = to_project_axes(marker_positions(model, poses, URDF_SCALE))
-            clips.append(Clip(
-                name=name, markers=markers, fps=float(fps), marker_names=MARKER_NAMES,
-                sticks=STICKS, origin=str(path),
-                metadata={"source_fps": motion.mean_fps, "source_frames": motion.n_frames,
-                          "source_duration": motion.duration, "loop": motion.loop,
-                          "urdf": model.path}))
-            logger.debug("deepmimic clip '%s': %d frames at %g fps from %s", name,
-                         clips[-1].n_frames, fps, path)
+        clips = [self.load_file(path, fps) for path in self.selected_clips().values()]
         logger.info("deepmimic: %d clips, %d frames at %g fps", len(clips),
                     sum(c.n_frames for c in clips), fps)
         return clips
