@@ -186,14 +186,16 @@ def _map_markers(clips: dict[str, Clip], cfg: DictConfig,
     return {name: marker_set.apply(clip) for name, clip in clips.items()}
 
 
-def _check_same_markers(train: dict[str, Clip], test: dict[str, Clip], cfg: DictConfig) -> None:
-    first_train, first_test = next(iter(train.values())), next(iter(test.values()))
-    if first_train.marker_names != first_test.marker_names:
-        raise ConfigError("markers.set", f"the training clips have the markers "
-                                         f"{', '.join(first_train.marker_names)} but the test "
-                                         f"clips have {', '.join(first_test.marker_names)}; "
-                                         f"choose a marker set both map to, such as "
-                                         f"markers.set=common")
+def _check_same_markers(train: dict[str, Clip], test: dict[str, Clip]) -> None:
+    """One experiment needs one marker layout; different ones need a marker set."""
+    reference = next(iter(train.values()))
+    for clip in [*train.values(), *test.values()]:
+        if clip.marker_names != reference.marker_names:
+            raise ConfigError(
+                "markers.set", f"clip '{clip.name}' has the points "
+                f"{', '.join(clip.marker_names)} but clip '{reference.name}' has "
+                f"{', '.join(reference.marker_names)}; choose a marker set both map to, "
+                f"such as markers.set=common (`bayesmotion plugins` lists the sets)")
 
 
 def _normalized_bones(train: list[Clip], test: list[Clip]) -> tuple[list[Clip], list[Clip]]:
@@ -233,7 +235,7 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
     if "test_source" in plugins:
         test_source: Source = plugins["test_source"].make()
         test_pool = _map_markers(_load_clips(test_source, float(cfg.fps)), cfg, registry)
-        _check_same_markers(train_pool, test_pool, cfg)
+        _check_same_markers(train_pool, test_pool)
         unknown = [name for name in cfg.split.test if name not in test_pool]
         if unknown:
             raise ConfigError("split.test", f"unknown test sequence(s) {unknown}; the test "
@@ -241,7 +243,7 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
         folds = [Fold(tuple(train_pool), tuple(cfg.split.test or test_pool))]
     else:
         test_pool = train_pool
-        _check_same_markers(train_pool, train_pool, cfg)
+        _check_same_markers(train_pool, train_pool)
         folds = make_folds(list(train_pool), _value(cfg.split.mode), list(cfg.split.test))
     timings["load_s"] = time.perf_counter() - tick
     angles = [float(a) for a in cfg.segments.augment_angles_deg]

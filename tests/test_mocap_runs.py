@@ -1,0 +1,95 @@
+"""Experiments on real CMU motion capture, and the bayesmotion-data command."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import SHARED_DATA
+
+CMU = SHARED_DATA / "cmu"
+pytestmark = pytest.mark.skipif(not CMU.is_dir(), reason=f"CMU files not found in {CMU}")
+BVH_GLOB = f"source.paths=[{CMU}/*.bvh]"
+
+
+def test_leave_one_out_on_cmu_bvh(cli):
+    result = cli(["source=bvh", BVH_GLOB, "markers.set=common", "prior.n_components=30",
+                  "analysis.figures=false"])
+    assert result.returncode == 0, result.output
+    results = json.loads((result.run_dir / "results.json").read_text())
+    assert results["data"]["sequences"] == ["01_01", "131_01", "131_02", "131_03"]
+    assert len(results["data"]["folds"]) == 4
+    assert results["data"]["fps"] == 20.0
+    assert results["data"]["frames"]["01_01"] == (2752 - 1) // 6 + 1    # 120 Hz to 20 Hz
+    for metric in results["metrics"].values():
+        assert np.isfinite(metric["mpjpe_depth_aligned_mm"])
+
+
+def test_cmu_skeletons_with_two_namings_need_a_marker_set(cli):
+    result = cli(["source=bvh", BVH_GLOB, "analysis.figures=false"])
+    assert result.returncode == 2
+    assert "markers.set" in result.stderr and "Traceback" not in result.output
+    assert not (result.run_dir / "results.json").exists()
+
+
+def test_trained_on_deepmimic_tested_on_cmu(cli):
+    result = cli(["test_source=bvh", f"test_source.paths=[{CMU}/131_*.bvh]",
+                  "markers.set=common", "markers.normalize_bones=true",
+                  "analysis.figures=false"])
+    assert result.returncode == 0, result.output
+    results = json.loads((result.run_dir / "results.json").read_text())
+    (fold,) = results["data"]["folds"]
+    assert len(fold["train"]) == 15 and fold["test"] == ["131_01", "131_02", "131_03"]
+    assert results["data"]["test_source"] == "bvh"
+    assert results["data"]["markers"][:3] == ["pelvis", "neck", "head_top"]
+    assert np.isfinite(results["metrics"]["bayes"]["mpjpe_depth_aligned_mm"])
+
+
+def data_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "framework.data_cli", *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_data_info_on_a_bvh_file():
+    done = data_cli("info", str(CMU / "01_01.bvh"))
+    assert done.returncode == 0, done.stderr
+    assert "frames:    2752 at 120 fps" in done.stdout
+    assert "duration:  22.925 s" in done.stdout
+    assert "Head_end" in done.stdout and "common (naming cmu_upleg)" in done.stdout
+
+
+def test_data_convert_bvh_to_npz_and_csv(tmp_path):
+    out = tmp_path / "walk.npz"
+    done = data_cli("convert", str(CMU / "131_02.bvh"), str(out), "--fps", "20",
+                    "--markers", "common")
+    assert done.returncode == 0, done.stderr
+    with np.load(out) as data:
+        markers, names, fps = data["markers"], data["names"], float(data["fps"])
+    assert markers.shape == ((1247 - 1) // 6 + 1, 17, 3) and fps == 20.0
+    assert list(names[:3]) == ["pelvis", "neck", "head_top"]
+    height = markers[..., 2].max(axis=1) - markers[..., 2].min(axis=1)
+    # Toe to head end site of subject 131 (a small adult): a person, in metres, z up.
+    assert 1.3 < np.median(height) < 2.0
+    csv = tmp_path / "walk.csv"
+    assert data_cli("convert", str(CMU / "131_02.bvh"), str(csv)).returncode == 0
+    header = csv.read_text().splitlines()[0].split(",")
+    assert header[:5] == ["frame", "time_s", "Hips_x", "Hips_y", "Hips_z"]
+
+
+def test_data_cli_bad_input_is_one_line(tmp_path):
+    broken = tmp_path / "broken.bvh"
+    broken.write_bytes((CMU / "01_01.bvh").read_bytes()[:5000])
+    for args in (("info", str(broken)), ("info", str(tmp_path / "missing.bvh")),
+                 ("info", str(tmp_path / "notes.xyz")),
+                 ("convert", str(broken), str(tmp_path / "out.npz"))):
+        if args[1].endswith(".xyz"):
+            (tmp_path / "notes.xyz").write_text("hello")
+        done = data_cli(*args)
+        assert done.returncode == 2, done
+        assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+        assert "Traceback" not in done.stderr and "bayesmotion-data: error:" in done.stderr
+    assert not (tmp_path / "out.npz").exists()
