@@ -84,14 +84,15 @@ class FileSource(Source):
     def read_file(self, path: Path) -> ParsedMotion:
         """Parse one file; raise :class:`DataError` naming the file and line or frame."""
 
-    def cache_options(self) -> dict[str, Any]:
-        """The options that change what :meth:`read_file` returns (part of the cache key)."""
+    def cache_options(self, path: Path | None = None) -> dict[str, Any]:
+        """What changes :meth:`read_file`'s result for ``path`` besides the file's content
+        (part of the cache key): options, and any other file the reading depends on."""
         return {"scale": getattr(self.config, "scale", None)}
 
     def read_cached(self, path: Path) -> ParsedMotion:
         """:meth:`read_file` through the on-disk cache."""
         enabled = bool(getattr(self.config, "cache", True))
-        arrays = cached_arrays(path, self.name, self.cache_options(),
+        arrays = cached_arrays(path, self.name, self.cache_options(path),
                                lambda: self.read_file(path).to_arrays(), enabled=enabled)
         return ParsedMotion.from_arrays(arrays)
 

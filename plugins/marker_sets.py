@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from framework.hookspecs import hookimpl
 from framework.markersets import MarkerSet
+from plugins.asf_amc.cmu import BVH_ANATOMICAL_OVERRIDES, BVH_TO_ASF
 
 SIDES = ("left", "right")
 
@@ -97,6 +98,12 @@ COMMON_NAMINGS = {
          "shoulder": "LeftShoulder", "elbow": "LeftElbow", "hand": "LeftWrist"},
         {"hip": "RightHip", "knee": "RightKnee", "ankle": "RightAnkle", "toe": "RightToe_end",
          "shoulder": "RightShoulder", "elbow": "RightElbow", "hand": "RightWrist"})},
+    # CMU's ASF/AMC originals: the point at the end of each bone (see plugins.asf_amc.cmu).
+    "cmu_asf": {"pelvis": "root", "neck": "lowerneck", "head_top": "head", **_sided(
+        {"hip": "lhipjoint", "knee": "lfemur", "ankle": "ltibia", "toe": "ltoes",
+         "shoulder": "lclavicle", "elbow": "lhumerus", "hand": "lradius"},
+        {"hip": "rhipjoint", "knee": "rfemur", "ankle": "rtibia", "toe": "rtoes",
+         "shoulder": "rclavicle", "elbow": "rhumerus", "hand": "rradius"})},
     "plug_in_gait": {
         "pelvis": ("LASI", "RASI", "LPSI", "RPSI"), "neck": "C7",
         "head_top": ("LFHD", "RFHD", "LBHD", "RBHD"), **_sided(
@@ -112,8 +119,11 @@ MARKER_SETS = [
               "the DeepMimic humanoid's 18 markers"),
     MarkerSet("cmu31", CMU_UPLEG, tuple((parent, child) for child, parent in CMU_PARENT.items()),
               {"cmu_upleg": {name: name for name in CMU_UPLEG},
-               "cmu_hip": dict(zip(CMU_UPLEG, CMU_HIP))},
-              "CMU's 31-joint skeleton, under either BVH naming (LeftUpLeg or LeftHip)"),
+               "cmu_hip": dict(zip(CMU_UPLEG, CMU_HIP)),
+               # ASF/AMC: each BVH joint's anatomical place among the bone ends.
+               "cmu_asf": {name: BVH_ANATOMICAL_OVERRIDES.get(name, BVH_TO_ASF[name][0])
+                           for name in CMU_UPLEG}},
+              "CMU's 31-joint skeleton: either BVH naming (LeftUpLeg or LeftHip), or ASF/AMC"),
     MarkerSet("common", COMMON_MARKERS, COMMON_STICKS, COMMON_NAMINGS,
               "17 markers every built-in skeleton maps to"),
 ]

@@ -29,7 +29,19 @@ CMU_SCALE: float = (1.0 / 0.45) * 2.54 / 100.0
 
 #: Changes whenever a change of the reader changes what ``read_file`` returns, so that
 #: cached parses from an older reader are not reused.
-READER_VERSION = 1
+READER_VERSION = 2
+
+
+def frame_rate(frame_time: float) -> float:
+    """Frames per second from a BVH ``Frame Time``.
+
+    Files print the frame time with few decimals (CMU: ``.0083333`` for 120 Hz, which is
+    120.0005 Hz), so a rate within 0.01% of a whole number is taken as that number: the
+    experiment's 20 fps then falls exactly on every 6th frame instead of between frames.
+    """
+    rate = 1.0 / frame_time
+    nearest = round(rate)
+    return float(nearest) if nearest > 0 and abs(rate - nearest) <= 1e-4 * rate else rate
 
 
 @dataclass
@@ -63,7 +75,7 @@ class BvhSource(FileSource):
                                               f"unit, got {configured}")
         return value
 
-    def cache_options(self) -> dict[str, Any]:
+    def cache_options(self, path: Path | None = None) -> dict[str, Any]:
         # The resolved scale (not null), so that a change of the default misses the cache.
         return {"scale": self.scale, "reader": READER_VERSION}
 
@@ -84,5 +96,5 @@ class BvhSource(FileSource):
                             line=bvh.line_of_frame(frame), frame=frame)
         logger.debug("%s: %d frames of %d joints at %g fps", path, bvh.n_frames,
                      len(bvh.joints), 1.0 / bvh.frame_time)
-        return ParsedMotion(positions=positions, names=bvh.names, fps=1.0 / bvh.frame_time,
+        return ParsedMotion(positions=positions, names=bvh.names, fps=frame_rate(bvh.frame_time),
                             sticks=bvh.sticks, units=f"file units x {scale:.6g} m")
