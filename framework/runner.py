@@ -287,6 +287,7 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
                      index + 1, dropped)
         prior: Prior = plugins["prior"].make()
         prior.fit(train.segments, fit_rng)
+        solver.prepare(train.segments, layout)
         timings["fit_s"] += time.perf_counter() - tick
 
         tick = time.perf_counter()

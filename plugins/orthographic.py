@@ -49,7 +49,8 @@ class OrthographicObservation(Observation):
 
     name: ClassVar[str] = "orthographic"
     Config: ClassVar[type] = OrthographicConfig
-    capabilities: ClassVar[frozenset[str]] = frozenset({"linear", "gaussian_noise"})
+    capabilities: ClassVar[frozenset[str]] = frozenset(
+        {"linear", "gaussian_noise", "gradient", "casadi"})
 
     def _check(self, layout: SegmentLayout) -> None:
         cfg = self.config

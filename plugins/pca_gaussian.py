@@ -37,7 +37,7 @@ class PcaGaussianPrior(Prior):
     name: ClassVar[str] = "pca_gaussian"
     Config: ClassVar[type] = PcaGaussianConfig
     capabilities: ClassVar[frozenset[str]] = frozenset(
-        {"gaussian", "gaussian_mixture", "sampling", "density"})
+        {"gaussian", "gaussian_mixture", "sampling", "density", "gradient", "casadi"})
 
     def fit(self, segments: np.ndarray, rng: np.random.Generator | None = None
             ) -> "PcaGaussianPrior":
@@ -91,6 +91,18 @@ class PcaGaussianPrior(Prior):
         coeffs = np.atleast_2d(coeffs)
         return -0.5 * (np.sum(coeffs**2 / self.variances_, axis=1)
                        + np.sum(np.log(2 * np.pi * self.variances_)))
+
+    def energy(self, coeffs: np.ndarray) -> np.ndarray:
+        """``alpha^T Lam^-1 alpha / 2``, the prior term of paper Eq. 7."""
+        return 0.5 * np.sum(np.atleast_2d(coeffs) ** 2 / self.variances_, axis=1)
+
+    def energy_gradient(self, coeffs: np.ndarray) -> np.ndarray:
+        return np.atleast_2d(coeffs) / self.variances_
+
+    def casadi_energy(self, coeffs):
+        import casadi
+
+        return 0.5 * casadi.sumsqr(coeffs / casadi.DM(np.sqrt(self.variances_)))
 
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         return rng.standard_normal((n, self.n_components)) * np.sqrt(self.variances_)

@@ -19,10 +19,13 @@ class ObservationBatch:
 
     ``values (N, R)``: the observed numbers, NaN where nothing was observed;
     ``mask (N, R)``: True where a value was observed. Solvers use only masked-in values.
+    ``noise_std (N, R)``: optional per-value standard deviations (user springs each carry
+    their own); None means the model's :meth:`Observation.noise_std` for every segment.
     """
 
     values: np.ndarray
     mask: np.ndarray
+    noise_std: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         values = np.asarray(self.values, dtype=np.float64)
@@ -33,6 +36,16 @@ class ObservationBatch:
                 f"{values.shape} and mask {mask.shape}")
         object.__setattr__(self, "values", values)
         object.__setattr__(self, "mask", mask)
+        if self.noise_std is not None:
+            noise = np.asarray(self.noise_std, dtype=np.float64)
+            if noise.shape != values.shape:
+                raise ObservationError(f"noise_std has shape {noise.shape}, the observations "
+                                       f"{values.shape}")
+            object.__setattr__(self, "noise_std", noise)
+
+    def select(self, rows: np.ndarray | slice) -> "ObservationBatch":
+        return ObservationBatch(self.values[rows], self.mask[rows],
+                                None if self.noise_std is None else self.noise_std[rows])
 
     def __len__(self) -> int:
         return int(self.values.shape[0])
@@ -77,3 +90,53 @@ class Observation(Plugin):
     def view_direction(self) -> np.ndarray | None:
         """The unit 3-vector along the camera's line of sight, if the model has one."""
         return None
+
+    # -- the energy of paper Eq. 7: what iterative solvers minimise --------------------------
+
+    def batch_noise_std(self, batch: ObservationBatch, layout: SegmentLayout) -> np.ndarray:
+        """``(N, R)`` standard deviations: the batch's own, else the model's for every row."""
+        if batch.noise_std is not None:
+            return batch.noise_std
+        return np.broadcast_to(self.noise_std(layout), batch.values.shape)
+
+    def weighted_residuals(self, segments: np.ndarray, batch: ObservationBatch,
+                           layout: SegmentLayout) -> np.ndarray:
+        """``(f(x) - y) / sigma`` per observed value, 0 where nothing was observed."""
+        residual = self.predict(segments, layout) - np.where(batch.mask, batch.values, 0.0)
+        return np.where(batch.mask, residual / self.batch_noise_std(batch, layout), 0.0)
+
+    def energy(self, segments: np.ndarray, batch: ObservationBatch,
+               layout: SegmentLayout) -> np.ndarray:
+        """Negative log likelihood up to a constant, per segment: ``|(f(x) - y)/sigma|^2 / 2``."""
+        return 0.5 * np.sum(self.weighted_residuals(segments, batch, layout) ** 2, axis=1)
+
+    def jacobian(self, segments: np.ndarray, layout: SegmentLayout) -> np.ndarray:
+        """``df/dx``: ``(R, D)`` for a linear model (the same for every segment), else
+        ``(N, R, D)``. The default differentiates :meth:`predict` numerically; models with
+        an analytic Jacobian declare ``"gradient"`` and override this."""
+        if "linear" in self.capabilities:
+            return self.matrix(layout)
+        from framework.numerics import numerical_jacobian
+
+        return numerical_jacobian(lambda x: self.predict(x, layout), segments)
+
+    def casadi_predict(self, segment, layout: SegmentLayout):
+        """``f(x)`` as a CasADi expression of a symbolic segment ``(D, 1)``, ``(R, 1)``.
+
+        Models that declare ``"casadi"`` provide it; a linear model has it for free.
+        """
+        if "linear" not in self.capabilities:
+            raise NotImplementedError(f"observation '{self.name}' has no CasADi form")
+        import casadi
+
+        return casadi.DM(self.matrix(layout)) @ segment
+
+    def energy_gradient(self, segments: np.ndarray, batch: ObservationBatch,
+                        layout: SegmentLayout) -> np.ndarray:
+        """``dE/dx (N, D)`` of :meth:`energy`."""
+        scaled = self.weighted_residuals(segments, batch, layout) / self.batch_noise_std(
+            batch, layout)
+        jacobian = self.jacobian(segments, layout)
+        if jacobian.ndim == 2:
+            return scaled @ jacobian
+        return np.einsum("nr,nrd->nd", scaled, jacobian)

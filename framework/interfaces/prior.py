@@ -50,6 +50,22 @@ class Prior(Plugin):
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` draws of coefficients from the prior, ``(n, K)``."""
 
+    def energy(self, coeffs: np.ndarray) -> np.ndarray:
+        """``-log p(coeffs)`` up to a constant, per row: the prior term of paper Eq. 7."""
+        return -self.log_density(coeffs)
+
+    def energy_gradient(self, coeffs: np.ndarray) -> np.ndarray:
+        """``dE/dcoeffs (N, K)``; priors that declare ``"gradient"`` give it analytically,
+        the default differentiates :meth:`energy` numerically."""
+        from framework.numerics import numerical_gradient
+
+        return numerical_gradient(self.energy, np.atleast_2d(coeffs))
+
+    def casadi_energy(self, coeffs):
+        """:meth:`energy` of one symbolic coefficient vector ``(K, 1)`` as a CasADi
+        expression; priors that declare ``"casadi"`` provide it."""
+        raise NotImplementedError(f"prior '{self.name}' has no CasADi form")
+
     def gaussian_mixture(self) -> GaussianMixture:
         """The prior over coefficients as a Gaussian mixture, for exact solvers."""
         raise NotImplementedError(f"prior '{self.name}' is not a Gaussian or mixture")

@@ -35,6 +35,11 @@ class Solver(Plugin):
 
     kind: ClassVar[str] = "solver"
 
+    def prepare(self, train: np.ndarray, layout: SegmentLayout) -> None:
+        """Learn what the solver needs from a fold's training segments ``(N, D)`` before it
+        solves that fold (a constrained solver: bone lengths, how joints bend). No-op by
+        default; called after the prior is fitted."""
+
     @abstractmethod
     def solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
               layout: SegmentLayout) -> Solution:
