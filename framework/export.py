@@ -14,11 +14,15 @@ axes, NaN = a marker not seen in a frame) as one of:
 ``.c3d``
     through ezc3d: ``POINT:UNITS "mm"``, positions in millimetres as float32 (``POINT:SCALE
     -1``), ``POINT:RATE fps``, ``POINT:LABELS`` the names. A marker missing in a frame (any
-    coordinate NaN) is written the C3D way, residual -1 with zero coordinates, which readers
+    coordinate NaN) is written the C3D way, zero coordinates and a negative residual (the
+    float -1.0 in the fourth word, as Vicon and Qualisys write it), which readers
     (ezc3d, :mod:`plugins.c3d`) give back as NaN. float32 keeps 24 bits, so a coordinate
     ``x`` metres comes back within ``|x| * 2**-24`` metres (6e-8 m at 1 m). A marker really
     at the exact origin (0, 0, 0) is indistinguishable from the all-zero gap many systems
-    write and is read back as missing.
+    write and is read back as missing. ``fps`` is stored as float32 too (29.97 reads back
+    as 29.9699993). Labels must be ASCII (at most 255 characters; past the 255th marker
+    they go to ``POINT:LABELS2``...), and a file holds at most 65535 frames: what C3D
+    cannot hold is a :class:`ConfigError`, so that another format can be chosen.
 
 Every file is written atomically (a temporary file in the same folder, then a rename): a
 failed write leaves the previous file, or none, and no temporary file behind.
@@ -95,27 +99,36 @@ def _write_csv(path: Path, markers: np.ndarray, names: tuple[str, ...], fps: flo
 
 
 def _c3d_labels(names: tuple[str, ...]) -> list[str]:
+    """C3D labels: ASCII, no outer spaces (readers strip them), at most 255 characters;
+    ezc3d puts labels past the 255th in POINT:LABELS2, ... ; POINT:USED is a signed
+    16-bit count."""
     for name in names:
         if not name.isascii() or name != name.strip() or len(name) > 255:
-            raise ValueError(f"C3D marker labels must be ASCII, without leading or trailing "
-                             f"spaces, at most 255 characters; got {name!r}")
-    if len(names) > 255:
-        # ezc3d would have to split the labels into POINT:LABELS2...; not needed so far.
-        raise ValueError(f"a C3D file of this writer holds at most 255 markers, "
-                         f"got {len(names)}")
+            raise ConfigError("export.path", f"C3D marker labels must be ASCII, without "
+                                             f"leading or trailing spaces, at most 255 "
+                                             f"characters; got {name!r}")
+    if len(names) > 32767:
+        raise ConfigError("export.path", f"a C3D file holds at most 32767 markers, "
+                                         f"got {len(names)}")
     return list(names)
 
 
 def _write_c3d(path: Path, markers: np.ndarray, names: tuple[str, ...], fps: float) -> Path:
-    import ezc3d
+    try:
+        import ezc3d
+    except ImportError:
+        raise ConfigError("export.path", "writing .c3d needs ezc3d, which is not installed: "
+                                         "pip install ezc3d") from None
 
     labels = _c3d_labels(names)
     n_frames, n_markers = markers.shape[:2]
     if n_frames > 65535:
-        raise ValueError(f"a C3D header counts at most 65535 frames, got {n_frames}")
+        # ezc3d writes POINT:FRAMES as a 16-bit count: longer files would be cut on reading.
+        raise ConfigError("export.path", f"a C3D file counts at most 65535 frames, got "
+                                         f"{n_frames}; write .npz or .csv, or split it")
     millimetres = markers * C3D_SCALE
     if np.nanmax(np.abs(millimetres), initial=0.0) >= np.finfo(np.float32).max:
-        raise ValueError("markers too large for a float32 C3D file")
+        raise ConfigError("export.path", "markers too large for a float32 C3D file")
     missing = np.isnan(millimetres).any(axis=2)                          # (T, M)
     points = np.ones((4, n_markers, n_frames))
     points[:3] = np.where(missing[..., None], 0.0, millimetres).transpose(2, 1, 0)

@@ -93,3 +93,25 @@ def test_data_cli_bad_input_is_one_line(tmp_path):
         assert len(done.stderr.strip().splitlines()) == 1, done.stderr
         assert "Traceback" not in done.stderr and "bayesmotion-data: error:" in done.stderr
     assert not (tmp_path / "out.npz").exists()
+
+
+def test_data_convert_an_amc_trial_to_a_person_in_metres(tmp_path):
+    """CMU ASF/AMC through bayesmotion-data: a person 1.5 to 2 m tall, z up, metres."""
+    out = tmp_path / "trial.npz"
+    done = data_cli("convert", str(CMU / "01_01.amc"), str(out), "--markers", "common")
+    assert done.returncode == 0, done.stderr
+    with np.load(out) as data:
+        markers, names = data["markers"], list(data["names"])
+    assert markers.shape == (2751, 17, 3)
+    head, toes = names.index("head_top"), [names.index("left_toe"), names.index("right_toe")]
+    stature = markers[:, head, 2] - markers[:, toes, 2].min(axis=1)
+    assert 1.5 < np.median(stature) < 2.0
+    assert abs(np.percentile(markers[..., 2].min(axis=1), 5)) < 0.1   # feet on the floor
+
+
+def test_data_convert_bvh_to_c3d_and_back(tmp_path):
+    out = tmp_path / "hop.c3d"
+    assert data_cli("convert", str(CMU / "131_03.bvh"), str(out), "--fps", "30").returncode == 0
+    done = data_cli("info", str(out))
+    assert done.returncode == 0, done.stderr
+    assert "frames:    276 at 30 fps" in done.stdout and "units:     mm" in done.stdout
