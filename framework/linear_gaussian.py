@@ -92,3 +92,20 @@ def likelihood_only(design: np.ndarray, residuals: np.ndarray,
     scale = 1.0 / np.sqrt(np.broadcast_to(np.asarray(noise_var, dtype=np.float64),
                                           (design.shape[0],)))
     return (residuals * scale) @ np.linalg.pinv(design * scale[:, None]).T
+
+
+def log_evidence(design: np.ndarray, prior_cov: np.ndarray, noise_var: np.ndarray,
+                 innovations: np.ndarray) -> np.ndarray:
+    """``log N(r; 0, A Lam A^T + diag(noise_var))`` per row of ``innovations (N, R)``.
+
+    The marginal likelihood of the observations under one Gaussian (for a mixture
+    component, ``r`` is the residual from its mean): what weighs the mixture posterior.
+    """
+    design = np.asarray(design, dtype=np.float64)
+    lam = _as_covariance(prior_cov)
+    noise_var = np.broadcast_to(np.asarray(noise_var, dtype=np.float64), (design.shape[0],))
+    factor = scipy.linalg.cho_factor(design @ lam @ design.T + np.diag(noise_var))
+    solved = scipy.linalg.cho_solve(factor, innovations.T).T
+    logdet = 2.0 * np.sum(np.log(np.diag(factor[0])))
+    mahalanobis = np.sum(innovations * solved, axis=1)
+    return -0.5 * (mahalanobis + logdet + design.shape[0] * np.log(2 * np.pi))

@@ -66,6 +66,9 @@ def estimate_arrays(state) -> dict[str, np.ndarray]:
         "projection": (state.observation.matrix(state.layout)
                        if "linear" in state.observation.capabilities else np.zeros((0, 0))),
         "noise_std": state.observation.noise_std(state.layout),
+        # Per value, where models give their own (springs); else noise_std in every row.
+        "observation_noise_std": np.concatenate(
+            [state.observation.batch_noise_std(f.batch, state.layout) for f in folds]),
         "fold": np.concatenate([np.full(len(f.test), i) for i, f in enumerate(folds)]),
         "sequence": np.concatenate([f.test.sequence.astype(str) for f in folds]),
         "start": np.concatenate([f.test.start for f in folds]),
@@ -141,6 +144,7 @@ def build_results(state, metrics: dict) -> dict:
         "schema_version": SCHEMA_VERSION,
         "bayesmotion_version": framework.__version__,
         "plugins": {kind: sel.cls.name for kind, sel in state.plugins.items()},
+        "observation_models": state.observation.name,
         "config": OmegaConf.to_container(cfg, resolve=True, enum_to_str=True),
         "data": {
             "source": state.plugins["source"].cls.name,

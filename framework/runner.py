@@ -22,6 +22,7 @@ from framework.analysis import PosteriorAnalysis, analyse_posterior
 from framework.bones import bone_lengths, rescale_bones
 from framework.capabilities import check_combination
 from framework.clip import Clip
+from framework.composite import CompositeObservation
 from framework.errors import ConfigError, DataError, ObservationError
 from framework.folds import Fold, make_folds
 from framework.interfaces import (Observation, ObservationBatch, Plugin, Prior, Solution,
@@ -79,8 +80,25 @@ def select_plugins(cfg: DictConfig, registry: PluginRegistry) -> dict[str, Selec
         if kind not in selected:
             raise ConfigError(kind, f"an experiment needs a {kind}; choose one with "
                                     f"{kind}=NAME (available: {', '.join(registry.names(kind))})")
-    check_combination({kind: s.cls for kind, s in selected.items()})
+    classes = {kind: s.cls for kind, s in selected.items()}
+    check_combination(classes)
+    for label, node in (cfg.get("observations") or {}).items():
+        name = node.get("plugin") if isinstance(node, DictConfig) else None
+        key = f"observations.{label}"
+        if not name:
+            raise ConfigError(key, "no plugin selected; add one with "
+                                   f"+observation@{key}=NAME")
+        cls = registry.get("observation", name)
+        selected[key] = SelectedPlugin(cls, plugin_config(key, node, cls))
+        check_combination({**classes, "observation": cls})   # every part meets the solver
     return selected
+
+
+def observation_parts(plugins: dict[str, SelectedPlugin]) -> list[Observation]:
+    """The experiment's observation models: ``observation`` first, then ``observations``."""
+    return [plugins["observation"].make()] + [
+        selected.make() for key, selected in plugins.items()
+        if key.startswith("observations.")]
 
 
 @dataclass
@@ -227,7 +245,9 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
     plugins = select_plugins(cfg, registry)
     _check_segment_config(cfg)
     source: Source = plugins["source"].make()
-    observation: Observation = plugins["observation"].make()
+    parts = observation_parts(plugins)
+    camera: Observation = parts[0]       # the paper's analysis is of the camera alone
+    observation: Observation = parts[0] if len(parts) == 1 else CompositeObservation(parts)
     solver: Solver = plugins["solver"].make()
 
     tick = time.perf_counter()
@@ -273,6 +293,7 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
         file_batch = load_observations_file(cfg.observations_file,
                                             sum(len(t) for _, t in tests), n_values)
     view = observation.view_direction()
+    test_frames = {name: clip.n_frames for name, clip in test_pool.items()}
     seeds = np.random.SeedSequence(int(cfg.seed)).spawn(len(tests))
     results: list[FoldResult] = []
     offset = 0
@@ -295,7 +316,7 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
             rows = slice(offset, offset + len(test))
             batch = ObservationBatch(file_batch.values[rows], file_batch.mask[rows])
         else:
-            batch = observation.simulate(test.segments, layout, observe_rng)
+            batch = observation.observe(test, observe_rng, test_frames)
         batch.validate(source=f"observations of {', '.join(fold.test)}")
         offset += len(test)
         timings["observe_s"] += time.perf_counter() - tick
@@ -307,12 +328,12 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
 
         tick = time.perf_counter()
         analysis = None
-        if "gaussian" in prior.capabilities and "linear" in observation.capabilities \
+        if "gaussian" in prior.capabilities and "linear" in camera.capabilities \
                 and view is not None:
             analysis = analyse_posterior(
                 prior.gaussian_mixture().covariances[0],
-                observation.matrix(layout) @ prior.basis_,
-                observation.noise_std(layout) ** 2, prior.basis_, layout, view)
+                camera.matrix(layout) @ prior.basis_,
+                camera.noise_std(layout) ** 2, prior.basis_, layout, view)
         timings["analysis_s"] += time.perf_counter() - tick
 
         estimates = {PRIMARY_ESTIMATOR: prior.decode(solution.coeffs)}

@@ -95,6 +95,10 @@ class ExperimentConfig:
     test_source: Any = None
     prior: Any = MISSING
     observation: Any = MISSING
+    # More observation models whose energies add to `observation`'s (paper Eq. 7), by a
+    # name of your choice: `+observation@observations.springs=springs
+    # observations.springs.path=clicks.csv`.
+    observations: dict[str, Any] = field(default_factory=dict)
     solver: Any = MISSING
     renderer: Any = None
 

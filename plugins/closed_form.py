@@ -1,5 +1,10 @@
 """Solver ``closed_form``: the exact posterior mean of paper Eq. 5, batched.
 
+For a mixture prior the posterior is again a mixture, exactly (DESIGN section 1): each
+component gives a Gaussian posterior by Eq. 5/6, weighted by how well it explains the
+observations; the estimate is the heaviest component's mean (the prior's ``estimate=map``)
+or the mixture mean (``mmse``), and the other one comes along as an alternative.
+
 One gain matrix serves every segment observed with the same missing-value pattern, so a
 batch of N segments costs one K x R (or R x R) factorisation per pattern and one matrix
 product, instead of N solves. The likelihood-only estimate (paper Fig. 5c) comes along as an
@@ -13,6 +18,7 @@ from enum import Enum
 from typing import ClassVar
 
 import numpy as np
+from scipy.special import logsumexp
 
 from framework import linear_gaussian
 from framework.hookspecs import hookimpl
@@ -21,17 +27,24 @@ from framework.interfaces import (Observation, ObservationBatch, PluginConfig, P
 from framework.segments import SegmentLayout
 
 
-def mask_patterns(mask: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The distinct rows of ``mask (N, R)``, each with the indices of the rows that have it.
+def mask_patterns(mask: np.ndarray, noise: np.ndarray | None = None
+                  ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The distinct rows of ``mask (N, R)`` (and of the per-value ``noise``, when it varies
+    between segments), each with the indices of the rows that have it: one gain serves a
+    group.
 
-    Rows are compared as packed bytes: sorting 10,000 boolean rows with ``np.unique(axis=0)``
-    costs more than the whole solve.
+    Rows are compared as bytes: sorting 10,000 boolean rows with ``np.unique(axis=0)`` costs
+    more than the whole solve.
     """
-    if mask.all():
+    same_noise = noise is None or bool((noise == noise[0]).all())
+    if mask.all() and same_noise:
         return [(mask[0], np.arange(len(mask)))]
     groups: dict[bytes, list[int]] = {}
-    for index, key in enumerate(np.packbits(mask, axis=1)):
-        groups.setdefault(key.tobytes(), []).append(index)
+    packed = np.packbits(mask, axis=1)
+    for index, key in enumerate(packed):
+        blob = key.tobytes() if same_noise else key.tobytes() + np.where(
+            mask[index], noise[index], 0.0).tobytes()
+        groups.setdefault(blob, []).append(index)
     return [(mask[rows[0]], np.asarray(rows)) for rows in groups.values()]
 
 
@@ -58,7 +71,7 @@ class ClosedFormSolver(Solver):
     Config: ClassVar[type] = ClosedFormConfig
     capabilities: ClassVar[frozenset[str]] = frozenset({"batched", "exact"})
     requires: ClassVar[dict] = {
-        "prior": frozenset({"gaussian"}),
+        "prior": frozenset({"gaussian_mixture"}),
         "observation": frozenset({"linear", "gaussian_noise"}),
     }
 
@@ -66,31 +79,51 @@ class ClosedFormSolver(Solver):
               layout: SegmentLayout) -> Solution:
         batch.validate()
         projection = observation.matrix(layout)
-        noise_var = observation.noise_std(layout) ** 2
-        prior_var = prior.gaussian_mixture().covariances[0]
+        noise = observation.batch_noise_std(batch, layout)
+        mixture = prior.gaussian_mixture()
         design_all = projection @ prior.basis_
         offset = projection @ prior.mean_
-        coeffs = np.zeros((len(batch), prior.n_components))
-        ml = np.zeros_like(coeffs)
+        k = prior.n_components
+        components = len(mixture.weights)
+        means = np.zeros((components, len(batch), k))
+        log_weights = np.zeros((components, len(batch)))
+        ml = np.zeros((len(batch), k))
         forms = set()
-        patterns = mask_patterns(batch.mask)
+        patterns = mask_patterns(batch.mask, noise)
         for pattern, rows in patterns:
-            design = design_all[pattern]
-            if pattern.all():   # the usual case: a view, not a gathered copy
+            columns = np.flatnonzero(pattern)
+            design = design_all[columns]
+            noise_var = noise[rows[0], columns] ** 2
+            if pattern.all():   # the usual case: no gathered copy of the values
                 residuals = batch.values[rows] - offset
             else:
-                residuals = batch.values[np.ix_(rows, np.flatnonzero(pattern))] - offset[pattern]
-            post = linear_gaussian.posterior(design, prior_var, noise_var[pattern],
-                                             GainForm(self.config.form).value)
-            forms.add(post.form)
-            coeffs[rows] = residuals @ post.gain.T
+                residuals = batch.values[np.ix_(rows, columns)] - offset[columns]
+            for c in range(components):
+                post = linear_gaussian.posterior(design, mixture.covariances[c], noise_var,
+                                                 GainForm(self.config.form).value)
+                forms.add(post.form)
+                innovation = residuals - mixture.means[c] @ design.T
+                means[c, rows] = mixture.means[c] + innovation @ post.gain.T
+                if components > 1:
+                    log_weights[c, rows] = np.log(mixture.weights[c]) + linear_gaussian.log_evidence(
+                        design, mixture.covariances[c], noise_var, innovation)
             if self.config.likelihood_only:
-                ml[rows] = linear_gaussian.likelihood_only(design, residuals,
-                                                           noise_var[pattern])
+                ml[rows] = linear_gaussian.likelihood_only(design, residuals, noise_var)
         alternatives = {"likelihood_only": ml} if self.config.likelihood_only else {}
-        return Solution(coeffs, alternatives, np.ones(len(batch), dtype=bool),
-                        {"forms": sorted(forms),
-                         "missing_patterns": len(patterns)})
+        info = {"forms": sorted(forms), "missing_patterns": len(patterns)}
+        if components == 1:
+            coeffs = means[0]
+        else:
+            weights = np.exp(log_weights - logsumexp(log_weights, axis=0))   # (C, N)
+            heaviest = means[np.argmax(weights, axis=0), np.arange(len(batch))]
+            mixture_mean = np.einsum("cn,cnk->nk", weights, means)
+            mmse = getattr(getattr(prior.config, "estimate", None), "value",
+                           getattr(prior.config, "estimate", "map")) == "mmse"
+            coeffs = mixture_mean if mmse else heaviest
+            alternatives["heaviest_component" if mmse else "mixture_mean"] = (
+                heaviest if mmse else mixture_mean)
+            info["posterior_weight_of_heaviest_component_mean"] = float(weights.max(0).mean())
+        return Solution(coeffs, alternatives, np.ones(len(batch), dtype=bool), info)
 
 
 @hookimpl

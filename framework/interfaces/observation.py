@@ -10,7 +10,7 @@ import numpy as np
 
 from framework.errors import ObservationError
 from framework.interfaces.base import Plugin
-from framework.segments import SegmentLayout
+from framework.segments import SegmentLayout, SegmentSet
 
 
 @dataclass(frozen=True)
@@ -74,6 +74,16 @@ class Observation(Plugin):
     def simulate(self, segments: np.ndarray, layout: SegmentLayout,
                  rng: np.random.Generator) -> ObservationBatch:
         """Observations of true segments ``(N, D)``, noise and missing values included."""
+
+    def observe(self, test: SegmentSet, rng: np.random.Generator,
+                frames: dict[str, int]) -> ObservationBatch:
+        """The observations of an experiment's test segments.
+
+        ``frames`` gives each test sequence's length. By default the observations are
+        simulated from the true segments; a model with observations of its own (a user's
+        springs file) overrides this and places them by ``test.sequence`` and ``test.start``.
+        """
+        return self.simulate(test.segments, test.layout, rng)
 
     @abstractmethod
     def predict(self, segments: np.ndarray, layout: SegmentLayout) -> np.ndarray:

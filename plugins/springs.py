@@ -1,0 +1,228 @@
+"""Observation ``springs``: the user's point constraints of paper Eq. 7.
+
+A spring ties marker i at frame t to an image point (x, z) with a standard deviation: the
+user's click that says "the left knee is here in this frame". Each spring is one linear
+Gaussian observation of two image coordinates, so springs combine exactly with any other
+observation model: their energies add (paper Eq. 7), and with a linear model the closed form
+stays exact.
+
+Springs come from a file (``path``: CSV or JSON, see :func:`read_springs`), or, for
+experiments on motion capture where the truth is known, are drawn from the truth with noise
+(``every_n_frames`` and ``markers``), standing in for a user who clicks those markers.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import ClassVar, Mapping, Optional
+
+import numpy as np
+
+from framework.errors import ConfigError, DataError
+from framework.hookspecs import hookimpl
+from framework.interfaces import Observation, ObservationBatch, PluginConfig
+from framework.segments import SegmentLayout, SegmentSet
+from plugins.orthographic import camera_axes
+
+log = logging.getLogger(__name__)
+
+FIELDS = ("sequence", "frame", "marker", "x", "z", "std")
+
+
+@dataclass(frozen=True)
+class Spring:
+    sequence: str
+    frame: int
+    marker: str
+    x: float
+    z: float
+    std: float
+    line: int          # where it was given (file line or JSON item), for messages
+
+
+@dataclass
+class SpringsConfig(PluginConfig):
+    # A CSV (header: sequence,frame,marker,x,z[,std]) or JSON file of springs; frames are
+    # counted at the experiment's fps from the start of the sequence.
+    path: Optional[str] = None
+    # Without a file: springs drawn from the truth every n frames on these markers (all when
+    # empty), with `std` noise; 0 disables drawing.
+    every_n_frames: int = 0
+    markers: list[str] = field(default_factory=list)
+    # Standard deviation (metres) of drawn springs, and of file springs without a `std`.
+    std: float = 0.01
+    # The camera the springs were clicked in (as the orthographic observation's).
+    azimuth_deg: float = 0.0
+
+
+def _number(value: object, what: str, path: Path, line: int) -> float:
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise DataError(path, f"{what} is not a number: {value!r}", line=line) from None
+    if not math.isfinite(number):
+        raise DataError(path, f"{what} is not finite: {value!r}", line=line)
+    return number
+
+
+def _spring(record: Mapping[str, object], path: Path, line: int, default_std: float) -> Spring:
+    missing = [key for key in FIELDS[:5] if record.get(key) in (None, "")]
+    if missing:
+        raise DataError(path, f"missing {', '.join(missing)} (a spring needs "
+                              f"{', '.join(FIELDS[:5])} and optionally std)", line=line)
+    frame = _number(record["frame"], "frame", path, line)
+    if frame != int(frame) or frame < 0:
+        raise DataError(path, f"frame must be a whole number >= 0, got {record['frame']!r}",
+                        line=line)
+    std = record.get("std")
+    std = default_std if std in (None, "") else _number(std, "std", path, line)
+    if not std > 0:
+        raise DataError(path, f"std must be positive, got {std}", line=line)
+    return Spring(str(record["sequence"]), int(frame), str(record["marker"]),
+                  _number(record["x"], "x", path, line), _number(record["z"], "z", path, line),
+                  float(std), line)
+
+
+def read_springs(path: Path | str, default_std: float) -> list[Spring]:
+    """Springs from a CSV file (a header row naming the columns sequence, frame, marker, x,
+    z and optionally std) or a JSON file (a list of objects with those keys, or an object
+    with such a list under "springs"). Errors name the file and line (JSON: the item)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(path, f"cannot read the springs file: {exc}") from None
+    if path.suffix.lower() == ".json":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise DataError(path, f"not valid JSON: {exc.msg}", line=exc.lineno) from None
+        items = data.get("springs") if isinstance(data, dict) else data
+        if not isinstance(items, list):
+            raise DataError(path, "expected a list of springs (or {\"springs\": [...]})")
+        springs = []
+        for index, item in enumerate(items, start=1):
+            if not isinstance(item, dict):
+                raise DataError(path, f"spring {index} is not an object", line=index)
+            springs.append(_spring(item, path, index, default_std))
+        return springs
+    rows = list(csv.reader(text.splitlines()))
+    if not rows:
+        raise DataError(path, "the springs file is empty")
+    header = [name.strip().lower() for name in rows[0]]
+    unknown = [name for name in header if name not in FIELDS]
+    if unknown or not set(FIELDS[:5]) <= set(header):
+        raise DataError(path, f"the header must name the columns {', '.join(FIELDS[:5])} "
+                              f"(and optionally std), got {', '.join(header)}", line=1)
+    springs = []
+    for number, row in enumerate(rows[1:], start=2):
+        if not any(cell.strip() for cell in row):
+            continue
+        if len(row) > len(header):
+            raise DataError(path, f"{len(row)} values, the header has {len(header)}",
+                            line=number)
+        row = row + [""] * (len(header) - len(row))    # trailing optional cells left out
+        springs.append(_spring(dict(zip(header, (c.strip() for c in row))), path, number,
+                               default_std))
+    return springs
+
+
+class SpringsObservation(Observation):
+    """Image points of chosen markers at chosen frames, each with its own noise."""
+
+    name: ClassVar[str] = "springs"
+    Config: ClassVar[type] = SpringsConfig
+    capabilities: ClassVar[frozenset[str]] = frozenset(
+        {"linear", "gaussian_noise", "gradient", "casadi"})
+
+    def __init__(self, config=None) -> None:
+        super().__init__(config)
+        self._springs: list[Spring] | None = None
+
+    def springs(self) -> list[Spring]:
+        if self._springs is None:
+            self._springs = (read_springs(self.config.path, self.config.std)
+                             if self.config.path else [])
+        return self._springs
+
+    def matrix(self, layout: SegmentLayout) -> np.ndarray:
+        right, _, up = camera_axes(self.config.azimuth_deg)
+        return np.kron(np.eye(layout.n_frames * layout.n_markers), np.stack([right, up]))
+
+    def view_direction(self) -> np.ndarray:
+        return camera_axes(self.config.azimuth_deg)[1]
+
+    def noise_std(self, layout: SegmentLayout) -> np.ndarray:
+        return np.full(layout.n_frames * layout.n_markers * 2, float(self.config.std))
+
+    def predict(self, segments: np.ndarray, layout: SegmentLayout) -> np.ndarray:
+        return np.asarray(segments) @ self.matrix(layout).T
+
+    def simulate(self, segments: np.ndarray, layout: SegmentLayout,
+                 rng: np.random.Generator) -> ObservationBatch:
+        """Springs drawn from the true segments every ``every_n_frames`` frames."""
+        cfg = self.config
+        if cfg.every_n_frames < 0:
+            raise ConfigError("observations.springs.every_n_frames",
+                              f"must be >= 0, got {cfg.every_n_frames}")
+        unknown = [m for m in cfg.markers if m not in layout.marker_names]
+        if unknown:
+            raise ConfigError("observations.springs.markers", f"unknown marker(s) {unknown}; "
+                                                              f"markers: {', '.join(layout.marker_names)}")
+        n = len(segments)
+        seen = np.zeros((n, layout.n_frames, layout.n_markers), dtype=bool)
+        if cfg.every_n_frames > 0:
+            markers = [layout.marker_names.index(m) for m in cfg.markers] or list(
+                range(layout.n_markers))
+            for frame in range(0, layout.n_frames, cfg.every_n_frames):
+                seen[:, frame, markers] = True
+        mask = np.repeat(seen, 2, axis=-1).reshape(n, -1)
+        clean = self.predict(segments, layout)
+        values = np.where(mask, clean + rng.standard_normal(clean.shape) * cfg.std, np.nan)
+        return ObservationBatch(values, mask & np.isfinite(values))
+
+    def observe(self, test: SegmentSet, rng: np.random.Generator,
+                frames: Mapping[str, int]) -> ObservationBatch:
+        """The file's springs on the test segments (drawn ones without a file)."""
+        if not self.config.path:
+            return self.simulate(test.segments, test.layout, rng)
+        layout = test.layout
+        springs = self.springs()
+        where = {name: i for i, name in enumerate(layout.marker_names)}
+        for spring in springs:
+            if spring.marker not in where:
+                raise DataError(self.config.path, f"unknown marker '{spring.marker}'; the "
+                                                  f"markers are {', '.join(layout.marker_names)}",
+                                line=spring.line)
+            if spring.sequence in frames and spring.frame >= frames[spring.sequence]:
+                raise DataError(self.config.path, f"frame {spring.frame} is out of range: "
+                                                  f"'{spring.sequence}' has frames 0 to "
+                                                  f"{frames[spring.sequence] - 1}",
+                                line=spring.line)
+        n, size = len(test), layout.n_frames * layout.n_markers * 2
+        values = np.full((n, size), np.nan)
+        std = np.ones((n, size))
+        by_sequence: dict[str, list[int]] = {}
+        for row, name in enumerate(test.sequence):
+            by_sequence.setdefault(str(name), []).append(row)
+        used = 0
+        for spring in springs:
+            for row in by_sequence.get(spring.sequence, []):
+                offset = spring.frame - int(test.start[row])
+                if 0 <= offset < layout.n_frames:
+                    column = 2 * (offset * layout.n_markers + where[spring.marker])
+                    values[row, column:column + 2] = (spring.x, spring.z)
+                    std[row, column:column + 2] = spring.std
+                    used += 1
+        log.info("springs: %d of %d springs fall on test segments", used, len(springs))
+        return ObservationBatch(values, np.isfinite(values), std)
+
+
+@hookimpl
+def bayesmotion_plugins() -> list[type]:
+    return [SpringsObservation]
