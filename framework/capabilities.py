@@ -42,3 +42,17 @@ def check_combination(selected: Mapping[str, type[Plugin]]) -> None:
 def _listing(capabilities: frozenset[str] | set[str]) -> str:
     names = sorted(capabilities)
     return ", ".join(f"'{name}'" for name in names)
+
+
+def compatibility_matrix(registry) -> list[tuple[str, str, str, list[str]]]:
+    """Every (prior, observation, solver) combination of the installed plugins, with the
+    reasons it is refused (an empty list: it runs)."""
+    rows = []
+    for prior in registry.names("prior"):
+        for observation in registry.names("observation"):
+            for solver in registry.names("solver"):
+                selected = {"prior": registry.get("prior", prior),
+                            "observation": registry.get("observation", observation),
+                            "solver": registry.get("solver", solver)}
+                rows.append((prior, observation, solver, combination_problems(selected)))
+    return rows

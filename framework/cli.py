@@ -52,9 +52,29 @@ def plugins_command(argv: list[str]) -> int:
         prog="bayesmotion plugins",
         description="List the discovered plugins, their distribution and capabilities, and "
                     "the plugins that failed to load.")
-    parser.parse_args(argv)
-    _print_plugins(discover())
+    parser.add_argument("--matrix", action="store_true",
+                        help="print every (prior, observation, solver) combination and "
+                             "whether it runs, or what is missing")
+    args = parser.parse_args(argv)
+    registry = discover()
+    if args.matrix:
+        _print_matrix(registry)
+    else:
+        _print_plugins(registry)
     return 0
+
+
+def _print_matrix(registry: PluginRegistry, stream=sys.stdout) -> None:
+    from framework.capabilities import compatibility_matrix
+
+    rows = compatibility_matrix(registry)
+    header = ("prior", "observation", "solver")
+    widths = [max(len(r[i]) for r in rows + [header]) for i in range(3)]
+    print("  ".join(h.ljust(w) for h, w in zip(header, widths)) + "  runs", file=stream)
+    for prior, observation, solver, problems in rows:
+        verdict = "yes" if not problems else "no: " + "; ".join(problems)
+        print("  ".join(c.ljust(w) for c, w in zip((prior, observation, solver), widths))
+              + "  " + verdict, file=stream)
 
 
 def _run_hydra(registry: PluginRegistry) -> None:

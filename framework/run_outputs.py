@@ -41,12 +41,23 @@ def prior_arrays(state) -> dict[str, np.ndarray]:
     arrays = {
         "mean": np.stack([p.mean_ for p in priors]),
         "basis": _padded([p.basis_ for p in priors], k_max),
-        "variances": _padded([np.diag(p.gaussian_mixture().covariances[0])
-                              if "gaussian" in p.capabilities else np.zeros(p.n_components)
+        "variances": _padded([np.asarray(getattr(p, "variances_", np.zeros(p.n_components)))
                               for p in priors], k_max),
         "n_components": np.array([p.n_components for p in priors]),
         "test_sequences": np.array([",".join(f.fold.test) for f in state.folds]),
     }
+    mixtures = [p.gaussian_mixture() for p in priors
+                if "gaussian_mixture" in p.capabilities and "gaussian" not in p.capabilities]
+    if len(mixtures) == len(priors):     # a mixture prior: its parameters, zero-padded
+        c_max = max(len(m.weights) for m in mixtures)
+        arrays["mixture_weights"] = _padded([m.weights for m in mixtures], c_max)
+        means = np.zeros((len(priors), c_max, k_max))
+        covariances = np.zeros((len(priors), c_max, k_max, k_max))
+        for f, m in enumerate(mixtures):
+            c, k = m.means.shape
+            means[f, :c, :k] = m.means
+            covariances[f, :c, :k, :k] = m.covariances
+        arrays["mixture_means"], arrays["mixture_covariances"] = means, covariances
     if all(hasattr(p, "singular_values_") for p in priors):
         width = max(len(p.singular_values_) for p in priors)
         arrays["singular_values"] = _padded([p.singular_values_ for p in priors], width)
@@ -135,6 +146,10 @@ def build_results(state, metrics: dict) -> dict:
             item["explained_variance"] = float(p.explained_variance_ratio_[:p.n_components].sum())
         if hasattr(p, "singular_values_"):
             item["singular_values"] = p.singular_values_.tolist()
+        if hasattr(p, "weights_"):
+            item["mixture_weights"] = np.asarray(p.weights_).tolist()
+        if hasattr(p, "bic_"):
+            item["bic"] = np.asarray(p.bic_).tolist()
         prior_info.append(item)
     failed = [{"fold": f.index, "sequence": str(f.test.sequence[i]), "start": int(f.test.start[i])}
               for f in folds if f.solution.converged is not None

@@ -1,0 +1,64 @@
+"""Every (prior, observation, solver) combination of the built-in plugins, on a small
+problem: it runs and gives finite estimates, or it is refused up front, naming what is
+missing. None of them may fail any other way."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_module
+from hydra.core.global_hydra import GlobalHydra
+
+from framework.capabilities import combination_problems, compatibility_matrix
+from framework.errors import CapabilityError
+from framework.plugin_manager import discover
+from framework.runner import estimator_metrics, run_folds
+from framework.schema import store_schema
+
+REGISTRY = discover({})
+BUILTIN = [row for row in compatibility_matrix(REGISTRY)
+           if all(REGISTRY.info(kind, name).distribution.startswith("bayesmotion ")
+                  for kind, name in zip(("prior", "observation", "solver"), row[:3]))]
+
+# Small enough for every solver: 3 clips, K = 8, a short test clip.
+SMALL = ["source.clips=[walk,run,kick]", "split.test=[run]", "segments.augment_angles_deg=[0]",
+         "analysis.figures=false"]
+OPTIONS = {"prior": {"pca_gaussian": ["prior.n_components=8"],
+                     "gmm": ["prior.n_components=8", "prior.mixture_components=2"]},
+           "observation": {"springs": ["observation.every_n_frames=2"]}}
+
+
+def composed(prior: str, observation: str, solver: str):
+    store_schema()
+    REGISTRY.store_configs()
+    GlobalHydra.instance().clear()
+    overrides = [f"prior={prior}", f"observation={observation}", f"solver={solver}", *SMALL,
+                 *OPTIONS["prior"].get(prior, []),
+                 *OPTIONS["observation"].get(observation, [])]
+    with initialize_config_module("framework.configs", version_base="1.3"):
+        return compose("config", overrides=overrides)
+
+
+def test_the_matrix_covers_every_builtin_combination():
+    names = {kind: [n for n in REGISTRY.names(kind)
+                    if REGISTRY.info(kind, n).distribution.startswith("bayesmotion ")]
+             for kind in ("prior", "observation", "solver")}
+    assert len(BUILTIN) == len(names["prior"]) * len(names["observation"]) * len(
+        names["solver"])
+
+
+@pytest.mark.parametrize("prior, observation, solver, problems", BUILTIN,
+                         ids=["-".join(row[:3]) for row in BUILTIN])
+def test_every_combination_runs_or_is_refused(prior, observation, solver, problems):
+    cfg = composed(prior, observation, solver)
+    if problems:
+        with pytest.raises(CapabilityError) as refused:
+            run_folds(cfg, REGISTRY)
+        assert f"'{solver}'" in str(refused.value)
+        return
+    state = run_folds(cfg, REGISTRY)
+    metrics = estimator_metrics(state)
+    assert np.isfinite(metrics["bayes"]["mpjpe_depth_aligned_mm"])
+    (fold,) = state.folds
+    assert fold.solution.coeffs.shape == (len(fold.test), 8)
+    assert np.isfinite(fold.solution.coeffs).all()
