@@ -194,7 +194,7 @@ def build_results(state, metrics: dict) -> dict:
         "solver": {"name": state.plugins["solver"].cls.name,
                    "segments_solved": int(sum(len(f.test) for f in folds)),
                    "failed": failed,
-                   "info": [f.solution.info for f in folds][:1]},
+                   "info": [f.solution.info for f in folds]},
         "timings": dict(state.timings, segments_solved=int(sum(len(f.test) for f in folds))),
     }
 

@@ -8,6 +8,7 @@ every marker of every frame of a segment, ``y = P x + e`` (DESIGN section 1).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -41,6 +42,16 @@ def camera_axes(azimuth_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return right, depth, np.array([0.0, 0.0, 1.0])
 
 
+@functools.lru_cache(maxsize=32)
+def projection_matrix(n_points: int, azimuth_deg: float) -> np.ndarray:
+    """``P (2 n, 3 n)``: image x and z of each of n points; cached (iterative solvers ask for
+    it at every step), and read-only so no caller can change the cached copy."""
+    right, _, up = camera_axes(azimuth_deg)
+    matrix = np.kron(np.eye(n_points), np.stack([right, up]))
+    matrix.setflags(write=False)
+    return matrix
+
+
 class OrthographicObservation(Observation):
     """Orthographic projection of every marker with i.i.d. (or per-marker) Gaussian noise.
 
@@ -72,9 +83,7 @@ class OrthographicObservation(Observation):
                                   f"must be a positive number of metres, got {std}")
 
     def matrix(self, layout: SegmentLayout) -> np.ndarray:
-        right, _, up = camera_axes(self.config.azimuth_deg)
-        per_marker = np.stack([right, up])                      # (2, 3)
-        return np.kron(np.eye(layout.n_frames * layout.n_markers), per_marker)
+        return projection_matrix(layout.n_frames * layout.n_markers, self.config.azimuth_deg)
 
     def view_direction(self) -> np.ndarray:
         return camera_axes(self.config.azimuth_deg)[1]

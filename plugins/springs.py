@@ -27,7 +27,7 @@ from framework.errors import ConfigError, DataError
 from framework.hookspecs import hookimpl
 from framework.interfaces import Observation, ObservationBatch, PluginConfig
 from framework.segments import SegmentLayout, SegmentSet
-from plugins.orthographic import camera_axes
+from plugins.orthographic import camera_axes, projection_matrix
 
 log = logging.getLogger(__name__)
 
@@ -151,8 +151,7 @@ class SpringsObservation(Observation):
         return self._springs
 
     def matrix(self, layout: SegmentLayout) -> np.ndarray:
-        right, _, up = camera_axes(self.config.azimuth_deg)
-        return np.kron(np.eye(layout.n_frames * layout.n_markers), np.stack([right, up]))
+        return projection_matrix(layout.n_frames * layout.n_markers, self.config.azimuth_deg)
 
     def view_direction(self) -> np.ndarray:
         return camera_axes(self.config.azimuth_deg)[1]
