@@ -1,0 +1,58 @@
+"""On the default experiment, the iterative solvers without constraints agree with the
+closed form (they minimise the same convex energy for a Gaussian prior)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_module
+from hydra.core.global_hydra import GlobalHydra
+
+from framework.plugin_manager import discover
+from framework.runner import run_folds
+from framework.schema import store_schema
+
+REGISTRY = discover({})
+ITERATIVE = [n for n in ("scipy", "casadi_ipopt") if n in REGISTRY.names("solver")]
+UNCONSTRAINED = {"casadi_ipopt": ["solver.constraints=[]"]}
+
+
+def coefficients(*overrides: str) -> list[np.ndarray]:
+    store_schema()
+    REGISTRY.store_configs()
+    GlobalHydra.instance().clear()
+    with initialize_config_module("framework.configs", version_base="1.3"):
+        cfg = compose("config", overrides=["analysis.figures=false", *overrides])
+    return [fold.solution.coeffs for fold in run_folds(cfg, REGISTRY).folds]
+
+
+def relative(a: list[np.ndarray], b: list[np.ndarray]) -> float:
+    a, b = np.concatenate(a), np.concatenate(b)
+    return float(np.abs(a - b).max() / np.abs(b).max())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("solver", ITERATIVE)
+@pytest.mark.parametrize("prior", [["prior=pca_gaussian"],
+                                   ["prior=gmm", "prior.mixture_components=1"]],
+                         ids=["pca_gaussian", "gmm_one_component"])
+def test_iterative_solvers_agree_with_the_closed_form(prior, solver):
+    """Every fold of the default experiment, to 1e-6 relative in the coefficients."""
+    exact = coefficients(*prior, "solver=closed_form")
+    iterative = coefficients(*prior, f"solver={solver}", *UNCONSTRAINED.get(solver, []))
+    assert relative(iterative, exact) < 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("solver", ITERATIVE)
+def test_mixture_mode_is_the_heaviest_components_mean_where_it_dominates(solver):
+    """For a mixture, Eq. 7's minimum is the posterior's mode, which equals the heaviest
+    component's posterior mean (the closed form's `map` estimate) where that component
+    carries all the weight; elsewhere the two differ by design."""
+    options = ["prior=gmm", "prior.mixture_components=3"]
+    exact = coefficients(*options, "solver=closed_form")
+    iterative = coefficients(*options, f"solver={solver}", *UNCONSTRAINED.get(solver, []))
+    scale = np.abs(np.concatenate(exact)).max()
+    differences = np.concatenate([np.abs(a - b).max(axis=1) for a, b in zip(iterative, exact)])
+    # Most segments are dominated by one component: there the estimates coincide.
+    assert np.mean(differences < 1e-6 * scale) > 0.5
