@@ -336,7 +336,9 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
                 camera.noise_std(layout) ** 2, prior.basis_, layout, view)
         timings["analysis_s"] += time.perf_counter() - tick
 
-        estimates = {PRIMARY_ESTIMATOR: prior.decode(solution.coeffs)}
+        primary = solution.segments if solution.segments is not None else prior.decode(
+            solution.coeffs)
+        estimates = {PRIMARY_ESTIMATOR: np.asarray(primary)}
         estimates.update({name: prior.decode(c) for name, c in solution.alternatives.items()})
         results.append(FoldResult(index, fold, prior, len(train), test, batch, solution,
                                   analysis, estimates, dropped))

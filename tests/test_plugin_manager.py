@@ -38,7 +38,7 @@ def test_builtins_come_through_this_projects_entry_points():
 
 def test_unknown_name_lists_the_available():
     registry = discover({})
-    with pytest.raises(PluginError, match="available prior plugins: pca_gaussian"):
+    with pytest.raises(PluginError, match="available prior plugins: gmm, pca_gaussian"):
         registry.get("prior", "pca")
 
 

@@ -22,12 +22,15 @@ class Solution:
     shape under their names (the closed form adds ``"likelihood_only"``, the paper's
     Fig. 5c). ``converged (N,)``: False where the solver did not reach its tolerance.
     ``info``: anything else worth recording in results.json (JSON-serialisable).
+    ``segments (N, D)``: the estimated segments when they are not ``prior.decode(coeffs)``
+    (a constrained solver that leaves the prior's subspace to keep bone lengths exact).
     """
 
     coeffs: np.ndarray
     alternatives: dict[str, np.ndarray] = field(default_factory=dict)
     converged: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+    segments: np.ndarray | None = None
 
 
 class Solver(Plugin):

@@ -1,0 +1,558 @@
+"""Solver ``casadi_ipopt``: the energy of paper Eq. 7 under bone-length, hinge and floor
+constraints, minimised by IPOPT through CasADi from several starting points.
+
+Why a constrained solver: under orthography each bone's depth is ambiguous in sign, and the
+single Gaussian resolves the ambiguity poorly on activities it has not seen (DESIGN
+section 1, "Known hard part"). Constant bone lengths, one-way knees and feet above the floor
+rule out many of the wrong foldings; starting from each folding (depth-mirrored starts) and
+keeping the lowest energy picks among the rest.
+
+Two formulations (config ``formulation``):
+
+* ``coefficients``: Eq. 7 exactly: the unknowns are alpha ``(K,)`` and the segment is
+  ``x = m + U alpha``. Without constraints its minimum is the closed-form posterior mean.
+  It cannot hold bone lengths in every frame: that is ``L * n_sticks`` equalities (170 for
+  10 frames of the 18-marker DeepMimic figure) against K unknowns (50), no segment in the
+  span of the basis satisfies them (IPOPT stops with Not_Enough_Degrees_Of_Freedom), and the
+  solver refuses the combination with a :class:`ConfigError`.
+* ``segment``: the segment ``x (D,)`` has its own unknowns, tied to the basis by the
+  probabilistic-PCA residual ``r = x - m - U alpha`` with energy ``|r|^2 / (2 s^2)`` (``s``:
+  the per-dimension standard deviation that the K modes leave unexplained in the training
+  data, or config ``residual_std``). For a Gaussian prior the minimum over alpha is then the
+  full-rank prior ``x ~ N(m, U Lam U^T + s^2 I)``, so the constraints can hold exactly;
+  ``s -> 0`` recovers ``coefficients``. ``Solution.coeffs`` is the projection
+  ``U^T (x - m)``; the constrained segment itself is ``Solution.segments`` (see
+  :class:`ConstrainedSolution`): ``prior.decode(coeffs)`` drops the residual and with it the
+  exact bone lengths.
+
+``auto`` (the default) takes ``segment`` when bone lengths are constrained and
+``coefficients`` otherwise.
+
+One NLP per fold and constraint set: alpha, x (and the residual, and the squared bone
+lengths when they are estimated) as variables, the observations ``y`` and weights
+``w = mask / sigma^2`` as parameters, so one built NLP serves every segment and every start
+of a batch, and every later batch of the same fold. ``x`` is a variable in both formulations,
+tied to alpha by linear equalities whose constant Jacobian ``[-U, I]`` is written out: that
+keeps every Hessian sparse and the build short (with ``x = m + U alpha`` expanded into the
+objective, building the all-constraints NLP took 7.9 s instead of 0.8 s and solving was 5
+times slower).
+
+``m`` and ``U`` are constants, not parameters. The prior's CasADi energy embeds the fold's
+variances as constants, so a new fold needs a new NLP whatever else is a parameter; measured
+on the DeepMimic data (K = 50, 10 frames, all constraints, two-core machine), the build took
+0.75 s either way and the solves were 5% slower with ``m, U`` as parameters. The cache key
+is the problem's shape, its constraints and a fingerprint of the fold (the prior, what
+``prepare`` learnt, the observation model); :attr:`CasadiIpoptSolver.builds_` counts builds.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import time
+from collections import Counter, OrderedDict
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import ClassVar, Optional
+
+import numpy as np
+from tqdm import tqdm
+
+from framework.errors import ConfigError
+from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
+                                  Solution, Solver)
+from framework.segments import SegmentLayout
+from plugins.casadi_ipopt.constraints import (CONSTRAINT_KINDS, LearntConstraints,
+                                              bone_length_rows, foot_height_indices,
+                                              hinge_rows, learn_constraints)
+from plugins.casadi_ipopt.starts import START_KINDS, starting_segments
+
+log = logging.getLogger(__name__)
+
+#: IPOPT return statuses that count as converged.
+CONVERGED_STATUSES = frozenset({"Solve_Succeeded", "Solved_To_Acceptable_Level"})
+#: How many built NLPs the solver keeps (one per fold and constraint set in use).
+CACHE_SIZE = 4
+
+
+class Formulation(str, Enum):
+    """``coefficients``: alpha only (Eq. 7 as printed); ``segment``: x as well, with the
+    PCA residual penalised (needed for bone lengths in every frame); ``auto``: segment when
+    bone lengths are constrained."""
+
+    auto = "auto"
+    coefficients = "coefficients"
+    segment = "segment"
+
+
+class BoneLengthSource(str, Enum):
+    """``training``: every stick as long as in the fold's training frames (median);
+    ``estimated``: one unknown length per stick, the same in every frame of a segment."""
+
+    training = "training"
+    estimated = "estimated"
+
+
+@dataclass
+class CasadiIpoptConfig(PluginConfig):
+    # Constraints, any of bone_lengths, hinges, floor; [] gives the unconstrained Eq. 7.
+    constraints: list[str] = field(default_factory=lambda: list(CONSTRAINT_KINDS))
+    # Where bone lengths come from: training (median per stick) or estimated per segment.
+    bone_lengths: BoneLengthSource = BoneLengthSource.training
+    # Decision variables: coefficients, segment, or auto (segment with bone lengths).
+    formulation: Formulation = Formulation.auto
+    # Per-dimension residual std (metres) of the segment formulation; None: from training.
+    residual_std: Optional[float] = None
+    # The floor: this percentile of the training foot heights, minus a margin (metres).
+    floor_percentile: float = 0.5
+    floor_margin: float = 0.0
+    # Starting points: prior_mean, closed_form, mirror_figure, mirror_limbs.
+    starts: list[str] = field(default_factory=lambda: list(START_KINDS))
+    # IPOPT's tol; 1e-10 makes the unconstrained solve agree with closed_form to ~1e-9.
+    tolerance: float = 1e-10
+    max_iterations: int = 3000
+
+
+#: Kept as a name for the solver's results; ``Solution`` itself carries ``segments``.
+ConstrainedSolution = Solution
+
+
+@dataclass
+class _Problem:
+    """One built NLP and how to fill its variables, parameters and bounds."""
+
+    nlp: object
+    formulation: str
+    n_coeffs: int
+    dim: int
+    n_lengths: int
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    n_equalities: int
+    residual_std: float | None
+    symbolic: str
+    mean: np.ndarray
+    basis: np.ndarray
+    fixed_params: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def initial(self, coeffs: np.ndarray, segment: np.ndarray,
+                squared_lengths: np.ndarray | None) -> np.ndarray:
+        """The decision vector of one start: alpha, x, the residual x - m - U alpha (segment
+        formulation), then the squared bone lengths (when estimated)."""
+        parts = [coeffs, segment]
+        if self.formulation == Formulation.segment.value:
+            parts.append(segment - self.mean - self.basis @ coeffs)
+        if self.n_lengths:
+            parts.append(squared_lengths)
+        return np.concatenate(parts)
+
+
+def _fingerprint(*arrays: np.ndarray, text: str = "") -> str:
+    digest = hashlib.sha1(text.encode())
+    for array in arrays:
+        array = np.ascontiguousarray(array, dtype=np.float64)
+        digest.update(str(array.shape).encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
+
+
+def prior_fingerprint(prior: Prior) -> str:
+    """Identifies a fitted prior by its mean, basis and energy at fixed probe points: the
+    energy's CasADi form embeds the fold's constants, so a changed prior needs a new NLP."""
+    probes = 0.1 * np.random.default_rng(0).standard_normal((3, prior.n_components))
+    return _fingerprint(prior.mean_, prior.basis_, prior.energy(probes),
+                        text=f"{type(prior).__qualname__}:{prior.config!r}")
+
+
+class CasadiIpoptSolver(Solver):
+    """Multi-start IPOPT on paper Eq. 7 with bone-length, hinge and floor constraints."""
+
+    name: ClassVar[str] = "casadi_ipopt"
+    Config: ClassVar[type] = CasadiIpoptConfig
+    capabilities: ClassVar[frozenset[str]] = frozenset(
+        {"iterative", "constraints", "multi_start"})
+    requires: ClassVar[dict] = {
+        "prior": frozenset({"casadi"}),
+        "observation": frozenset({"casadi"}),
+    }
+
+    def __init__(self, config: CasadiIpoptConfig | None = None) -> None:
+        super().__init__(config)
+        self.learnt_: LearntConstraints | None = None
+        self.train_: np.ndarray | None = None
+        self.builds_ = 0
+        self._cache: OrderedDict[tuple, _Problem] = OrderedDict()
+
+    # ---------------------------------------------------------------- config
+    def _check_config(self) -> None:
+        cfg = self.config
+        unknown = [c for c in cfg.constraints if c not in CONSTRAINT_KINDS]
+        if unknown:
+            raise ConfigError("solver.constraints", f"unknown constraint(s) {unknown}; "
+                                                    f"choose from {list(CONSTRAINT_KINDS)}")
+        unknown = [s for s in cfg.starts if s not in START_KINDS]
+        if unknown:
+            raise ConfigError("solver.starts", f"unknown start(s) {unknown}; choose from "
+                                               f"{list(START_KINDS)}")
+        if not cfg.starts:
+            raise ConfigError("solver.starts", "needs at least one starting point")
+        if not (np.isfinite(cfg.tolerance) and cfg.tolerance > 0):
+            raise ConfigError("solver.tolerance", f"must be positive, got {cfg.tolerance}")
+        if int(cfg.max_iterations) < 1:
+            raise ConfigError("solver.max_iterations",
+                              f"must be at least 1, got {cfg.max_iterations}")
+        if cfg.residual_std is not None and not (np.isfinite(cfg.residual_std)
+                                                 and cfg.residual_std > 0):
+            raise ConfigError("solver.residual_std",
+                              f"must be a positive number of metres, got {cfg.residual_std}")
+        if not 0 <= cfg.floor_percentile <= 100:
+            raise ConfigError("solver.floor_percentile",
+                              f"must be in [0, 100], got {cfg.floor_percentile}")
+        Formulation(cfg.formulation)
+        BoneLengthSource(cfg.bone_lengths)
+
+    def formulation(self) -> str:
+        """The formulation in use: ``auto`` resolved."""
+        chosen = Formulation(self.config.formulation)
+        if chosen is Formulation.auto:
+            return (Formulation.segment.value if "bone_lengths" in self.config.constraints
+                    else Formulation.coefficients.value)
+        return chosen.value
+
+    # ---------------------------------------------------------------- learning
+    def prepare(self, train: np.ndarray, layout: SegmentLayout) -> None:
+        """Learn bone lengths, hinge signs and the floor from the fold's training segments
+        (rows with missing markers are left out), and keep them for the residual std."""
+        self._check_config()
+        train = np.asarray(train, dtype=np.float64)
+        train = train[np.all(np.isfinite(train), axis=1)]
+        if len(train) < 2:
+            raise ConfigError("solver", f"casadi_ipopt needs at least 2 complete training "
+                                        f"segments, got {len(train)}")
+        self.learnt_ = learn_constraints(train, layout, float(self.config.floor_percentile))
+        self.train_ = train
+        enabled = [h.name for h in self.learnt_.enabled_hinges]
+        log.info("casadi_ipopt: hinges %s, floor %s", enabled or "none",
+                 "skipped" if self.learnt_.floor is None else f"{self.learnt_.floor:.3f} m")
+
+    def residual_std(self, prior: Prior) -> float:
+        """``s`` of the segment formulation: the config's, else the root mean square of the
+        training segments' residual off the prior's basis, per remaining dimension
+        (probabilistic PCA's maximum-likelihood noise)."""
+        if self.config.residual_std is not None:
+            return float(self.config.residual_std)
+        if self.train_ is None:
+            raise ConfigError("solver.residual_std", "the segment formulation needs the "
+                              "training data (call prepare) or solver.residual_std")
+        centred = self.train_ - prior.mean_
+        basis = prior.basis_
+        residual = centred - (centred @ np.linalg.pinv(basis).T) @ basis.T
+        dof = (len(centred) - 1) * max(basis.shape[0] - basis.shape[1], 1)
+        return float(np.sqrt(max(np.sum(residual ** 2) / dof, 1e-12)))
+
+    # ---------------------------------------------------------------- building
+    def _constraint_plan(self, layout: SegmentLayout) -> tuple[list[str], dict[str, str]]:
+        """The constraint kinds that will be used, and why the others are not."""
+        wanted = list(self.config.constraints)
+        if not wanted:
+            return [], {}
+        if self.learnt_ is None:
+            raise ConfigError("solver.constraints",
+                              f"constraints {wanted} are learnt from the training data: call "
+                              f"prepare(train, layout) before solve, or set constraints=[]")
+        if self.learnt_.marker_names != layout.marker_names:
+            raise ConfigError("solver.constraints", "prepare() saw other markers than the "
+                                                    "segments being solved")
+        prefixes = {"bone_lengths": "bone_lengths", "hinges": "hinge", "floor": "floor"}
+        skipped = {key: why for key, why in self.learnt_.skipped.items()
+                   if any(key.startswith(prefixes[kind]) for kind in wanted)}
+        used = []
+        for kind in wanted:
+            if kind == "bone_lengths" and (not layout.sticks or self.learnt_.bone_lengths is None):
+                skipped.setdefault("bone_lengths", "the marker set has no sticks")
+            elif kind == "hinges" and not self.learnt_.enabled_hinges:
+                skipped.setdefault("hinges", "no hinge has a consistent training sign")
+            elif kind == "floor" and self.learnt_.floor is None:
+                skipped.setdefault("floor", "no floor was learnt")
+            else:
+                used.append(kind)
+        return used, skipped
+
+    def _check_degrees_of_freedom(self, prior: Prior, layout: SegmentLayout,
+                                  used: list[str]) -> None:
+        """Refuse bone lengths in the coefficient formulation when they cannot hold: one
+        equality per stick and frame against K unknowns (plus one length per stick when
+        the lengths are estimated)."""
+        if self.formulation() != Formulation.coefficients.value or "bone_lengths" not in used:
+            return
+        equalities = layout.n_frames * len(layout.sticks)
+        unknowns = prior.n_components + (
+            len(layout.sticks) if BoneLengthSource(self.config.bone_lengths)
+            is BoneLengthSource.estimated else 0)
+        if equalities > unknowns:
+            raise ConfigError(
+                "solver.formulation",
+                f"{equalities} bone-length equalities ({layout.n_frames} frames x "
+                f"{len(layout.sticks)} sticks) but only {unknowns} unknowns in the "
+                f"coefficient formulation: no segment in the span of the prior's basis "
+                f"satisfies them; use formulation=segment (or auto)")
+
+    def _problem(self, prior: Prior, observation: Observation, layout: SegmentLayout,
+                 n_values: int, used: list[str]) -> _Problem:
+        """The cached NLP for this fold and constraint set, built on first use."""
+        formulation = self.formulation()
+        estimated = (BoneLengthSource(self.config.bone_lengths) is BoneLengthSource.estimated
+                     and "bone_lengths" in used)
+        residual = (self.residual_std(prior) if formulation == Formulation.segment.value
+                    else None)
+        key = (prior.n_components, layout.dim, n_values, tuple(used), formulation, estimated,
+               residual, float(self.config.floor_margin), float(self.config.tolerance),
+               int(self.config.max_iterations), prior_fingerprint(prior),
+               self.learnt_.fingerprint() if used else None,
+               type(observation).__qualname__,
+               repr(observation.config), layout)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        tick = time.perf_counter()
+        problem = build_problem(prior, observation, layout, n_values, used, formulation,
+                                estimated, residual, self.learnt_, self.config)
+        self.builds_ += 1
+        log.debug("casadi_ipopt: built the NLP in %.2f s", time.perf_counter() - tick)
+        self._cache[key] = problem
+        while len(self._cache) > CACHE_SIZE:
+            self._cache.popitem(last=False)
+        return problem
+
+    # ---------------------------------------------------------------- solving
+    def solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
+              layout: SegmentLayout) -> ConstrainedSolution:
+        """Every segment from every start; per segment the lowest-energy converged run."""
+        self._check_config()
+        batch.validate()
+        started = time.perf_counter()
+        used, skipped = self._constraint_plan(layout)
+        builds_before = self.builds_
+        n_values = batch.values.shape[1]
+        self._check_degrees_of_freedom(prior, layout, used)
+        problem = self._problem(prior, observation, layout, n_values, used)
+        starts = starting_segments(list(self.config.starts), prior, observation, batch,
+                                   layout, skipped)
+        sigma = observation.batch_noise_std(batch, layout)
+        weights = np.where(batch.mask, 1.0 / sigma ** 2, 0.0)
+        values = np.where(batch.mask, batch.values, 0.0)
+        lengths_sq = (None if self.learnt_ is None or self.learnt_.bone_lengths is None
+                      else self.learnt_.bone_lengths ** 2)
+        n, k = len(batch), prior.n_components
+        coeffs = np.zeros((n, k))
+        segments = np.zeros((n, layout.dim))
+        converged = np.zeros(n, dtype=bool)
+        energy = np.full(n, np.inf)
+        iterations = np.zeros(n, dtype=np.int64)
+        won: list[str] = [""] * n
+        estimated = [] if problem.n_lengths else None
+        statuses: Counter[str] = Counter()
+        failures: list[dict] = []
+        total_iterations = 0
+        start_coeffs = [(name, prior.encode(seg), seg) for name, seg in starts]
+        for i in tqdm(range(n), desc="casadi_ipopt", unit="segment", disable=None,
+                      leave=False):
+            params = np.concatenate([values[i], weights[i], problem.fixed_params])
+            best = None
+            for name, alpha0, seg0 in start_coeffs:
+                q0 = None
+                if problem.n_lengths:
+                    q0 = lengths_sq if lengths_sq is not None else np.ones(problem.n_lengths)
+                z0 = problem.initial(alpha0[i], seg0[i], q0)
+                try:
+                    result = problem.nlp(x0=z0, p=params, lbx=problem.lbx, ubx=problem.ubx,
+                                         lbg=problem.lbg, ubg=problem.ubg)
+                    stats = problem.nlp.stats()
+                except RuntimeError as error:  # an evaluation error IPOPT could not handle
+                    failures.append({"segment": i, "start": name, "status": str(error)[:200]})
+                    statuses["exception"] += 1
+                    continue
+                status = str(stats.get("return_status", "unknown"))
+                statuses[status] += 1
+                total_iterations += int(stats.get("iter_count", 0))
+                ok = status in CONVERGED_STATUSES
+                if not ok:
+                    failures.append({"segment": i, "start": name, "status": status})
+                z = np.asarray(result["x"]).ravel()
+                f = float(result["f"])
+                candidate = (not ok, f, name, z, int(stats.get("iter_count", 0)))
+                if np.isfinite(f) and (best is None or candidate[:2] < best[:2]):
+                    best = candidate
+            if best is None:
+                coeffs[i] = start_coeffs[0][1][i]
+                segments[i] = start_coeffs[0][2][i]
+                won[i] = "none"
+                if estimated is not None:
+                    estimated.append([None] * problem.n_lengths)
+                continue
+            not_ok, f, name, z, its = best
+            x = z[k:k + layout.dim]
+            segments[i] = x
+            coeffs[i] = (prior.encode(x[None])[0]
+                         if problem.formulation == Formulation.segment.value else z[:k])
+            if estimated is not None:
+                estimated.append(np.sqrt(np.maximum(z[-problem.n_lengths:], 0.0)).tolist())
+            converged[i], energy[i], won[i], iterations[i] = not not_ok, f, name, its
+        seconds = time.perf_counter() - started
+        info = {
+            "formulation": problem.formulation,
+            "symbolic": problem.symbolic,
+            "constraints": used,
+            "constraints_skipped": skipped,
+            "learnt": None if self.learnt_ is None else self.learnt_.summary(),
+            "hinges_enabled": ([] if self.learnt_ is None or "hinges" not in used
+                               else [h.name for h in self.learnt_.enabled_hinges]),
+            "hinge_consistency": ({} if self.learnt_ is None else
+                                  {h.name: float(h.consistency) for h in self.learnt_.hinges}),
+            "bone_lengths": (BoneLengthSource(self.config.bone_lengths).value
+                             if "bone_lengths" in used else None),
+            "residual_std_m": problem.residual_std,
+            "starts": [name for name, _ in starts],
+            "start_won": dict(Counter(won)),
+            "winner_per_segment": won,
+            "energy": [float(e) if np.isfinite(e) else None for e in energy],
+            "iterations": iterations.tolist(),
+            "iterations_total": total_iterations,
+            "statuses": dict(statuses),
+            "failures": failures,
+            "converged": int(converged.sum()),
+            "segments": n,
+            "seconds": seconds,
+            "seconds_per_segment": seconds / max(n, 1),
+            "nlp_builds": self.builds_ - builds_before,
+        }
+        if estimated is not None:
+            info["estimated_bone_lengths_m"] = estimated
+        if not converged.all():
+            log.warning("casadi_ipopt: %d of %d segment(s) did not converge",
+                        n - int(converged.sum()), n)
+        return ConstrainedSolution(coeffs, {}, converged, info, segments)
+
+
+def build_problem(prior: Prior, observation: Observation, layout: SegmentLayout,
+                  n_values: int, used: list[str], formulation: str, estimated: bool,
+                  residual_std: float | None, learnt: LearntConstraints | None,
+                  config: CasadiIpoptConfig, prior_as_parameters: bool = False) -> _Problem:
+    """Build the NLP: SX where the observation's CasADi form allows it (fast, constants
+    folded into the derivatives), MX otherwise.
+
+    ``prior_as_parameters`` passes ``m`` and ``U`` as NLP parameters instead of constants;
+    kept for the measurement that chose constants (see the module docstring).
+    """
+    import casadi
+
+    try:
+        return _build(casadi.SX, prior, observation, layout, n_values, used, formulation,
+                      estimated, residual_std, learnt, config, prior_as_parameters)
+    except (TypeError, RuntimeError, NotImplementedError) as error:
+        # An observation whose CasADi form needs MX (an interpolant, a call to a Function
+        # with MX inside): slower to evaluate, but the same problem.
+        log.debug("casadi_ipopt: SX build failed (%s), using MX", error)
+    return _build(casadi.MX, prior, observation, layout, n_values, used, formulation,
+                  estimated, residual_std, learnt, config, prior_as_parameters)
+
+
+def _build(kind, prior: Prior, observation: Observation, layout: SegmentLayout,
+           n_values: int, used: list[str], formulation: str, estimated: bool,
+           residual_std: float | None, learnt: LearntConstraints | None,
+           config: CasadiIpoptConfig, prior_as_parameters: bool) -> _Problem:
+    import casadi
+
+    k, dim = prior.n_components, layout.dim
+    n_sticks = len(layout.sticks)
+    alpha = kind.sym("alpha", k)
+    y = kind.sym("y", n_values)
+    w = kind.sym("w", n_values)
+    params = [y, w]
+    if prior_as_parameters:
+        mean = kind.sym("m", dim)
+        basis = kind.sym("U", dim, k)
+        params += [mean, casadi.vec(basis)]
+    else:
+        mean, basis = casadi.DM(prior.mean_), casadi.DM(prior.basis_)
+    # Lifted: x is a variable tied to alpha by D linear equalities (x = m + U alpha, plus the
+    # residual r in the segment formulation), so that every Hessian is sparse (diagonal
+    # blocks, 3x3 blocks per marker) and the dense basis appears only in the constant
+    # Jacobian of the ties. Expanding x = m + U alpha into the objective instead makes the
+    # Hessian's K x K block a symbolic sum over every observed value: slow to build and to
+    # evaluate.
+    segment = kind.sym("x", dim)
+    variables = [alpha, segment]
+    energy = prior.casadi_energy(alpha)
+    tie = segment - mean - casadi.mtimes(basis, alpha)
+    if formulation == Formulation.segment.value:
+        residual = kind.sym("r", dim)
+        variables.append(residual)
+        energy = energy + casadi.sumsqr(residual) / (2.0 * residual_std ** 2)
+        tie = tie - residual
+    squared = None
+    if estimated:
+        squared = kind.sym("l2", n_sticks)
+        variables.append(squared)
+    predicted = observation.casadi_predict(segment, layout)
+    if predicted.shape != (n_values, 1):
+        raise ConfigError("observation", f"observation '{observation.name}' predicts "
+                                         f"{predicted.shape} values, the batch has {n_values}")
+    energy = energy + 0.5 * casadi.sum1(w * (predicted - y) ** 2)
+    z = casadi.vertcat(*variables)
+    n_z = z.shape[0]
+    lbx = np.full(n_z, -np.inf)
+    ubx = np.full(n_z, np.inf)
+    if estimated:
+        lbx[-n_sticks:] = 0.0
+    rows, lbg, ubg = [], [], []
+    n_equalities = 0
+    if "bone_lengths" in used:
+        lengths = squared if estimated else [float(v) for v in learnt.bone_lengths ** 2]
+        bone = bone_length_rows(segment, layout, lengths)
+        rows += bone
+        lbg += [0.0] * len(bone)
+        ubg += [0.0] * len(bone)
+        n_equalities = len(bone)
+    if "hinges" in used:
+        hinge = hinge_rows(segment, layout, learnt.enabled_hinges)
+        rows += hinge
+        lbg += [0.0] * len(hinge)
+        ubg += [np.inf] * len(hinge)
+    if "floor" in used:
+        heights = foot_height_indices(layout, learnt.feet)
+        lbx[k + heights] = learnt.floor - float(config.floor_margin)   # bounds on x
+    p = casadi.vertcat(*params)
+    g = casadi.vertcat(tie, *rows)
+    # The ties' Jacobian is the constant [-U, I, (-I)]: written out, because CasADi's AD
+    # needs one sweep per tie row to find it (the dense U couples every row to every alpha),
+    # which was two thirds of the build time.
+    tie_jacobian = [-basis, casadi.DM.eye(dim)]
+    if formulation == Formulation.segment.value:
+        tie_jacobian.append(-casadi.DM.eye(dim))
+    if estimated:
+        tie_jacobian.append(casadi.DM(dim, n_sticks))
+    jacobian = kind(casadi.horzcat(*tie_jacobian))
+    if rows:
+        jacobian = casadi.vertcat(jacobian, casadi.jacobian(casadi.vertcat(*rows), z))
+    jac_g = casadi.Function("casadi_ipopt_jac_g", [z, p], [g, jacobian], ["x", "p"],
+                            ["g", "jac_g_x"])
+    nlp = {"x": z, "f": energy, "p": p, "g": g}
+    options = {
+        "jac_g": jac_g,
+        "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+        "ipopt.tol": float(config.tolerance),
+        "ipopt.max_iter": int(config.max_iterations),
+        "error_on_fail": False,
+    }
+    solver = casadi.nlpsol("casadi_ipopt", "ipopt", nlp, options)
+    fixed = (np.concatenate([prior.mean_, prior.basis_.ravel(order="F")])
+             if prior_as_parameters else np.zeros(0))
+    lbg = np.concatenate([np.zeros(dim), np.asarray(lbg, dtype=np.float64)])
+    ubg = np.concatenate([np.zeros(dim), np.asarray(ubg, dtype=np.float64)])
+    return _Problem(solver, formulation, k, dim, n_sticks if estimated else 0, lbx, ubx,
+                    lbg, ubg,
+                    n_equalities, residual_std, "SX" if kind is casadi.SX else "MX",
+                    prior.mean_, prior.basis_, fixed)

@@ -1,0 +1,105 @@
+"""Starting points for the constrained solver, as segments ``(N, D)`` under their names.
+
+Eq. 7 with bone-length and hinge constraints has one local minimum per way of folding the
+limbs in depth (the camera cannot tell a bone pointing towards it from one pointing away), so
+one start is not enough. The starts are the prior's mean; the exact linear-Gaussian estimate
+of the moment-matched Gaussian (when the observation is linear with Gaussian noise), which is
+the global minimum of the unconstrained problem for a Gaussian prior; and that estimate
+mirrored in depth, for the whole figure and for each limb alone (:mod:`framework.starts`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from framework import linear_gaussian
+from framework.interfaces import Observation, ObservationBatch, Prior
+from framework.segments import SegmentLayout
+from framework.starts import depth_mirrored_starts, limbs
+from plugins.closed_form import mask_patterns
+
+#: The start kinds a user can choose, in the order they are tried.
+START_KINDS = ("prior_mean", "closed_form", "mirror_figure", "mirror_limbs")
+
+
+def moment_matched(prior: Prior) -> tuple[np.ndarray, np.ndarray] | None:
+    """Mean ``(K,)`` and covariance ``(K, K)`` of the prior's Gaussian (mixture), or None
+    for a prior that is neither."""
+    try:
+        mixture = prior.gaussian_mixture()
+    except NotImplementedError:
+        return None
+    weights = np.asarray(mixture.weights, dtype=np.float64)
+    means = np.asarray(mixture.means, dtype=np.float64)
+    mean = weights @ means
+    spread = means - mean
+    cov = (np.einsum("c,ckl->kl", weights, mixture.covariances)
+           + np.einsum("c,ck,cl->kl", weights, spread, spread))
+    return mean, 0.5 * (cov + cov.T)
+
+
+def closed_form_coeffs(prior: Prior, observation: Observation, batch: ObservationBatch,
+                       layout: SegmentLayout) -> np.ndarray | None:
+    """The exact posterior mean (Eq. 5) under the moment-matched Gaussian, ``(N, K)``.
+
+    None where it does not exist (a non-linear observation, a prior without a Gaussian form).
+    Segments sharing a mask share one gain; segments with their own noise get their own.
+    """
+    if not {"linear", "gaussian_noise"} <= set(observation.capabilities):
+        return None
+    matched = moment_matched(prior)
+    if matched is None:
+        return None
+    mean, cov = matched
+    projection = observation.matrix(layout)
+    design_all = projection @ prior.basis_
+    offset = projection @ (prior.mean_ + prior.basis_ @ mean)
+    noise = observation.batch_noise_std(batch, layout) ** 2
+    coeffs = np.empty((len(batch), prior.n_components))
+    if batch.noise_std is None:
+        groups = mask_patterns(batch.mask)
+    else:
+        groups = [(row, np.array([i])) for i, row in enumerate(batch.mask)]
+    for pattern, rows in groups:
+        seen = np.flatnonzero(pattern)
+        residuals = batch.values[np.ix_(rows, seen)] - offset[seen]
+        post = linear_gaussian.posterior(design_all[seen], cov, noise[rows[0], seen])
+        coeffs[rows] = mean + residuals @ post.gain.T
+    return coeffs
+
+
+def starting_segments(kinds: list[str], prior: Prior, observation: Observation,
+                      batch: ObservationBatch, layout: SegmentLayout,
+                      skipped: dict[str, str]) -> list[tuple[str, np.ndarray]]:
+    """The chosen starts as ``(name, segments (N, D))``; starts that cannot be made are
+    named in ``skipped`` with the reason."""
+    n = len(batch)
+    matched = moment_matched(prior)
+    mean_coeffs = np.zeros(prior.n_components) if matched is None else matched[0]
+    mean_segments = np.broadcast_to(prior.decode(mean_coeffs[None]), (n, layout.dim))
+    closed = closed_form_coeffs(prior, observation, batch, layout)
+    if closed is None:
+        base = mean_segments
+        if "closed_form" in kinds:
+            skipped["start closed_form"] = (
+                f"observation '{observation.name}' is not linear with Gaussian noise or "
+                f"prior '{prior.name}' has no Gaussian form")
+    else:
+        base = prior.decode(closed)
+    out: list[tuple[str, np.ndarray]] = []
+    if "prior_mean" in kinds:
+        out.append(("prior_mean", np.array(mean_segments)))
+    if "closed_form" in kinds and closed is not None:
+        out.append(("closed_form", base))
+    mirrored = []
+    if {"mirror_figure", "mirror_limbs"} & set(kinds):
+        mirrored = depth_mirrored_starts(base, layout, observation.view_direction())
+        if not mirrored:
+            skipped["start mirror"] = (f"observation '{observation.name}' has no view "
+                                       f"direction to mirror along")
+    if mirrored and "mirror_figure" in kinds:
+        out.append(("mirror_figure", mirrored[0]))
+    if mirrored and "mirror_limbs" in kinds:
+        for (_, chain), segments in zip(limbs(layout.sticks, layout.n_markers), mirrored[1:]):
+            out.append((f"mirror_limb_{layout.marker_names[chain[-1]]}", segments))
+    return out
