@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from framework import linear_gaussian
+from framework.interfaces import Observation, ObservationBatch, Prior
+from framework.linear_gaussian import mask_patterns
 from framework.segments import SegmentLayout
 
 
@@ -72,3 +75,48 @@ def depth_mirrored_starts(estimate: np.ndarray, layout: SegmentLayout,
     for attachment, limb in limbs(layout.sticks, layout.n_markers):
         mirrored.append(mirror_depth(frames, view_direction, limb, attachment))
     return [layout.flatten(m) for m in mirrored]
+
+
+def moment_matched(prior: Prior) -> tuple[np.ndarray, np.ndarray] | None:
+    """Mean ``(K,)`` and covariance ``(K, K)`` of the prior's Gaussian mixture, or None."""
+    if not {"gaussian", "gaussian_mixture"} & prior.capabilities:
+        return None
+    try:
+        mixture = prior.gaussian_mixture()
+    except NotImplementedError:
+        return None
+    weights = np.asarray(mixture.weights, dtype=np.float64)
+    means = np.asarray(mixture.means, dtype=np.float64)
+    mean = weights @ means
+    centred = means - mean
+    covariance = (np.einsum("c,cij->ij", weights, np.asarray(mixture.covariances))
+                  + np.einsum("c,ci,cj->ij", weights, centred, centred))
+    return mean, 0.5 * (covariance + covariance.T)
+
+
+def closed_form_estimates(prior: Prior, observation: Observation, batch: ObservationBatch,
+                          layout: SegmentLayout) -> tuple[np.ndarray, int]:
+    """Posterior means ``(N, K)`` under the prior's moment-matched Gaussian, and the number
+    of gains computed (one per mask and noise pattern).
+
+    With ``alpha ~ N(mu, S)`` and ``r = y - P m = A alpha + e`` the posterior mean is
+    ``mu + G (r - A mu)``, ``G`` the gain of :func:`framework.linear_gaussian.posterior`:
+    exact for a single Gaussian (the ``closed_form`` solver's answer), a start for a mixture.
+    The batch's own noise (``noise_std``) is honoured.
+    """
+    mu, covariance = moment_matched(prior)
+    projection = observation.matrix(layout)
+    design = projection @ prior.basis_
+    offset = projection @ prior.mean_ + design @ mu
+    noise = observation.batch_noise_std(batch, layout)
+    prior_cov = (np.diag(covariance) if not np.any(covariance - np.diag(np.diag(covariance)))
+                 else covariance)
+    estimates = np.empty((len(batch), prior.n_components))
+    groups = mask_patterns(batch.mask, observation.batch_noise_std(batch, layout))
+    for _, rows in groups:
+        observed = np.flatnonzero(batch.mask[rows[0]])
+        residuals = batch.values[np.ix_(rows, observed)] - offset[observed]
+        post = linear_gaussian.posterior(design[observed], prior_cov,
+                                         noise[rows[0], observed] ** 2)
+        estimates[rows] = mu + residuals @ post.gain.T
+    return estimates, len(groups)

@@ -21,31 +21,11 @@ import numpy as np
 from scipy.special import logsumexp
 
 from framework import linear_gaussian
+from framework.linear_gaussian import mask_patterns
 from framework.hookspecs import hookimpl
 from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
 from framework.segments import SegmentLayout
-
-
-def mask_patterns(mask: np.ndarray, noise: np.ndarray | None = None
-                  ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The distinct rows of ``mask (N, R)`` (and of the per-value ``noise``, when it varies
-    between segments), each with the indices of the rows that have it: one gain serves a
-    group.
-
-    Rows are compared as bytes: sorting 10,000 boolean rows with ``np.unique(axis=0)`` costs
-    more than the whole solve.
-    """
-    same_noise = noise is None or bool((noise == noise[0]).all())
-    if mask.all() and same_noise:
-        return [(mask[0], np.arange(len(mask)))]
-    groups: dict[bytes, list[int]] = {}
-    packed = np.packbits(mask, axis=1)
-    for index, key in enumerate(packed):
-        blob = key.tobytes() if same_noise else key.tobytes() + np.where(
-            mask[index], noise[index], 0.0).tobytes()
-        groups.setdefault(blob, []).append(index)
-    return [(mask[rows[0]], np.asarray(rows)) for rows in groups.values()]
 
 
 class GainForm(str, Enum):

@@ -61,13 +61,12 @@ import scipy.linalg
 import scipy.optimize
 from tqdm import tqdm
 
-from framework import linear_gaussian
 from framework.errors import ConfigError
 from framework.hookspecs import hookimpl
 from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
 from framework.segments import SegmentLayout
-from framework.starts import depth_mirrored_starts
+from framework.starts import closed_form_estimates, depth_mirrored_starts, moment_matched
 
 log = logging.getLogger(__name__)
 
@@ -128,23 +127,6 @@ class ScipyConfig(PluginConfig):
 
 # -- the prior's Gaussian summary ------------------------------------------------------------
 
-def _moment_matched(prior: Prior) -> tuple[np.ndarray, np.ndarray] | None:
-    """Mean ``(K,)`` and covariance ``(K, K)`` of the prior's Gaussian mixture, or None."""
-    if not {"gaussian", "gaussian_mixture"} & prior.capabilities:
-        return None
-    try:
-        mixture = prior.gaussian_mixture()
-    except NotImplementedError:
-        return None
-    weights = np.asarray(mixture.weights, dtype=np.float64)
-    means = np.asarray(mixture.means, dtype=np.float64)
-    mean = weights @ means
-    centred = means - mean
-    covariance = (np.einsum("c,cij->ij", weights, np.asarray(mixture.covariances))
-                  + np.einsum("c,ci,cj->ij", weights, centred, centred))
-    return mean, 0.5 * (covariance + covariance.T)
-
-
 def _prior_mean_start(prior: Prior) -> np.ndarray:
     """The heaviest mixture component's mean; zeros for a prior without a mixture form."""
     if {"gaussian", "gaussian_mixture"} & prior.capabilities:
@@ -158,49 +140,6 @@ def _prior_mean_start(prior: Prior) -> np.ndarray:
 
 def _is_diagonal(matrix: np.ndarray) -> bool:
     return not np.any(matrix - np.diag(np.diag(matrix)))
-
-
-def _patterns(mask: np.ndarray, noise: np.ndarray | None) -> list[np.ndarray]:
-    """Row indices grouped by identical mask and observed noise: one gain per group.
-
-    Rows are compared as packed bytes (sorting boolean rows with ``np.unique(axis=0)``
-    costs more than a solve).
-    """
-    groups: dict[bytes, list[int]] = {}
-    packed = np.packbits(mask, axis=1)
-    for index in range(len(mask)):
-        key = packed[index].tobytes()
-        if noise is not None:
-            key += np.where(mask[index], noise[index], 0.0).tobytes()
-        groups.setdefault(key, []).append(index)
-    return [np.asarray(rows) for rows in groups.values()]
-
-
-def closed_form_estimates(prior: Prior, observation: Observation, batch: ObservationBatch,
-                          layout: SegmentLayout) -> tuple[np.ndarray, int]:
-    """Posterior means ``(N, K)`` under the prior's moment-matched Gaussian, and the number
-    of gains computed (one per mask and noise pattern).
-
-    With ``alpha ~ N(mu, S)`` and ``r = y - P m = A alpha + e`` the posterior mean is
-    ``mu + G (r - A mu)``, ``G`` the gain of :func:`framework.linear_gaussian.posterior`:
-    exact for a single Gaussian (the ``closed_form`` solver's answer), a start for a mixture.
-    The batch's own noise (``noise_std``) is honoured.
-    """
-    mu, covariance = _moment_matched(prior)
-    projection = observation.matrix(layout)
-    design = projection @ prior.basis_
-    offset = projection @ prior.mean_ + design @ mu
-    noise = observation.batch_noise_std(batch, layout)
-    prior_cov = np.diag(covariance) if _is_diagonal(covariance) else covariance
-    estimates = np.empty((len(batch), prior.n_components))
-    groups = _patterns(batch.mask, batch.noise_std)
-    for rows in groups:
-        observed = np.flatnonzero(batch.mask[rows[0]])
-        residuals = batch.values[np.ix_(rows, observed)] - offset[observed]
-        post = linear_gaussian.posterior(design[observed], prior_cov,
-                                         noise[rows[0], observed] ** 2)
-        estimates[rows] = mu + residuals @ post.gain.T
-    return estimates, len(groups)
 
 
 # -- the change of variables -----------------------------------------------------------------
@@ -234,7 +173,7 @@ class _Metric:
                  batch: ObservationBatch, layout: SegmentLayout) -> None:
         self.prior, self.observation, self.batch, self.layout = prior, observation, batch, layout
         k = prior.n_components
-        moments = _moment_matched(prior) if mode is not Preconditioner.none else None
+        moments = moment_matched(prior) if mode is not Preconditioner.none else None
         self.precision: np.ndarray | None = None
         if moments is not None:
             covariance = moments[1]

@@ -12,60 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from framework import linear_gaussian
 from framework.interfaces import Observation, ObservationBatch, Prior
 from framework.segments import SegmentLayout
-from framework.starts import depth_mirrored_starts, limbs
-from plugins.closed_form import mask_patterns
+from framework.starts import closed_form_estimates, depth_mirrored_starts, limbs, moment_matched
 
 #: The start kinds a user can choose, in the order they are tried.
 START_KINDS = ("prior_mean", "closed_form", "mirror_figure", "mirror_limbs")
-
-
-def moment_matched(prior: Prior) -> tuple[np.ndarray, np.ndarray] | None:
-    """Mean ``(K,)`` and covariance ``(K, K)`` of the prior's Gaussian (mixture), or None
-    for a prior that is neither."""
-    try:
-        mixture = prior.gaussian_mixture()
-    except NotImplementedError:
-        return None
-    weights = np.asarray(mixture.weights, dtype=np.float64)
-    means = np.asarray(mixture.means, dtype=np.float64)
-    mean = weights @ means
-    spread = means - mean
-    cov = (np.einsum("c,ckl->kl", weights, mixture.covariances)
-           + np.einsum("c,ck,cl->kl", weights, spread, spread))
-    return mean, 0.5 * (cov + cov.T)
-
-
-def closed_form_coeffs(prior: Prior, observation: Observation, batch: ObservationBatch,
-                       layout: SegmentLayout) -> np.ndarray | None:
-    """The exact posterior mean (Eq. 5) under the moment-matched Gaussian, ``(N, K)``.
-
-    None where it does not exist (a non-linear observation, a prior without a Gaussian form).
-    Segments sharing a mask share one gain; segments with their own noise get their own.
-    """
-    if not {"linear", "gaussian_noise"} <= set(observation.capabilities):
-        return None
-    matched = moment_matched(prior)
-    if matched is None:
-        return None
-    mean, cov = matched
-    projection = observation.matrix(layout)
-    design_all = projection @ prior.basis_
-    offset = projection @ (prior.mean_ + prior.basis_ @ mean)
-    noise = observation.batch_noise_std(batch, layout) ** 2
-    coeffs = np.empty((len(batch), prior.n_components))
-    if batch.noise_std is None:
-        groups = mask_patterns(batch.mask)
-    else:
-        groups = [(row, np.array([i])) for i, row in enumerate(batch.mask)]
-    for pattern, rows in groups:
-        seen = np.flatnonzero(pattern)
-        residuals = batch.values[np.ix_(rows, seen)] - offset[seen]
-        post = linear_gaussian.posterior(design_all[seen], cov, noise[rows[0], seen])
-        coeffs[rows] = mean + residuals @ post.gain.T
-    return coeffs
 
 
 def starting_segments(kinds: list[str], prior: Prior, observation: Observation,
@@ -77,7 +29,9 @@ def starting_segments(kinds: list[str], prior: Prior, observation: Observation,
     matched = moment_matched(prior)
     mean_coeffs = np.zeros(prior.n_components) if matched is None else matched[0]
     mean_segments = np.broadcast_to(prior.decode(mean_coeffs[None]), (n, layout.dim))
-    closed = closed_form_coeffs(prior, observation, batch, layout)
+    closed = (closed_form_estimates(prior, observation, batch, layout)[0]
+              if {"linear", "gaussian_noise"} <= set(observation.capabilities)
+              and moment_matched(prior) is not None else None)
     if closed is None:
         base = mean_segments
         if "closed_form" in kinds:
