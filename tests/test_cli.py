@@ -95,7 +95,7 @@ def test_unknown_plugin_lists_the_available(cli):
 def test_unknown_plugin_in_a_config_node_lists_the_available(cli):
     result = cli(QUICK + ["prior.plugin=nonexistent"])
     assert_clean_failure(result, "unknown prior plugin 'nonexistent'",
-                         "available prior plugins: pca_gaussian", returncode=2)
+                         "available prior plugins: gmm, pca_gaussian", returncode=2)
 
 
 def test_misspelt_key_is_refused(cli):
