@@ -26,26 +26,16 @@ import math
 
 import numpy as np
 
+from framework.rotations import axis_rotation
+
 from plugins.asf_amc.amc import Motion
 from plugins.asf_amc.asf import Skeleton
 
 
 #: Per axis: the axis, then the two coordinates its rotation mixes (right-handed).
-_PLANES = {"x": (0, 1, 2), "y": (1, 2, 0), "z": (2, 0, 1)}
-
-
 def axis_rotations(axis: str, angles: np.ndarray) -> np.ndarray:
-    """Rotations about the x, y or z axis by ``angles`` (radians, any shape) -> ``(..., 3, 3)``."""
-    angles = np.asarray(angles, dtype=np.float64)
-    k, i, j = _PLANES[axis]
-    c, s = np.cos(angles), np.sin(angles)
-    out = np.zeros(angles.shape + (3, 3))
-    out[..., k, k] = 1.0
-    out[..., i, i] = c
-    out[..., j, j] = c
-    out[..., i, j] = -s
-    out[..., j, i] = s
-    return out
+    """Rotations about the x, y or z axis by ``angles`` (radians) -> ``(..., 3, 3)``."""
+    return axis_rotation(axis, angles)
 
 
 def euler_matrix(angles: np.ndarray, order: str) -> np.ndarray:

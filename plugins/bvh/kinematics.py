@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from framework import rotations
+
 from framework.errors import DataError
 from plugins.bvh.parser import BvhFile
 
@@ -33,17 +35,7 @@ _AXIS = {"X": 0, "Y": 1, "Z": 2}
 
 def axis_rotation(axis: str, degrees: np.ndarray) -> np.ndarray:
     """``(T, 3, 3)`` rotation matrices by ``degrees`` about the x, y or z axis."""
-    radians = np.deg2rad(np.asarray(degrees, dtype=np.float64))
-    cos, sin = np.cos(radians), np.sin(radians)
-    i = _AXIS[axis]
-    j, k = (i + 1) % 3, (i + 2) % 3
-    matrices = np.zeros(radians.shape + (3, 3))
-    matrices[..., i, i] = 1.0
-    matrices[..., j, j] = cos
-    matrices[..., k, k] = cos
-    matrices[..., j, k] = -sin
-    matrices[..., k, j] = sin
-    return matrices
+    return rotations.axis_rotation(axis, np.deg2rad(np.asarray(degrees, dtype=np.float64)))
 
 
 def local_rotation(channels: tuple[str, ...], values: np.ndarray) -> np.ndarray | None:
