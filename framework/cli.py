@@ -11,14 +11,11 @@ one line without a traceback and exit with status 2; Hydra's own config errors e
 from __future__ import annotations
 
 import argparse
-import logging
 import sys
 from pathlib import Path
 
 from framework.errors import BayesmotionError
 from framework.plugin_manager import PluginRegistry, discover
-
-log = logging.getLogger("bayesmotion")
 
 CONFIG_PATH = "pkg://framework.configs"
 EXIT_USAGE = 2

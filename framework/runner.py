@@ -263,7 +263,7 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
         folds = [Fold(tuple(train_pool), tuple(cfg.split.test or test_pool))]
     else:
         test_pool = train_pool
-        _check_same_markers(train_pool, train_pool)
+        _check_same_markers(train_pool, {})
         folds = make_folds(list(train_pool), _value(cfg.split.mode), list(cfg.split.test))
     timings["load_s"] = time.perf_counter() - tick
     angles = [float(a) for a in cfg.segments.augment_angles_deg]

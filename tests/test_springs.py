@@ -136,7 +136,13 @@ def test_springs_in_a_run_through_the_config(cli, tmp_path):
                   f"observations.springs.path={clicks}"])
     assert result.returncode == 0, result.output
     estimates = np.load(result.run_dir / "estimates.npz")
-    assert estimates["mask"].shape[1] == 2 * estimates["projection"].shape[0] // 2
+    # The springs' values follow the camera's (L * M * 2 = 360 each), and of them exactly
+    # the one click is observed: two values, in walk's first segment (frames 0-9) only.
+    camera = 10 * 18 * 2
+    assert estimates["mask"].shape[1] == estimates["projection"].shape[0] == 2 * camera
+    walk = estimates["sequence"] == "walk"
+    springs_seen = estimates["mask"][:, camera:]
+    assert springs_seen.sum() == 2 and springs_seen[walk][0].sum() == 2
     bad = tmp_path / "bad.csv"
     bad.write_text("sequence,frame,marker,x,z\nwalk,99,left_hand,0.1,1.0\n")
     failed = cli(["experiment=quick", "+observation@observations.springs=springs",

@@ -31,7 +31,7 @@ def starting_segments(kinds: list[str], prior: Prior, observation: Observation,
     mean_segments = np.broadcast_to(prior.decode(mean_coeffs[None]), (n, layout.dim))
     closed = (closed_form_estimates(prior, observation, batch, layout)[0]
               if {"linear", "gaussian_noise"} <= set(observation.capabilities)
-              and moment_matched(prior) is not None else None)
+              and matched is not None else None)
     if closed is None:
         base = mean_segments
         if "closed_form" in kinds:
