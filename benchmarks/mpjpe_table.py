@@ -30,7 +30,13 @@ COMBINATIONS = {
                                     "solver.constraints=[]"],
     "pca + ipopt, bone lengths": ["prior=pca_gaussian", "solver=casadi_ipopt",
                                   "solver.constraints=[bone_lengths]"],
+    "pca + ipopt, hinges": ["prior=pca_gaussian", "solver=casadi_ipopt",
+                            "solver.constraints=[hinges]"],
+    "pca + ipopt, floor": ["prior=pca_gaussian", "solver=casadi_ipopt",
+                           "solver.constraints=[floor]"],
     "pca + ipopt, bones + hinges + floor": ["prior=pca_gaussian", "solver=casadi_ipopt"],
+    "gmm + ipopt, no constraints": ["prior=gmm", "solver=casadi_ipopt",
+                                    "solver.constraints=[]"],
     "gmm + ipopt, bones + hinges + floor": ["prior=gmm", "solver=casadi_ipopt"],
 }
 

@@ -22,6 +22,7 @@ from scipy.special import logsumexp
 
 from framework import linear_gaussian
 from framework.linear_gaussian import mask_patterns
+from framework.mixture_components import mixture_estimate
 from framework.hookspecs import hookimpl
 from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
@@ -97,8 +98,7 @@ class ClosedFormSolver(Solver):
             weights = np.exp(log_weights - logsumexp(log_weights, axis=0))   # (C, N)
             heaviest = means[np.argmax(weights, axis=0), np.arange(len(batch))]
             mixture_mean = np.einsum("cn,cnk->nk", weights, means)
-            mmse = getattr(getattr(prior.config, "estimate", None), "value",
-                           getattr(prior.config, "estimate", "map")) == "mmse"
+            mmse = mixture_estimate(prior) == "mmse"
             coeffs = mixture_mean if mmse else heaviest
             alternatives["heaviest_component" if mmse else "mixture_mean"] = (
                 heaviest if mmse else mixture_mean)

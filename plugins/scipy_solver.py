@@ -65,6 +65,8 @@ from framework.errors import ConfigError
 from framework.hookspecs import hookimpl
 from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
+from framework.mixture_components import (MixtureStrategy, mixture_of, solve_by_component,
+                                          strategy)
 from framework.segments import SegmentLayout
 from framework.starts import closed_form_estimates, depth_mirrored_starts, moment_matched
 
@@ -123,6 +125,10 @@ class ScipyConfig(PluginConfig):
     max_starts: Optional[int] = None
     # The change of variables the optimiser works in (module docstring).
     preconditioner: Preconditioner = Preconditioner.gauss_newton
+    # A prior with several Gaussian components: components (one problem per component,
+    # Laplace-weighted; the closed form's estimator) or energy (the mixture's own energy,
+    # whose minimum is the posterior mode). See framework.mixture_components.
+    mixture: MixtureStrategy = MixtureStrategy.components
 
 
 # -- the prior's Gaussian summary ------------------------------------------------------------
@@ -360,6 +366,7 @@ class ScipySolver(Solver):
             mode = Preconditioner(getattr(cfg.preconditioner, "value", cfg.preconditioner))
         except ValueError as exc:
             raise ConfigError("solver", str(exc)) from None
+        strategy(cfg.mixture)
         if not starts:
             raise ConfigError("solver.starts", "needs at least one start; the starts are "
                                                f"{', '.join(s.value for s in StartName)}")
@@ -368,8 +375,18 @@ class ScipySolver(Solver):
 
     def solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
               layout: SegmentLayout) -> Solution:
-        started = time.perf_counter()
         batch.validate()
+        self._checked_options()
+        mixture = mixture_of(prior)
+        if mixture is not None and strategy(self.config.mixture) is MixtureStrategy.components:
+            return solve_by_component(
+                lambda component: self._solve(component, observation, batch, layout),
+                prior, mixture, observation, batch, layout)
+        return self._solve(prior, observation, batch, layout)
+
+    def _solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
+               layout: SegmentLayout) -> Solution:
+        started = time.perf_counter()
         method, tolerance, options, start_names, mode = self._checked_options()
         n = len(batch)
         analytic = ("gradient" in prior.capabilities

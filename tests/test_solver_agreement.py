@@ -34,10 +34,16 @@ def relative(a: list[np.ndarray], b: list[np.ndarray]) -> float:
 @pytest.mark.slow
 @pytest.mark.parametrize("solver", ITERATIVE)
 @pytest.mark.parametrize("prior", [["prior=pca_gaussian"],
-                                   ["prior=gmm", "prior.mixture_components=1"]],
-                         ids=["pca_gaussian", "gmm_one_component"])
+                                   ["prior=gmm", "prior.mixture_components=1"],
+                                   ["prior=gmm"],
+                                   ["prior=gmm", "prior.estimate=mmse"]],
+                         ids=["pca_gaussian", "gmm_one_component", "gmm", "gmm_mmse"])
 def test_iterative_solvers_agree_with_the_closed_form(prior, solver):
-    """Every fold of the default experiment, to 1e-6 relative in the coefficients."""
+    """Every fold of the default experiment, to 1e-6 relative in the coefficients. For the
+    mixture (3 components by default) the iterative solvers solve one Gaussian problem per
+    component and weight them by the Laplace evidence, exact for this linear observation
+    (framework.mixture_components), so both the heaviest-component and the mixture-mean
+    estimate match the closed form's."""
     exact = coefficients(*prior, "solver=closed_form")
     iterative = coefficients(*prior, f"solver={solver}", *UNCONSTRAINED.get(solver, []))
     assert relative(iterative, exact) < 1e-6
@@ -45,14 +51,17 @@ def test_iterative_solvers_agree_with_the_closed_form(prior, solver):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("solver", ITERATIVE)
-def test_mixture_mode_is_the_heaviest_components_mean_where_it_dominates(solver):
-    """For a mixture, Eq. 7's minimum is the posterior's mode, which equals the heaviest
-    component's posterior mean (the closed form's `map` estimate) where that component
-    carries all the weight; elsewhere the two differ by design."""
+def test_mixture_energy_mode_is_the_heaviest_components_mean_where_it_dominates(solver):
+    """With ``solver.mixture=energy`` Eq. 7's minimum is the posterior's mode, which equals
+    the heaviest component's posterior mean (the closed form's `map` estimate) where that
+    component carries all the weight; elsewhere the two differ by design."""
     options = ["prior=gmm", "prior.mixture_components=3"]
     exact = coefficients(*options, "solver=closed_form")
-    iterative = coefficients(*options, f"solver={solver}", *UNCONSTRAINED.get(solver, []))
+    iterative = coefficients(*options, f"solver={solver}", "solver.mixture=energy",
+                             *UNCONSTRAINED.get(solver, []))
     scale = np.abs(np.concatenate(exact)).max()
     differences = np.concatenate([np.abs(a - b).max(axis=1) for a, b in zip(iterative, exact)])
-    # Most segments are dominated by one component: there the estimates coincide.
+    # Most segments are dominated by one component: there the estimates coincide ...
     assert np.mean(differences < 1e-6 * scale) > 0.5
+    # ... and not all: the mode is a different estimator where the weight is shared.
+    assert np.mean(differences < 1e-6 * scale) < 1.0

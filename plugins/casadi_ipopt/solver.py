@@ -61,6 +61,8 @@ from tqdm import tqdm
 from framework.errors import ConfigError
 from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
+from framework.mixture_components import (MixtureStrategy, mixture_of, solve_by_component,
+                                          strategy)
 from framework.segments import SegmentLayout
 from plugins.casadi_ipopt.constraints import (CONSTRAINT_KINDS, LearntConstraints,
                                               bone_length_rows, foot_height_indices,
@@ -111,6 +113,10 @@ class CasadiIpoptConfig(PluginConfig):
     # IPOPT's tol; 1e-10 makes the unconstrained solve agree with closed_form to ~1e-9.
     tolerance: float = 1e-10
     max_iterations: int = 3000
+    # A prior with several Gaussian components: components (one NLP per component,
+    # Laplace-weighted; the closed form's estimator) or energy (the mixture's log-sum-exp
+    # energy, whose minimum is the posterior mode). See framework.mixture_components.
+    mixture: MixtureStrategy = MixtureStrategy.components
 
 
 #: Kept as a name for the solver's results; ``Solution`` itself carries ``segments``.
@@ -212,6 +218,7 @@ class CasadiIpoptSolver(Solver):
                               f"must be in [0, 100], got {cfg.floor_percentile}")
         Formulation(cfg.formulation)
         BoneLengthSource(cfg.bone_lengths)
+        strategy(cfg.mixture)
 
     def formulation(self) -> str:
         """The formulation in use: ``auto`` resolved."""
@@ -329,9 +336,19 @@ class CasadiIpoptSolver(Solver):
     # ---------------------------------------------------------------- solving
     def solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
               layout: SegmentLayout) -> ConstrainedSolution:
-        """Every segment from every start; per segment the lowest-energy converged run."""
+        """Every segment from every start; per segment the lowest-energy converged run
+        (per mixture component, then Laplace-weighted, for a mixture prior)."""
         self._check_config()
         batch.validate()
+        mixture = mixture_of(prior)
+        if mixture is not None and strategy(self.config.mixture) is MixtureStrategy.components:
+            return solve_by_component(
+                lambda component: self._solve(component, observation, batch, layout),
+                prior, mixture, observation, batch, layout)
+        return self._solve(prior, observation, batch, layout)
+
+    def _solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
+               layout: SegmentLayout) -> ConstrainedSolution:
         started = time.perf_counter()
         used, skipped = self._constraint_plan(layout)
         builds_before = self.builds_
