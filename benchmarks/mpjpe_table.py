@@ -55,7 +55,7 @@ def main() -> None:
             continue
         GlobalHydra.instance().clear()
         with initialize_config_module("framework.configs", version_base="1.3"):
-            cfg = compose("config", overrides=overrides + ["analysis.figures=false"] + (
+            cfg = compose("config", overrides=overrides + ["analysis.figures=false", "outputs.sequences=false"] + (
                 ["source.clips=[walk,run,jump,kick,punch,roll]"] if args.quick else []))
         started = time.perf_counter()
         with tempfile.TemporaryDirectory() as folder:

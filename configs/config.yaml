@@ -12,6 +12,8 @@ defaults:
   - observation: orthographic
   - solver: closed_form
   - test_source: null
+  - renderer: null
+  - video_renderer: null
   - experiment: null
   - _self_
 

@@ -44,15 +44,33 @@ def _listing(capabilities: frozenset[str] | set[str]) -> str:
     return ", ".join(f"'{name}'" for name in names)
 
 
+def fitting_renderer(registry, observation: type[Plugin]) -> str | None:
+    """The first installed renderer (by name) with what ``observation`` needs of one, or
+    None where it needs none (or none fits: the check then names what is missing)."""
+    needed = frozenset(observation.requires.get("renderer", ()))
+    if not needed:
+        return None
+    for name in registry.names("renderer"):
+        if needed <= frozenset(registry.get("renderer", name).capabilities):
+            return name
+    return None
+
+
 def compatibility_matrix(registry) -> list[tuple[str, str, str, list[str]]]:
     """Every (prior, observation, solver) combination of the installed plugins, with the
-    reasons it is refused (an empty list: it runs)."""
+    reasons it is refused (an empty list: it runs). An observation that predicts through a
+    renderer is checked with the first installed renderer that fits it
+    (:func:`fitting_renderer`)."""
     rows = []
     for prior in registry.names("prior"):
         for observation in registry.names("observation"):
+            observation_cls = registry.get("observation", observation)
+            renderer = fitting_renderer(registry, observation_cls)
             for solver in registry.names("solver"):
                 selected = {"prior": registry.get("prior", prior),
-                            "observation": registry.get("observation", observation),
+                            "observation": observation_cls,
                             "solver": registry.get("solver", solver)}
+                if renderer is not None:
+                    selected["renderer"] = registry.get("renderer", renderer)
                 rows.append((prior, observation, solver, combination_problems(selected)))
     return rows

@@ -98,6 +98,9 @@ def _run_hydra(registry: PluginRegistry) -> None:
             # One line, no traceback: the message names the file, key or plugin to fix.
             print(f"bayesmotion: error: {exc}", file=sys.stderr)
             sys.exit(EXIT_USAGE)
+        if "bayes" not in results["metrics"]:
+            print(f"bayesmotion: no truth to score against; outputs in {run_dir}")
+            return None
         metric = results["metrics"]["bayes"]["mpjpe_depth_aligned_mm"]
         print(f"bayesmotion: depth-aligned MPJPE {metric:.1f} mm; outputs in {run_dir}")
         return metric

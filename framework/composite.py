@@ -40,6 +40,10 @@ class CompositeObservation(Observation):
         return ObservationBatch(np.hstack([b.values for b in batches]),
                                 np.hstack([b.mask for b in batches]), noise)
 
+    def bind(self, context) -> None:
+        for part in self.parts:
+            part.bind(context)
+
     def simulate(self, segments, layout, rng) -> ObservationBatch:
         return self._join([p.simulate(segments, layout, rng) for p in self.parts],
                           self.parts, layout)
@@ -47,6 +51,22 @@ class CompositeObservation(Observation):
     def observe(self, test: SegmentSet, rng, frames) -> ObservationBatch:
         return self._join([p.observe(test, rng, frames) for p in self.parts], self.parts,
                           test.layout)
+
+    def _part_batches(self, batch: ObservationBatch, layout: SegmentLayout):
+        for part, columns in zip(self.parts, self._split(layout)):
+            yield part, ObservationBatch(
+                batch.values[:, columns], batch.mask[:, columns],
+                None if batch.noise_std is None else batch.noise_std[:, columns])
+
+    def energy(self, segments, batch, layout) -> np.ndarray:
+        """The parts' energies added (each part computes its own, however it does)."""
+        return sum(part.energy(segments, rows, layout)
+                   for part, rows in self._part_batches(batch, layout))
+
+    def energy_gradient(self, segments, batch, layout) -> np.ndarray:
+        """The parts' gradients added: no stacked Jacobian of every part is formed."""
+        return sum(part.energy_gradient(segments, rows, layout)
+                   for part, rows in self._part_batches(batch, layout))
 
     def predict(self, segments, layout) -> np.ndarray:
         return np.hstack([p.predict(segments, layout) for p in self.parts])

@@ -137,9 +137,15 @@ class PluginRegistry:
             node.plugin = info.name
             store.store(group=info.kind, name=info.name, node=node,
                         provider=info.distribution)
-            if info.kind == "source":   # any source can also be the test source
-                store.store(group="test_source", name=info.name, node=node,
+            for alias in ALIASES.get(info.kind, ()):   # the same plugin in another role
+                store.store(group=alias, name=info.name, node=node,
                             provider=info.distribution)
+
+
+#: Config groups that select a plugin of another kind: any source can also be the test
+#: source, any renderer the one that draws the synthetic video.
+ALIASES: dict[str, tuple[str, ...]] = {"source": ("test_source",),
+                                       "renderer": ("video_renderer",)}
 
 
 def new_manager() -> pluggy.PluginManager:

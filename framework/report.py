@@ -55,13 +55,16 @@ def render(results: dict) -> str:
         lines.append(f"| {name} | {_mm(metric['mpjpe_mm'])} | "
                      f"{_mm(metric['mpjpe_depth_aligned_mm'])} |")
     names = list(results["metrics"])
-    lines += ["", "Per test sequence (depth-aligned MPJPE, mm):", "",
-              "| sequence | " + " | ".join(names) + " |",
-              "| --- |" + " ---: |" * len(names)]
-    for sequence in results["metrics"][names[0]]["per_sequence"]:
-        row = [_mm(results["metrics"][n]["per_sequence"][sequence]["mpjpe_depth_aligned_mm"])
-               for n in names]
-        lines.append(f"| {sequence} | " + " | ".join(row) + " |")
+    if not names:
+        lines += ["", "No truth (a user's video): no reconstruction error."]
+    else:
+        lines += ["", "Per test sequence (depth-aligned MPJPE, mm):", "",
+                  "| sequence | " + " | ".join(names) + " |",
+                  "| --- |" + " ---: |" * len(names)]
+        for sequence in results["metrics"][names[0]]["per_sequence"]:
+            row = [_mm(results["metrics"][n]["per_sequence"][sequence]["mpjpe_depth_aligned_mm"])
+                   for n in names]
+            lines.append(f"| {sequence} | " + " | ".join(row) + " |")
     timings = results["timings"]
     lines += ["", f"Timings: fit {timings['fit_s']:.2f} s, solve {timings['solve_s']:.3f} s "
                   f"for {timings['segments_solved']} segments, total {timings['total_s']:.1f} s.",

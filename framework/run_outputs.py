@@ -126,6 +126,18 @@ def _findings(posterior: list[dict], metrics: dict) -> dict:
     return findings
 
 
+def _agreement_summary(folds) -> dict:
+    """The primary observation model at the truth against the observations, per fold and
+    pooled (mean correlation): how far the model explains what was seen."""
+    per_fold = [dict(f.agreement, fold=f.index, test=list(f.fold.test)) for f in folds
+                if f.agreement is not None]
+    if not per_fold:
+        return {}
+    return {"correlation_mean": float(np.mean([a["correlation"] for a in per_fold])),
+            "residual_rms_mean": float(np.mean([a["residual_rms"] for a in per_fold])),
+            "folds": per_fold}
+
+
 def build_results(state, metrics: dict) -> dict:
     """The content of results.json (DESIGN section 3)."""
     cfg = state.cfg
@@ -191,6 +203,7 @@ def build_results(state, metrics: dict) -> dict:
         "posterior": posterior,
         "findings": _findings(posterior, metrics),
         "metrics": metrics,
+        "observation_check": _agreement_summary(folds),
         "solver": {"name": state.plugins["solver"].cls.name,
                    "segments_solved": int(sum(len(f.test) for f in folds)),
                    "failed": failed,
@@ -209,6 +222,12 @@ def write_outputs(state, results: dict, run_dir: Path) -> None:
         figures = run_figures.write_figures(state, results, run_dir / "figures")
     write_npz(run_dir / "prior.npz", prior_arrays(state))
     write_npz(run_dir / "estimates.npz", estimate_arrays(state))
+    if state.cfg.outputs.sequences:
+        from framework.sequence_outputs import write_sequence_outputs
+
+        sequences, video_files = write_sequence_outputs(state, run_dir)
+        results["sequences"] = sequences
+        figures = figures + video_files
     results["figures"] = [str(path.relative_to(run_dir)) for path in figures]
     write_text(run_dir / "report.md", report.render(results))
     write_json(run_dir / "results.json", results)

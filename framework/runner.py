@@ -25,9 +25,12 @@ from framework.clip import Clip
 from framework.composite import CompositeObservation
 from framework.errors import ConfigError, DataError, ObservationError
 from framework.folds import Fold, make_folds
-from framework.interfaces import (Observation, ObservationBatch, Plugin, Prior, Solution,
-                                  Solver, Source)
+from framework.interfaces import (Observation, ObservationBatch, ObservationContext, Plugin,
+                                  Prior, Solution, Solver, Source)
 from framework.metrics import mpjpe_summary
+from framework.sequence_outputs import check_outputs_config
+from framework.video_input import (needs_images, real_context, synthetic_context,
+                                   video_clip)
 from framework.plugin_manager import PluginRegistry
 from framework.segments import (SegmentLayout, SegmentSet, augment_by_rotation, cut_segments,
                                 normalize_segments)
@@ -35,7 +38,10 @@ from framework.segments import (SegmentLayout, SegmentSet, augment_by_rotation, 
 log = logging.getLogger(__name__)
 
 SCHEMA_VERSION = 1
-PLUGIN_KINDS = ("source", "test_source", "prior", "observation", "solver", "renderer")
+PLUGIN_KINDS = ("source", "test_source", "prior", "observation", "solver", "renderer",
+                "video_renderer")
+#: Config groups that select a plugin of another kind (see plugin_manager.ALIASES).
+GROUP_KIND = {"test_source": "source", "video_renderer": "renderer"}
 PRIMARY_ESTIMATOR = "bayes"
 
 
@@ -70,7 +76,7 @@ def select_plugins(cfg: DictConfig, registry: PluginRegistry) -> dict[str, Selec
         if node is None:
             continue
         name = node.get("plugin") if isinstance(node, DictConfig) else None
-        plugin_kind = "source" if kind == "test_source" else kind
+        plugin_kind = GROUP_KIND.get(kind, kind)
         if not name:
             raise ConfigError(kind, f"no plugin selected; choose one with {kind}=NAME "
                                     f"(available: {', '.join(registry.names(plugin_kind))})")
@@ -115,6 +121,11 @@ class FoldResult:
     analysis: PosteriorAnalysis | None
     estimates: dict[str, np.ndarray] = field(default_factory=dict)   # name -> (N, D)
     train_dropped: int = 0          # training segments left out for missing markers
+    context: ObservationContext | None = None   # the renderer, camera and video it saw
+    extra_solutions: dict[str, Solution] = field(default_factory=dict)   # compare_without
+    # How well the primary observation model's prediction at the truth matches what was
+    # observed (Pearson correlation and RMS of the residual over the observed values).
+    agreement: dict | None = None
 
 
 @dataclass
@@ -244,11 +255,23 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
                "analysis_s": 0.0}
     plugins = select_plugins(cfg, registry)
     _check_segment_config(cfg)
+    check_outputs_config(cfg.outputs)
+    if cfg.video.source not in ("rendered", "file"):
+        raise ConfigError("video.source", f"must be rendered or file, got "
+                                          f"'{cfg.video.source}'")
+    if cfg.video.source == "file" and not cfg.video.path:
+        raise ConfigError("video.path", "give the video to observe: video.path=FILE (a "
+                                        "video file or a folder of images)")
     source: Source = plugins["source"].make()
     parts = observation_parts(plugins)
     camera: Observation = parts[0]       # the paper's analysis is of the camera alone
     observation: Observation = parts[0] if len(parts) == 1 else CompositeObservation(parts)
     solver: Solver = plugins["solver"].make()
+    renderer = plugins["renderer"].make() if "renderer" in plugins else None
+    video_renderer = (plugins["video_renderer"].make() if "video_renderer" in plugins
+                      else None)
+    images = needs_images(observation)
+    reduced = _reduced_observations(cfg, plugins)
 
     tick = time.perf_counter()
     train_pool = _map_markers(_load_clips(source, float(cfg.fps)), cfg, registry)
@@ -265,6 +288,20 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
         test_pool = train_pool
         _check_same_markers(train_pool, {})
         folds = make_folds(list(train_pool), _value(cfg.split.mode), list(cfg.split.test))
+    video_frames = None
+    if cfg.video.source == "file":
+        if not images:
+            raise ConfigError("video.path", f"observation '{observation.name}' does not "
+                                            f"observe images; use observation=edge_sensors "
+                                            f"(or experiment=video)")
+        if "test_source" in plugins:
+            raise ConfigError("video.path", "the video is the test sequence: leave out "
+                                            "test_source")
+        reference = next(iter(train_pool.values()))
+        video, video_frames = video_clip(str(cfg.video.path), float(cfg.fps),
+                                         reference.marker_names, reference.sticks)
+        test_pool = {video.name: video}
+        folds = [Fold(tuple(train_pool), (video.name,))]
     timings["load_s"] = time.perf_counter() - tick
     angles = [float(a) for a in cfg.segments.augment_angles_deg]
 
@@ -312,19 +349,34 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
         timings["fit_s"] += time.perf_counter() - tick
 
         tick = time.perf_counter()
+        if video_frames is not None:
+            context = real_context(observation, test_pool[fold.test[0]], video_frames,
+                                   cfg.video, renderer, fold_clips(fold)[0])
+        elif images:
+            context = synthetic_context(observation, fold_clips(fold)[1], cfg.video, renderer,
+                                        video_renderer)
+        else:
+            context = ObservationContext(renderer=renderer)
+        observation.bind(context)
         if file_batch is not None:
             rows = slice(offset, offset + len(test))
             batch = ObservationBatch(file_batch.values[rows], file_batch.mask[rows])
         else:
             batch = observation.observe(test, observe_rng, test_frames)
         batch.validate(source=f"observations of {', '.join(fold.test)}")
+        agreement = prediction_agreement(camera, batch, test)
         offset += len(test)
         timings["observe_s"] += time.perf_counter() - tick
 
         tick = time.perf_counter()
         solution = solver.solve(prior, observation, batch, layout)
-        timings["solve_s"] += time.perf_counter() - tick
         _check_solution(solution, len(test), prior.n_components, solver.name)
+        extra = {}
+        for label, (part, columns) in reduced.items():
+            part.bind(context)
+            extra[label] = solver.solve(prior, part, _columns(batch, columns(layout)), layout)
+            _check_solution(extra[label], len(test), prior.n_components, solver.name)
+        timings["solve_s"] += time.perf_counter() - tick
 
         tick = time.perf_counter()
         analysis = None
@@ -340,12 +392,67 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
             solution.coeffs)
         estimates = {PRIMARY_ESTIMATOR: np.asarray(primary)}
         estimates.update({name: prior.decode(c) for name, c in solution.alternatives.items()})
+        for label, other in extra.items():
+            estimates[label] = np.asarray(other.segments if other.segments is not None
+                                          else prior.decode(other.coeffs))
         results.append(FoldResult(index, fold, prior, len(train), test, batch, solution,
-                                  analysis, estimates, dropped))
+                                  analysis, estimates, dropped, context, extra, agreement))
         log.info("fold %d/%d: test %s, %d train / %d test segments", index + 1, len(tests),
                  ", ".join(fold.test), len(train), len(test))
     timings["compute_s"] = time.perf_counter() - started
     return RunState(cfg, plugins, observation, train_pool, test_pool, layout, results, timings)
+
+
+def prediction_agreement(primary: Observation, batch: ObservationBatch,
+                         test: SegmentSet) -> dict | None:
+    """The primary observation's prediction at the true segments against the observed
+    values (its first columns): for an image observation, how well the renderer's model
+    explains the video (DESIGN section 1: pyrender frames against the analytic blur)."""
+    if not np.all(np.isfinite(test.segments)):
+        return None
+    predicted = primary.predict(test.segments, test.layout)
+    columns = predicted.shape[1]
+    observed, mask = batch.values[:, :columns], batch.mask[:, :columns]
+    a, b = predicted[mask], observed[mask]
+    if len(a) < 2 or np.std(a) == 0 or np.std(b) == 0:
+        return None
+    return {"correlation": float(np.corrcoef(a, b)[0, 1]),
+            "residual_rms": float(np.sqrt(np.mean((a - b) ** 2))), "values": int(len(a))}
+
+
+def _reduced_observations(cfg: DictConfig, plugins: dict[str, SelectedPlugin]) -> dict:
+    """``compare_without``: per left-out observation name, the observation without it and
+    a function giving the batch columns it keeps (the parts' values sit side by side)."""
+    names = list(cfg.get("compare_without") or [])
+    if not names:
+        return {}
+    labels = [key.split(".", 1)[1] for key in plugins if key.startswith("observations.")]
+    unknown = [name for name in names if name not in labels]
+    if unknown:
+        raise ConfigError("compare_without", f"unknown observation name(s) {unknown}; the "
+                                             f"experiment's extra observations are "
+                                             f"{labels or 'none'} (under `observations`)")
+    keys = ["observation"] + [f"observations.{label}" for label in labels]
+    reduced = {}
+    for name in names:
+        kept = [key for key in keys if key != f"observations.{name}"]
+        parts = [plugins[key].make() for key in kept]
+        sizes_of = [plugins[key].make() for key in keys]
+
+        def columns(layout: SegmentLayout, kept=kept, sizes_of=sizes_of) -> np.ndarray:
+            sizes = [len(p.noise_std(layout)) for p in sizes_of]
+            edges = np.cumsum([0] + sizes)
+            return np.concatenate([np.arange(edges[i], edges[i + 1])
+                                   for i, key in enumerate(keys) if key in kept])
+
+        part = parts[0] if len(parts) == 1 else CompositeObservation(parts)
+        reduced[f"without_{name}"] = (part, columns)
+    return reduced
+
+
+def _columns(batch: ObservationBatch, columns: np.ndarray) -> ObservationBatch:
+    return ObservationBatch(batch.values[:, columns], batch.mask[:, columns],
+                            None if batch.noise_std is None else batch.noise_std[:, columns])
 
 
 def _check_solution(solution: Solution, n_segments: int, n_coeffs: int, solver: str) -> None:
@@ -359,6 +466,8 @@ def estimator_metrics(state: RunState) -> dict:
     """MPJPE per estimator, raw and depth-aligned, over all folds and per sequence."""
     layout = state.layout
     truth = layout.unflatten(np.concatenate([f.test.segments for f in state.folds]))
+    if not np.isfinite(truth).any():        # a user's video: nothing to score against
+        return {}
     sequence = np.concatenate([f.test.sequence for f in state.folds])
     names = list(state.folds[0].estimates)
     view = state.observation.view_direction()

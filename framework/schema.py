@@ -78,6 +78,37 @@ class AnalysisConfig:
 
 
 @dataclass
+class VideoConfig:
+    # rendered: the test clips drawn by `video_renderer` (experiment=synthetic_video);
+    # file: the user's video at `path` (experiment=video).
+    source: str = "rendered"
+    # A video file or a folder of images, for source=file.
+    path: Optional[str] = None
+    # The rendered video's size in pixels (a real video has its own).
+    width: int = 160
+    height: int = 128
+    # The camera frames the test clip with this fraction of the image to spare per side.
+    margin: float = 0.1
+    # A real video's scale; null estimates it from the springs on frame 0 (units=pixels).
+    pixels_per_metre: Optional[float] = None
+    # Write the video's frames as an MP4 beside the figures.
+    write_mp4: bool = True
+
+
+@dataclass
+class OutputsConfig:
+    # Blend every test sequence into one track and write it (sequences/NAME.EXT).
+    sequences: bool = True
+    # The formats of the blended tracks: any of npz, csv, c3d.
+    formats: list[str] = field(default_factory=lambda: ["npz", "csv", "c3d"])
+    # Fit the cylinder figure (constant limb lengths) to each track (on in the video
+    # experiments; about 1 s a clip on marker estimates, whose limbs stretch) ...
+    figure_fit: bool = False
+    # ... and write it as BVH (sequences/NAME.bvh).
+    bvh: bool = True
+
+
+@dataclass
 class ExperimentConfig:
     seed: int = 0
     # Frames per second every source is resampled to (the paper worked at about 20).
@@ -89,6 +120,7 @@ class ExperimentConfig:
     segments: SegmentsConfig = field(default_factory=SegmentsConfig)
     split: SplitConfig = field(default_factory=SplitConfig)
     analysis: AnalysisConfig = field(default_factory=AnalysisConfig)
+    outputs: OutputsConfig = field(default_factory=OutputsConfig)
     source: Any = MISSING
     # A second source to test on: the prior is trained on every clip of `source` and
     # tested on every clip of `test_source` (split.test may pick some of them).
@@ -100,7 +132,14 @@ class ExperimentConfig:
     # observations.springs.path=clicks.csv`.
     observations: dict[str, Any] = field(default_factory=dict)
     solver: Any = MISSING
+    # The renderer an image observation predicts through (edge sensors: analytic_blur).
     renderer: Any = None
+    # The renderer that draws the synthetic video from the truth (pyrender).
+    video_renderer: Any = None
+    video: VideoConfig = field(default_factory=VideoConfig)
+    # Observations (by their name under `observations`) left out in a second solve whose
+    # estimate is reported as `without_NAME`, e.g. [springs]: what the springs bring.
+    compare_without: list[str] = field(default_factory=list)
 
 
 def store_schema() -> None:

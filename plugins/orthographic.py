@@ -14,6 +14,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from framework.camera import camera_axes
 from framework.errors import ConfigError
 from framework.hookspecs import hookimpl
 from framework.interfaces import Observation, ObservationBatch, PluginConfig
@@ -32,14 +33,6 @@ class OrthographicConfig(PluginConfig):
     missing_markers: list[str] = field(default_factory=list)
     # Probability that a marker is missing in a frame, independently (occlusion).
     missing_fraction: float = 0.0
-
-
-def camera_axes(azimuth_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(right, depth, up) unit vectors of a camera turned ``azimuth_deg`` about +z."""
-    a = np.deg2rad(azimuth_deg)
-    right = np.array([np.cos(a), np.sin(a), 0.0])
-    depth = np.array([-np.sin(a), np.cos(a), 0.0])
-    return right, depth, np.array([0.0, 0.0, 1.0])
 
 
 @functools.lru_cache(maxsize=32)

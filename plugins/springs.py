@@ -58,6 +58,9 @@ class SpringsConfig(PluginConfig):
     std: float = 0.01
     # The camera the springs were clicked in (as the orthographic observation's).
     azimuth_deg: float = 0.0
+    # x and z (and std) in metres of the image plane, or in pixels of a video (x the
+    # column, z the row from the top), converted with the video's camera.
+    units: str = "metres"
 
 
 def _number(value: object, what: str, path: Path, line: int) -> float:
@@ -150,6 +153,34 @@ class SpringsObservation(Observation):
                              if self.config.path else [])
         return self._springs
 
+    def bind(self, context) -> None:
+        self._camera = getattr(context, "camera", None)
+
+    def _in_pixels(self) -> bool:
+        if self.config.units not in ("metres", "pixels"):
+            raise ConfigError("observations.springs.units", f"must be metres or pixels, got "
+                                                            f"'{self.config.units}'")
+        return self.config.units == "pixels"
+
+    def image_points(self, sequence: str, frame: int) -> dict[str, tuple[float, float]]:
+        """The clicked points ``marker -> (x, z)`` of one frame, in the file's units: what a
+        camera is fitted to when a video's scale is unknown."""
+        return {s.marker: (s.x, s.z) for s in self.springs()
+                if s.sequence == sequence and s.frame == frame}
+
+    def _converted(self, spring: Spring) -> tuple[float, float, float]:
+        """A spring's (x, z, std) in image-plane metres."""
+        if not self._in_pixels():
+            return spring.x, spring.z, spring.std
+        camera = getattr(self, "_camera", None)
+        if camera is None:
+            raise ConfigError("observations.springs.units", "springs in pixels need a "
+                                                            "video's camera (experiment=video)")
+        scale = camera.pixels_per_metre
+        x = camera.centre[0] + (spring.x - (camera.width - 1) / 2.0) / scale
+        z = camera.centre[1] - (spring.z - (camera.height - 1) / 2.0) / scale
+        return x, z, spring.std / scale
+
     def matrix(self, layout: SegmentLayout) -> np.ndarray:
         return projection_matrix(layout.n_frames * layout.n_markers, self.config.azimuth_deg)
 
@@ -194,6 +225,10 @@ class SpringsObservation(Observation):
         springs = self.springs()
         where = {name: i for i, name in enumerate(layout.marker_names)}
         for spring in springs:
+            if frames and spring.sequence not in frames:
+                raise DataError(self.config.path, f"unknown sequence '{spring.sequence}'; "
+                                                  f"the test sequences are "
+                                                  f"{', '.join(frames)}", line=spring.line)
             if spring.marker not in where:
                 raise DataError(self.config.path, f"unknown marker '{spring.marker}'; the "
                                                   f"markers are {', '.join(layout.marker_names)}",
@@ -215,8 +250,9 @@ class SpringsObservation(Observation):
                 offset = spring.frame - int(test.start[row])
                 if 0 <= offset < layout.n_frames:
                     column = 2 * (offset * layout.n_markers + where[spring.marker])
-                    values[row, column:column + 2] = (spring.x, spring.z)
-                    std[row, column:column + 2] = spring.std
+                    x, z, spring_std = self._converted(spring)
+                    values[row, column:column + 2] = (x, z)
+                    std[row, column:column + 2] = spring_std
                     used += 1
         log.info("springs: %d of %d springs fall on test segments", used, len(springs))
         return ObservationBatch(values, np.isfinite(values), std)

@@ -9,7 +9,8 @@ import pytest
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 
-from framework.capabilities import combination_problems, compatibility_matrix
+from framework.capabilities import (combination_problems, compatibility_matrix,
+                                    fitting_renderer)
 from framework.errors import CapabilityError
 from framework.plugin_manager import discover
 from framework.runner import estimator_metrics, run_folds
@@ -32,7 +33,16 @@ def composed(prior: str, observation: str, solver: str):
     store_schema()
     REGISTRY.store_configs()
     GlobalHydra.instance().clear()
+    observation_cls = REGISTRY.get("observation", observation)
+    renderer = fitting_renderer(REGISTRY, observation_cls)
+    # An image observation sees the test clip drawn by the built-in OpenGL renderer.
+    video = ["video_renderer=pyrender"] if "images" in observation_cls.capabilities else []
+    # IPOPT's exact Hessian of the edge sensors' erf expressions costs ~0.5 s an iteration:
+    # one start and no constraints keep that combination's check short.
+    if "images" in observation_cls.capabilities and solver == "casadi_ipopt":
+        video += ["solver.starts=[prior_mean]", "solver.constraints=[]"]
     overrides = [f"prior={prior}", f"observation={observation}", f"solver={solver}", *SMALL,
+                 *([f"renderer={renderer}"] if renderer else []), *video,
                  *OPTIONS["prior"].get(prior, []),
                  *OPTIONS["observation"].get(observation, [])]
     with initialize_config_module("framework.configs", version_base="1.3"):

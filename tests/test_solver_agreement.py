@@ -31,19 +31,25 @@ def relative(a: list[np.ndarray], b: list[np.ndarray]) -> float:
     return float(np.abs(a - b).max() / np.abs(b).max())
 
 
+PRIORS = {"pca_gaussian": ["prior=pca_gaussian"],
+          "gmm_one_component": ["prior=gmm", "prior.mixture_components=1"],
+          "gmm": ["prior=gmm"],
+          "gmm_mmse": ["prior=gmm", "prior.estimate=mmse"]}
+# IPOPT runs the two priors; the one-component and mmse variants go through the same code
+# in both solvers (framework.mixture_components), checked on the faster scipy.
+CASES = [(prior, solver) for solver in ITERATIVE for prior in PRIORS
+         if solver == "scipy" or prior in ("pca_gaussian", "gmm")]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("solver", ITERATIVE)
-@pytest.mark.parametrize("prior", [["prior=pca_gaussian"],
-                                   ["prior=gmm", "prior.mixture_components=1"],
-                                   ["prior=gmm"],
-                                   ["prior=gmm", "prior.estimate=mmse"]],
-                         ids=["pca_gaussian", "gmm_one_component", "gmm", "gmm_mmse"])
-def test_iterative_solvers_agree_with_the_closed_form(prior, solver):
+@pytest.mark.parametrize("prior_name, solver", CASES, ids=["-".join(c) for c in CASES])
+def test_iterative_solvers_agree_with_the_closed_form(prior_name, solver):
     """Every fold of the default experiment, to 1e-6 relative in the coefficients. For the
     mixture (3 components by default) the iterative solvers solve one Gaussian problem per
     component and weight them by the Laplace evidence, exact for this linear observation
     (framework.mixture_components), so both the heaviest-component and the mixture-mean
     estimate match the closed form's."""
+    prior = PRIORS[prior_name]
     exact = coefficients(*prior, "solver=closed_form")
     iterative = coefficients(*prior, f"solver={solver}", *UNCONSTRAINED.get(solver, []))
     assert relative(iterative, exact) < 1e-6

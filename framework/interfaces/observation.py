@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from abc import abstractmethod
-from dataclasses import dataclass
-from typing import ClassVar
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -60,15 +60,37 @@ class ObservationBatch:
                 f"segment {segment}, row {row}); mark missing values in the mask instead")
 
 
+@dataclass
+class ObservationContext:
+    """What an experiment gives an observation model beyond the segments, before it
+    observes a fold (:meth:`Observation.bind`).
+
+    ``renderer``: the experiment's renderer plugin (``renderer=NAME``), for models that
+    predict through one (edge sensors). ``camera``: the image camera of the fold's video
+    (:class:`framework.camera.ImageCamera`). ``frames``: per test sequence, its video frames
+    ``(T, H, W)`` grey in [0, 1], rendered from the truth or read from the user's video.
+    """
+
+    renderer: Any = None
+    camera: Any = None
+    frames: dict[str, np.ndarray] = field(default_factory=dict)
+
+
 class Observation(Plugin):
     """Simulates observations of segments and scores segments against observations.
 
     Capabilities an observation model may declare: ``"linear"`` (``y = P x + e`` with a
     constant matrix from :meth:`matrix`), ``"gaussian_noise"`` (independent Gaussian noise of
-    standard deviation :meth:`noise_std` per row).
+    standard deviation :meth:`noise_std` per row), ``"gradient"`` (an analytic
+    :meth:`jacobian`), ``"casadi"`` (:meth:`casadi_predict`), ``"images"`` (it observes video
+    frames, given through :meth:`bind`).
     """
 
     kind: ClassVar[str] = "observation"
+
+    def bind(self, context: ObservationContext) -> None:
+        """Take what the experiment provides (renderer, camera, video frames) before a fold
+        is observed; models that need none of it ignore it (the default)."""
 
     @abstractmethod
     def simulate(self, segments: np.ndarray, layout: SegmentLayout,

@@ -117,6 +117,10 @@ class CasadiIpoptConfig(PluginConfig):
     # Laplace-weighted; the closed form's estimator) or energy (the mixture's log-sum-exp
     # energy, whose minimum is the posterior mode). See framework.mixture_components.
     mixture: MixtureStrategy = MixtureStrategy.components
+    # IPOPT's Hessian: exact (CasADi's second derivatives) or limited_memory (L-BFGS), far
+    # cheaper where the observation's expression is large (edge sensors: an erf per
+    # stick, sensor and frame).
+    hessian: str = "exact"
 
 
 #: Kept as a name for the solver's results; ``Solution`` itself carries ``segments``.
@@ -219,6 +223,9 @@ class CasadiIpoptSolver(Solver):
         Formulation(cfg.formulation)
         BoneLengthSource(cfg.bone_lengths)
         strategy(cfg.mixture)
+        if cfg.hessian not in ("exact", "limited_memory"):
+            raise ConfigError("solver.hessian", f"must be exact or limited_memory, got "
+                                                f"'{cfg.hessian}'")
 
     def formulation(self) -> str:
         """The formulation in use: ``auto`` resolved."""
@@ -316,6 +323,7 @@ class CasadiIpoptSolver(Solver):
                     else None)
         key = (prior.n_components, layout.dim, n_values, tuple(used), formulation, estimated,
                residual, float(self.config.floor_margin), float(self.config.tolerance),
+               str(self.config.hessian),
                int(self.config.max_iterations), prior_fingerprint(prior),
                self.learnt_.fingerprint() if used else None,
                type(observation).__qualname__,
@@ -562,6 +570,8 @@ def _build(kind, prior: Prior, observation: Observation, layout: SegmentLayout,
         "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
         "ipopt.tol": float(config.tolerance),
         "ipopt.max_iter": int(config.max_iterations),
+        "ipopt.hessian_approximation": ("limited-memory" if config.hessian == "limited_memory"
+                                        else "exact"),
         "error_on_fail": False,
     }
     solver = casadi.nlpsol("casadi_ipopt", "ipopt", nlp, options)

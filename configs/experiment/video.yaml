@@ -1,0 +1,27 @@
+# @package _global_
+# A user's own video (paper section 4): `bayesmotion experiment=video video.path=clip.mp4
+# observations.springs.path=clicks.csv`. The prior is fitted on every clip of the source;
+# the video's frames become edge-sensor responses, and the springs file (pixels: x the
+# column, z the row; at least both ends of one stick on frame 0, as the paper's user gave
+# one spring per marker) fixes the camera's scale and the figure's place. The outputs are
+# those of synthetic_video without the metrics: the track, the fitted figure (BVH), Fig. 7
+# and the side-by-side MP4.
+defaults:
+  - /observation@observations.springs: springs
+  - override /observation: edge_sensors
+  - override /renderer: analytic_blur
+  - override /video_renderer: pyrender
+  - override /solver: scipy
+
+video:
+  source: file
+prior:
+  n_components: 20
+observations:
+  springs:
+    units: pixels
+    std: 2.0
+analysis:
+  figures: false
+outputs:
+  figure_fit: true

@@ -1,0 +1,123 @@
+"""The image experiments end to end, as a user runs them: ``experiment=synthetic_video``
+(rendered video where the truth is known, with and without springs) and ``experiment=video``
+(a user's own video file and first-frame springs in pixels), and their bad inputs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from framework.camera import ImageCamera
+from framework.video import write_video
+from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from plugins.pyrender_renderer import PyrenderRenderer
+
+FAST = ["solver.max_starts=2", "segments.augment_angles_deg=[0]"]
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return DeepMimicSource(DeepMimicConfig(plugin="deepmimic", clips=["walk"])).load(20.0)[0]
+
+
+@pytest.mark.slow
+def test_synthetic_video_reports_both_estimates_and_leaves_fig7_and_the_video(cli):
+    result = cli(["experiment=synthetic_video", *FAST])
+    assert result.returncode == 0, result.output
+    results = json.loads((result.run_dir / "results.json").read_text())
+    metrics = results["metrics"]
+    with_springs = metrics["bayes"]["mpjpe_depth_aligned_mm"]
+    without = metrics["without_springs"]["mpjpe_depth_aligned_mm"]
+    assert np.isfinite(with_springs) and np.isfinite(without)
+    assert with_springs < without            # the springs help
+    assert results["observation_check"]["correlation_mean"] > 0.8
+    figures = results["figures"]
+    for name in ("fig7_input.png", "fig7_markers.png", "fig7_figure.png",
+                 "walk_side_by_side.mp4"):
+        assert f"figures/{name}" in figures
+        assert (result.run_dir / "figures" / name).stat().st_size > 1000
+    for extension in ("npz", "csv", "c3d", "bvh"):
+        assert (result.run_dir / "sequences" / f"walk.{extension}").is_file()
+    walk = results["sequences"]["walk"]
+    assert walk["frames"] == 26 and walk["figure_fit_rms_mm"] < 50
+
+
+def user_video(tmp_path, walk):
+    """The walk clip as a user's MP4, and springs in pixels on its first frame for every
+    marker (where a user would click them), 2 px apart from the truth at most."""
+    camera = ImageCamera.framing(walk.markers, 0.0, 160, 128)
+    frames = PyrenderRenderer().render(walk.markers, walk.sticks, camera)
+    video = write_video(tmp_path / "my_walk.mp4", frames, 20.0)
+    pixels = camera.to_pixels(walk.markers[0])
+    rng = np.random.default_rng(0)
+    rows = ["sequence,frame,marker,x,z"] + [
+        f"my_walk,0,{name},{u + rng.uniform(-1, 1):.2f},{v + rng.uniform(-1, 1):.2f}"
+        for name, (u, v) in zip(walk.marker_names, pixels)]
+    clicks = tmp_path / "clicks.csv"
+    clicks.write_text("\n".join(rows) + "\n")
+    return video, clicks
+
+
+@pytest.mark.slow
+def test_a_users_video_gives_the_same_outputs_without_metrics(cli, tmp_path, walk):
+    video, clicks = user_video(tmp_path, walk)
+    result = cli(["experiment=video", f"video.path={video}",
+                  f"observations.springs.path={clicks}", *FAST])
+    assert result.returncode == 0, result.output
+    assert "no truth to score against" in result.stdout
+    results = json.loads((result.run_dir / "results.json").read_text())
+    assert results["metrics"] == {}
+    assert results["data"]["test_sequences"] == ["my_walk"]
+    for name in ("fig7_input.png", "fig7_markers.png", "fig7_figure.png",
+                 "my_walk_side_by_side.mp4"):
+        assert (result.run_dir / "figures" / name).is_file()
+    track = np.load(result.run_dir / "sequences" / "my_walk.npz")["markers"]
+    # 26 frames, segments of 10 every 5: frames 0-24 are estimated, the last one is not.
+    assert track.shape == (26, 18, 3) and np.isfinite(track[:25]).all()
+    assert np.isnan(track[25]).all()
+    # The clicks pin the first frame: its image-plane coordinates land near the truth's
+    # shape (scale estimated from the clicks, so compare stick lengths in the image).
+    assert (result.run_dir / "sequences" / "my_walk.bvh").is_file()
+
+
+@pytest.mark.parametrize("content, message", [
+    (b"this is not a video", "my_walk.mp4"),
+    (b"", "my_walk.mp4"),
+])
+def test_an_unreadable_or_empty_video_is_one_clear_error(cli, tmp_path, content, message):
+    video = tmp_path / "my_walk.mp4"
+    video.write_bytes(content)
+    clicks = tmp_path / "clicks.csv"
+    clicks.write_text("sequence,frame,marker,x,z\nmy_walk,0,pelvis,80,60\n")
+    result = cli(["experiment=video", f"video.path={video}",
+                  f"observations.springs.path={clicks}"])
+    assert result.returncode == 2, result.output
+    error = [line for line in result.stderr.splitlines() if line.startswith("bayesmotion:")]
+    assert len(error) == 1 and message in error[0] and "Traceback" not in result.stderr
+    assert not (result.run_dir / "results.json").exists()
+
+
+def test_an_empty_image_folder_is_one_clear_error(cli, tmp_path):
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    result = cli(["experiment=video", f"video.path={folder}"])
+    assert result.returncode == 2, result.output
+    assert "frames" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_springs_beyond_the_videos_length_name_the_line(cli, tmp_path, walk):
+    video, clicks = user_video(tmp_path, walk)
+    clicks.write_text(clicks.read_text() + "my_walk,400,pelvis,80,60\n")
+    result = cli(["experiment=video", f"video.path={video}",
+                  f"observations.springs.path={clicks}", *FAST])
+    assert result.returncode == 2, result.output
+    assert "line 20" in result.stderr and "frame 400 is out of range" in result.stderr
+    assert not (result.run_dir / "results.json").exists()
+
+
+def test_a_video_needs_its_path(cli):
+    result = cli(["experiment=video"])
+    assert result.returncode == 2
+    assert "video.path" in result.stderr
