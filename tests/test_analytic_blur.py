@@ -434,7 +434,7 @@ def test_plugin_class_is_registered_and_usable() -> None:
     assert AnalyticBlurRenderer.name == "analytic_blur"
     assert AnalyticBlurRenderer.capabilities == {"sensors", "images", "gradient", "casadi"}
     default = AnalyticBlurRenderer()
-    assert default.config.blur_px == 4.0 and default.config.edge_strength == 1.0
+    assert default.config.blur_px == 8.0 and default.config.edge_strength == 1.0
 
 
 def test_plugin_manager_loads_it_and_hydra_types_its_config() -> None:
@@ -448,7 +448,7 @@ def test_plugin_manager_loads_it_and_hydra_types_its_config() -> None:
     assert registry.broken == []
     assert registry.get("renderer", "analytic_blur") is AnalyticBlurRenderer
     node = OmegaConf.structured(AnalyticBlurConfig)
-    assert node.blur_px == 4.0 and node.edge_strength == 1.0
+    assert node.blur_px == 8.0 and node.edge_strength == 1.0
     with pytest.raises(ValidationError):
         node.blur_px = "wide"
 

@@ -23,3 +23,7 @@ observations:
 compare_without: [springs]
 outputs:
   figure_fit: true
+solver:
+  # Each start costs up to a few seconds a segment on the edge-sensor energy; null runs
+  # all 8 (prior mean, warm, 6 mirrors), about four times as long.
+  max_starts: 2

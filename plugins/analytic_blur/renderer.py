@@ -35,7 +35,7 @@ Sticks = tuple[tuple[int, int], ...]
 @dataclass
 class AnalyticBlurConfig(PluginConfig):
     # Standard deviation of the Gaussian blur of the edge map, pixels.
-    blur_px: float = 4.0
+    blur_px: float = 8.0
     # Edge strength per pixel of stick length (the response scale).
     edge_strength: float = 1.0
 
