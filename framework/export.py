@@ -33,15 +33,13 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-import tempfile
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from framework.errors import ConfigError
-from framework.outputs import atomic_write, write_npz
+from framework.outputs import atomic_path_write, atomic_write, write_npz
 
 #: The file name extensions :func:`write_markers` can write, lower case with the dot.
 EXPORT_FORMATS: tuple[str, ...] = (".npz", ".csv", ".c3d")
@@ -140,26 +138,7 @@ def _write_c3d(path: Path, markers: np.ndarray, names: tuple[str, ...], fps: flo
     c3d.add_parameter("POINT", "UNITS", C3D_UNITS)
     c3d["data"]["points"] = points
     c3d["data"]["meta_points"]["residuals"] = residuals
-    return _atomic_path_write(path, lambda temporary: c3d.write(str(temporary)), ".c3d")
-
-
-def _atomic_path_write(path: Path, write: Callable[[Path], None], suffix: str) -> Path:
-    """Call ``write`` on a temporary path beside ``path`` (for writers that take a path,
-    not a stream), sync it, then rename it to ``path``; remove it on any failure."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + suffix,
-                                    dir=path.parent)
-    os.close(handle)
-    temporary = Path(name)
-    try:
-        write(temporary)
-        with open(temporary, "rb+") as stream:
-            os.fsync(stream.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        temporary.unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_path_write(path, lambda temporary: c3d.write(str(temporary)), ".c3d")
 
 
 _WRITERS = {".npz": _write_npz, ".csv": _write_csv, ".c3d": _write_c3d}

@@ -56,3 +56,29 @@ def write_npz(path: Path | str, arrays: dict[str, np.ndarray]) -> Path:
     buffer = io.BytesIO()
     np.savez_compressed(buffer, **arrays)
     return atomic_write(path, lambda stream: stream.write(buffer.getvalue()))
+
+
+def atomic_path_write(path: Path | str, write: Callable[[Path], None],
+                      suffix: str | None = None) -> Path:
+    """Call ``write`` on a temporary path beside ``path`` (for writers that take a file
+    name, not a stream: OpenCV's VideoWriter, ezc3d), sync it, then rename it to ``path``;
+    remove it on any failure, leaving whatever was at ``path`` untouched. The temporary
+    name ends in ``suffix`` (default ``path``'s), so writers that choose their format by
+    name choose right (ezc3d wants a lower-case ``.c3d``).
+    """
+    path = Path(path)
+    suffix = path.suffix if suffix is None else suffix
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{suffix}",
+                                    dir=path.parent)
+    os.close(handle)
+    temporary = Path(name)
+    try:
+        write(temporary)
+        with open(temporary, "rb+") as stream:
+            os.fsync(stream.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+    return path

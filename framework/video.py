@@ -15,17 +15,14 @@ from __future__ import annotations
 
 import io
 import logging
-import os
 import re
-import tempfile
 from pathlib import Path
-from typing import Callable
 
 import cv2
 import numpy as np
 
 from framework.errors import DataError
-from framework.outputs import atomic_write
+from framework.outputs import atomic_path_write, atomic_write
 
 log = logging.getLogger(__name__)
 
@@ -236,29 +233,6 @@ def _to_bgr(frame: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)
 
 
-def _atomic_path_write(path: Path, write: Callable[[Path], None]) -> Path:
-    """Call ``write`` on a temporary path beside ``path`` (same suffix, so encoders that pick
-    their format by name pick the right one), then rename it over ``path``.
-
-    :func:`framework.outputs.atomic_write` gives a stream; OpenCV's VideoWriter needs a file
-    name, hence this twin.
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}",
-                                    dir=path.parent)
-    os.close(handle)
-    temporary = Path(name)
-    try:
-        write(temporary)
-        with open(temporary, "rb+") as stream:
-            os.fsync(stream.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        temporary.unlink(missing_ok=True)
-        raise
-    return path
-
-
 def _write_mp4(path: Path, frames: np.ndarray, fps: float) -> None:
     height, width = frames.shape[1:3]
     if width % 2 or height % 2:
@@ -285,7 +259,7 @@ def _write_mp4(path: Path, frames: np.ndarray, fps: float) -> None:
             raise DataError(path, "cannot be written: OpenCV's VideoWriter wrote an empty "
                                   "file")
 
-    _atomic_path_write(path, write)
+    atomic_path_write(path, write)
 
 
 def _write_gif(path: Path, frames: np.ndarray, fps: float) -> None:

@@ -9,8 +9,7 @@ import pytest
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 
-from framework.capabilities import (combination_problems, compatibility_matrix,
-                                    fitting_renderer)
+from framework.capabilities import compatibility_matrix, fitting_renderer
 from framework.errors import CapabilityError
 from framework.plugin_manager import discover
 from framework.runner import estimator_metrics, run_folds
