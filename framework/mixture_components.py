@@ -233,3 +233,14 @@ def solve_by_component(solve_one: Callable[[Prior], Solution], prior: Prior,
                      map_coeffs if mmse else mean_coeffs},
                     converged.all(axis=0) if mmse else converged[heaviest, rows],
                     info, segments)
+
+
+def solve_with_mixture(solve_one: Callable[[Prior], Solution], mixture_strategy: object,
+                       prior: Prior, observation: Observation, batch: ObservationBatch,
+                       layout: SegmentLayout) -> Solution:
+    """What an iterative solver's ``solve`` does with any prior: ``solve_one(prior)``, or,
+    for a mixture under the ``components`` strategy, :func:`solve_by_component`."""
+    mixture = mixture_of(prior)
+    if mixture is not None and strategy(mixture_strategy) is MixtureStrategy.components:
+        return solve_by_component(solve_one, prior, mixture, observation, batch, layout)
+    return solve_one(prior)

@@ -207,7 +207,17 @@ def build_results(state, metrics: dict) -> dict:
         "solver": {"name": state.plugins["solver"].cls.name,
                    "segments_solved": int(sum(len(f.test) for f in folds)),
                    "failed": failed,
-                   "info": [f.solution.info for f in folds]},
+                   "info": [f.solution.info for f in folds],
+                   # The second solves of compare_without, with their own failures.
+                   "compare_without": {
+                       label: {"failed": [
+                           {"fold": f.index, "sequence": str(f.test.sequence[i]),
+                            "start": int(f.test.start[i])}
+                           for f in folds if label in f.extra_solutions
+                           and f.extra_solutions[label].converged is not None
+                           for i in np.flatnonzero(~np.asarray(
+                               f.extra_solutions[label].converged))]}
+                       for label in (folds[0].extra_solutions if folds else {})}},
         "timings": dict(state.timings, segments_solved=int(sum(len(f.test) for f in folds))),
     }
 

@@ -65,8 +65,7 @@ from framework.errors import ConfigError
 from framework.hookspecs import hookimpl
 from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
-from framework.mixture_components import (MixtureStrategy, mixture_of, solve_by_component,
-                                          strategy)
+from framework.mixture_components import MixtureStrategy, solve_with_mixture, strategy
 from framework.segments import SegmentLayout
 from framework.starts import closed_form_estimates, depth_mirrored_starts, moment_matched
 
@@ -377,12 +376,8 @@ class ScipySolver(Solver):
               layout: SegmentLayout) -> Solution:
         batch.validate()
         self._checked_options()
-        mixture = mixture_of(prior)
-        if mixture is not None and strategy(self.config.mixture) is MixtureStrategy.components:
-            return solve_by_component(
-                lambda component: self._solve(component, observation, batch, layout),
-                prior, mixture, observation, batch, layout)
-        return self._solve(prior, observation, batch, layout)
+        return solve_with_mixture(lambda p: self._solve(p, observation, batch, layout),
+                                  self.config.mixture, prior, observation, batch, layout)
 
     def _solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
                layout: SegmentLayout) -> Solution:

@@ -32,6 +32,8 @@ def test_synthetic_video_reports_both_estimates_and_leaves_fig7_and_the_video(cl
     without = metrics["without_springs"]["mpjpe_depth_aligned_mm"]
     assert np.isfinite(with_springs) and np.isfinite(without)
     assert with_springs < without            # the springs help
+    # The second solve's non-converged segments are listed like the first's.
+    assert isinstance(results["solver"]["compare_without"]["without_springs"]["failed"], list)
     assert results["observation_check"]["correlation_mean"] > 0.8
     figures = results["figures"]
     for name in ("fig7_input.png", "fig7_markers.png", "fig7_figure.png",

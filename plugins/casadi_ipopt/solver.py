@@ -61,8 +61,7 @@ from tqdm import tqdm
 from framework.errors import ConfigError
 from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
-from framework.mixture_components import (MixtureStrategy, mixture_of, solve_by_component,
-                                          strategy)
+from framework.mixture_components import MixtureStrategy, solve_with_mixture, strategy
 from framework.segments import SegmentLayout
 from plugins.casadi_ipopt.constraints import (CONSTRAINT_KINDS, LearntConstraints,
                                               bone_length_rows, foot_height_indices,
@@ -348,12 +347,8 @@ class CasadiIpoptSolver(Solver):
         (per mixture component, then Laplace-weighted, for a mixture prior)."""
         self._check_config()
         batch.validate()
-        mixture = mixture_of(prior)
-        if mixture is not None and strategy(self.config.mixture) is MixtureStrategy.components:
-            return solve_by_component(
-                lambda component: self._solve(component, observation, batch, layout),
-                prior, mixture, observation, batch, layout)
-        return self._solve(prior, observation, batch, layout)
+        return solve_with_mixture(lambda p: self._solve(p, observation, batch, layout),
+                                  self.config.mixture, prior, observation, batch, layout)
 
     def _solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
                layout: SegmentLayout) -> ConstrainedSolution:
