@@ -433,20 +433,21 @@ def _reduced_observations(cfg: DictConfig, plugins: dict[str, SelectedPlugin]) -
                                              f"experiment's extra observations are "
                                              f"{labels or 'none'} (under `observations`)")
     keys = ["observation"] + [f"observations.{label}" for label in labels]
+    models = {key: plugins[key].make() for key in keys}
+
+    def columns_without(left_out: str):
+        def columns(layout: SegmentLayout) -> np.ndarray:
+            edges = np.cumsum([0] + [len(models[key].noise_std(layout)) for key in keys])
+            return np.concatenate([np.arange(edges[i], edges[i + 1])
+                                   for i, key in enumerate(keys) if key != left_out])
+        return columns
+
     reduced = {}
     for name in names:
-        kept = [key for key in keys if key != f"observations.{name}"]
-        parts = [plugins[key].make() for key in kept]
-        sizes_of = [plugins[key].make() for key in keys]
-
-        def columns(layout: SegmentLayout, kept=kept, sizes_of=sizes_of) -> np.ndarray:
-            sizes = [len(p.noise_std(layout)) for p in sizes_of]
-            edges = np.cumsum([0] + sizes)
-            return np.concatenate([np.arange(edges[i], edges[i + 1])
-                                   for i, key in enumerate(keys) if key in kept])
-
+        left_out = f"observations.{name}"
+        parts = [models[key] for key in keys if key != left_out]
         part = parts[0] if len(parts) == 1 else CompositeObservation(parts)
-        reduced[f"without_{name}"] = (part, columns)
+        reduced[f"without_{name}"] = (part, columns_without(left_out))
     return reduced
 
 

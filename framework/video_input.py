@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 
 from framework.camera import ImageCamera
-from framework.camera import camera_axes as camera_axes_of
 from framework.clip import Clip
 from framework.errors import ConfigError
 from framework.interfaces import Observation, ObservationContext
@@ -135,7 +134,7 @@ def fit_camera(points: dict[str, tuple[float, float]], width: int, height: int,
     if not clicked:
         return ImageCamera(azimuth_deg, width, height, float(scale))
     u, v = np.mean([points[names[i]] for i in clicked], axis=0)
-    right, _, up = camera_axes_of(azimuth_deg)
+    right, _, up = ImageCamera(azimuth_deg).axes
     training = np.concatenate([c.markers[:, clicked] for c in train_clips]).reshape(-1, 3)
     training = training[np.all(np.isfinite(training), axis=1)]
     x, z = float(np.mean(training @ right)), float(np.mean(training @ up))

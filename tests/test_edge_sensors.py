@@ -117,7 +117,6 @@ def test_bad_options_name_the_key(walk, key, value):
     obs = bound(walk, **{key: value})
     with pytest.raises(ConfigError, match=f"observation.{key}"):
         obs.noise_std(segments.layout)
-        obs.frame_responses(np.zeros((1, 128, 160)))
 
 
 # -- observing video frames ------------------------------------------------------------------
