@@ -23,6 +23,11 @@ fps: 20.0
 hydra:
   job:
     chdir: false
+  # In a sweep (-m), a job that fails leaves failure.json in its folder and the others go
+  # on; this callback lists the failed jobs afterwards and makes the command exit 1.
+  callbacks:
+    sweep_failures:
+      _target_: framework.sweeps.SweepFailures
   help:
     app_name: bayesmotion
     header: |
@@ -36,3 +41,5 @@ hydra:
         bayesmotion prior.n_components=30 observation.noise_std=0.01
         bayesmotion experiment=quick
         bayesmotion -m observation.azimuth_deg=0,45,90   a sweep
+        bayesmotion -m hydra/launcher=joblib prior=pca_gaussian,gmm   a parallel sweep
+        bayesmotion collect multirun/DATE/TIME       a sweep's results as one table

@@ -2,10 +2,14 @@
 
 ``bayesmotion [OVERRIDES]`` composes the config (``configs/config.yaml`` plus overrides such
 as ``prior=pca_gaussian prior.n_components=30``) and runs the experiment into Hydra's run
-directory; ``-m`` sweeps. ``bayesmotion plugins`` lists the discovered plugins.
+directory; ``-m`` sweeps. ``bayesmotion plugins`` lists the discovered plugins;
+``bayesmotion collect SWEEP_DIR`` tabulates a sweep's jobs (:mod:`framework.collect`).
 
 Errors that are the user's input (:class:`framework.errors.BayesmotionError`) are printed as
 one line without a traceback and exit with status 2; Hydra's own config errors exit with 1.
+In a sweep, a job that fails (for any exception) writes ``failure.json`` into its run
+directory and the other jobs go on (:mod:`framework.sweeps`); the command then lists the
+failed jobs and exits with status 1.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from framework.plugin_manager import PluginRegistry, discover
 
 CONFIG_PATH = "pkg://framework.configs"
 EXIT_USAGE = 2
+EXIT_JOBS_FAILED = 1
 
 
 def _print_plugins(registry: PluginRegistry, stream=sys.stdout) -> None:
@@ -74,6 +79,62 @@ def _print_matrix(registry: PluginRegistry, stream=sys.stdout) -> None:
               + "  " + verdict, file=stream)
 
 
+def collect_command(argv: list[str]) -> int:
+    from framework.collect import collect, markdown_table, write_csv
+
+    parser = argparse.ArgumentParser(
+        prog="bayesmotion collect",
+        description="Gather the results of every job of a sweep (bayesmotion -m ...) into "
+                    "one table: the swept overrides, the status, the metrics and timings. "
+                    "Writes a CSV and prints the table as markdown.")
+    parser.add_argument("sweep_dir", type=Path, metavar="SWEEP_DIR",
+                        help="the sweep's folder (hydra.sweep.dir, e.g. multirun/DATE/TIME)")
+    parser.add_argument("--output", "-o", type=Path, metavar="FILE.csv", default=None,
+                        help="where to write the CSV (default: SWEEP_DIR/summary.csv)")
+    args = parser.parse_args(argv)
+    try:
+        table = collect(args.sweep_dir)
+        output = write_csv(table, args.output or args.sweep_dir / "summary.csv")
+    except BayesmotionError as exc:
+        print(f"bayesmotion collect: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(markdown_table(table))
+    print(f"bayesmotion collect: {len(table.rows)} jobs, {table.n_failed} failed; wrote "
+          f"{output}", file=sys.stderr)
+    return 0
+
+
+def _report_sweep() -> int:
+    """After a sweep: list the jobs that failed (their failure.json) and choose the exit."""
+    from framework import sweeps
+
+    outcome, sweeps.last_outcome = sweeps.last_outcome, None
+    if outcome is None or not outcome.failed:
+        return 0
+    print(f"bayesmotion: {len(outcome.failed)} job(s) of the sweep in {outcome.sweep_dir} "
+          f"failed (each left a {sweeps.FAILURE_FILE}):", file=sys.stderr)
+    for failed in outcome.failed:
+        print(f"  {failed.describe(outcome.sweep_dir)}", file=sys.stderr)
+    return EXIT_JOBS_FAILED
+
+
+def _run_sweep_job(cfg, registry: PluginRegistry, run_dir: Path, hydra_cfg) -> dict | None:
+    """One job of a sweep: its failure is recorded in its run directory, not raised, so
+    that the launcher goes on with the other jobs."""
+    from framework import sweeps
+    from framework.runner import run_experiment
+
+    job = hydra_cfg.job.get("num")
+    overrides = list(hydra_cfg.overrides.task)
+    sweeps.clear_failure(run_dir)
+    sweeps.apply_launcher_threads(job)
+    try:
+        return run_experiment(cfg, registry, run_dir)
+    except Exception as exc:  # every failure, a bug's too: the sweep must go on
+        sweeps.record_failure(run_dir, exc, overrides, job)
+        return None
+
+
 def _run_hydra(registry: PluginRegistry) -> None:
     import hydra
     from hydra.core.hydra_config import HydraConfig
@@ -90,14 +151,17 @@ def _run_hydra(registry: PluginRegistry) -> None:
     def experiment(cfg: DictConfig) -> float | None:
         hydra_cfg = HydraConfig.get()
         run_dir = Path(hydra_cfg.runtime.output_dir)
-        try:
-            results = run_experiment(cfg, registry, run_dir)
-        except BayesmotionError as exc:
-            if hydra_cfg.mode == RunMode.MULTIRUN:
-                raise
-            # One line, no traceback: the message names the file, key or plugin to fix.
-            print(f"bayesmotion: error: {exc}", file=sys.stderr)
-            sys.exit(EXIT_USAGE)
+        if hydra_cfg.mode == RunMode.MULTIRUN:
+            results = _run_sweep_job(cfg, registry, run_dir, hydra_cfg)
+            if results is None:
+                return None
+        else:
+            try:
+                results = run_experiment(cfg, registry, run_dir)
+            except BayesmotionError as exc:
+                # One line, no traceback: the message names the file, key or plugin to fix.
+                print(f"bayesmotion: error: {exc}", file=sys.stderr)
+                sys.exit(EXIT_USAGE)
         if "bayes" not in results["metrics"]:
             print(f"bayesmotion: no truth to score against; outputs in {run_dir}")
             return None
@@ -115,8 +179,10 @@ def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:]
     if args[:1] == ["plugins"]:
         return plugins_command(args[1:])
+    if args[:1] == ["collect"]:
+        return collect_command(args[1:])
     _run_hydra(discover())
-    return 0
+    return _report_sweep()
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ from framework.clip import Clip
 from framework.errors import ConfigError, DataError
 from framework.interfaces.base import PluginConfig
 from framework.interfaces.source import Source
+from framework.progress import progress
 from framework.resample import resample_positions, trim
 
 log = logging.getLogger(__name__)
@@ -140,7 +141,8 @@ class FileSource(Source):
     def load(self, fps: float) -> list[Clip]:
         clips = []
         names: dict[str, Path] = {}
-        for path in self.files():
+        files = self.files()
+        for path in progress(files, desc=f"{self.name}: reading", unit="file"):
             clip = self.load_file(path, fps)
             if clip.name in names:
                 raise ConfigError("source.paths", f"{names[clip.name]} and {path} are both "

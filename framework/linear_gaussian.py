@@ -81,17 +81,40 @@ def log10_volume_ratio(prior_cov: np.ndarray, posterior_cov: np.ndarray) -> floa
     return float(0.5 * (logdet_q - logdet_lam) / np.log(10.0))
 
 
-def likelihood_only(design: np.ndarray, residuals: np.ndarray,
-                    noise_var: np.ndarray | float = 1.0) -> np.ndarray:
-    """The maximum-likelihood coefficients without the prior (paper Fig. 5c).
+def likelihood_only_matrix(design: np.ndarray, noise_var: np.ndarray | float = 1.0
+                           ) -> np.ndarray:
+    """``M (R, K)`` such that ``r @ M`` is the maximum-likelihood estimate without the
+    prior (paper Fig. 5c): ``pinv(A) r`` for equal noise (the paper's), weighted by
+    ``1 / noise_var`` otherwise.
 
-    ``pinv(A) r`` for equal noise (the paper's), weighted by ``1 / noise_var`` otherwise.
-    ``residuals`` is ``(N, R)``; the result ``(N, K)``.
+    Values without noise (variance 0) have infinite weight: the estimate then fits them
+    exactly (the minimum-norm solution of ``A_0 x = r_0``) and the others by weighted least
+    squares within what that leaves free, the limit of the weighted problem.
     """
     design = np.asarray(design, dtype=np.float64)
-    scale = 1.0 / np.sqrt(np.broadcast_to(np.asarray(noise_var, dtype=np.float64),
-                                          (design.shape[0],)))
-    return (residuals * scale) @ np.linalg.pinv(design * scale[:, None]).T
+    n_obs, n_coeffs = design.shape
+    noise_var = np.broadcast_to(np.asarray(noise_var, dtype=np.float64), (n_obs,))
+    exact = noise_var == 0
+    matrix = np.zeros((n_coeffs, n_obs))
+    scale = 1.0 / np.sqrt(noise_var[~exact])
+    weighted = design[~exact] * scale[:, None]
+    if not exact.any():
+        return (np.linalg.pinv(weighted) * scale).T
+    fit_exactly = np.linalg.pinv(design[exact])                      # (K, R0)
+    _, singular, vt = np.linalg.svd(design[exact])
+    tolerance = max(design.shape) * np.finfo(float).eps * (singular[0] if len(singular) else 0)
+    free = vt[int(np.sum(singular > tolerance)):].T                  # null space of A_0
+    within = free @ np.linalg.pinv(weighted @ free)                  # (K, R1)
+    matrix[:, exact] = fit_exactly - within @ (design[~exact] * scale[:, None]) @ fit_exactly
+    matrix[:, ~exact] = within * scale
+    return matrix.T
+
+
+def likelihood_only(design: np.ndarray, residuals: np.ndarray,
+                    noise_var: np.ndarray | float = 1.0) -> np.ndarray:
+    """The maximum-likelihood coefficients of ``residuals (N, R)``, ``(N, K)``: see
+    :func:`likelihood_only_matrix`."""
+    return residuals @ likelihood_only_matrix(design, noise_var)
 
 
 def log_evidence(design: np.ndarray, prior_cov: np.ndarray, noise_var: np.ndarray,

@@ -8,6 +8,7 @@ everything has been computed, each file atomically, results.json last.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from dataclasses import dataclass, field
@@ -16,7 +17,6 @@ from typing import Any
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
-from tqdm import tqdm
 
 from framework.analysis import PosteriorAnalysis, analyse_posterior
 from framework.bones import bone_lengths, rescale_bones
@@ -32,8 +32,9 @@ from framework.sequence_outputs import check_outputs_config
 from framework.video_input import (needs_images, real_context, synthetic_context,
                                    video_clip)
 from framework.plugin_manager import PluginRegistry
+from framework.progress import progress
 from framework.segments import (SegmentLayout, SegmentSet, augment_by_rotation, cut_segments,
-                                normalize_segments)
+                                iter_segment_chunks, normalize_segments)
 
 log = logging.getLogger(__name__)
 
@@ -248,6 +249,96 @@ def _without_nan(segments: SegmentSet) -> tuple[SegmentSet, int]:
     return segments.select(complete), int((~complete).sum())
 
 
+def _check_fit_chunk(cfg: DictConfig, plugins: dict[str, SelectedPlugin],
+                     registry: PluginRegistry) -> None:
+    """``segments.fit_chunk`` streams the training segments to ``prior.partial_fit``: the
+    prior must declare ``"partial_fit"``, and a chunk must be able to fit it (more
+    segments than a fixed K), since every call leaves a fitted prior."""
+    chunk = cfg.segments.get("fit_chunk")
+    if chunk is None:
+        return
+    prior = plugins["prior"]
+    if "partial_fit" not in prior.cls.capabilities:
+        streaming = [name for name in registry.names("prior")
+                     if "partial_fit" in registry.get("prior", name).capabilities]
+        raise ConfigError(
+            "segments.fit_chunk", f"prior '{prior.cls.name}' cannot be fitted from a stream "
+            f"of chunks: it does not declare 'partial_fit'; set segments.fit_chunk=null to "
+            f"fit it on the stacked training segments, or choose a prior that streams "
+            f"({', '.join(streaming) or 'none is installed'})")
+    k = getattr(prior.config, "n_components", None)
+    if getattr(prior.config, "explained_variance", None) is not None or not isinstance(k, int):
+        k = None                    # K follows the data: any two segments fit a prior
+    low = 2 if k is None else max(2, k + 1)
+    if chunk < low:
+        why = f" to fit K={k} (prior.n_components)" if k is not None else ""
+        raise ConfigError("segments.fit_chunk", f"must be at least {low}{why}: every chunk "
+                                                f"refits prior '{prior.cls.name}', got {chunk}")
+
+
+def fit_prior(prior: Prior, solver: Solver, clips: list[Clip], angles: list[float],
+              cfg: DictConfig, layout: SegmentLayout, rng: np.random.Generator
+              ) -> tuple[int, int]:
+    """Fit a fold's prior on its training clips (turned by ``angles``, cut, normalised,
+    without the segments that miss a marker) and let the solver learn from them; returns
+    the numbers of training segments used and left out.
+
+    ``segments.fit_chunk`` null: ``prior.fit`` on the segments stacked. An integer: the
+    segments are streamed to ``prior.partial_fit`` that many at a time
+    (:func:`~framework.segments.iter_segment_chunks`), never all held, unless the solver
+    learns from them in ``prepare`` (casadi_ipopt: bone lengths, hinges, floor, the
+    residual std), which needs them stacked: they are then cut at once for it, and the
+    prior still gets them in chunks.
+    """
+    chunk_rows = cfg.segments.get("fit_chunk")
+    if chunk_rows is None:
+        train, dropped = _without_nan(_cut(augment_by_rotation(clips, angles), cfg))
+        prior.fit(train.segments, rng)
+        solver.prepare(train.segments, layout)
+        return len(train), dropped
+    chunk_rows = int(chunk_rows)
+    needs_train = type(solver).prepare is not Solver.prepare
+    dropped = 0
+    if needs_train:
+        log.info("solver '%s' learns from the stacked training segments (prepare), so they "
+                 "are cut at once; the prior is still fitted chunk by chunk", solver.name)
+        train, dropped = _without_nan(_cut(augment_by_rotation(clips, angles), cfg))
+        chunks = (train.select(slice(i, i + chunk_rows))
+                  for i in range(0, len(train), chunk_rows))
+    else:
+        mode = _value(cfg.segments.normalize)
+
+        def complete(piece: SegmentSet) -> SegmentSet:
+            nonlocal dropped
+            normalized = normalize_segments(piece.segments, piece.layout, mode)
+            whole = np.isfinite(normalized).all(axis=1)
+            dropped += int((~whole).sum())
+            return SegmentSet(normalized, piece.sequence, piece.start,
+                              piece.layout).select(whole)
+
+        chunks = iter_segment_chunks(clips, angles, cfg.segments.length, cfg.segments.stride,
+                                     chunk_rows, complete)
+    n_train = 0
+    for chunk in progress(chunks, desc="prior: streaming", unit="chunk"):
+        try:
+            prior.partial_fit(chunk.segments, rng)
+        except ConfigError as exc:
+            more = n_train == 0 and next(chunks, None) is not None
+            if not more:
+                raise
+            raise ConfigError("segments.fit_chunk", f"prior '{prior.name}' cannot be fitted "
+                                                    f"on the first {len(chunk)} segments alone "
+                                                    f"({exc}); every chunk refits it, so make "
+                                                    f"segments.fit_chunk larger") from exc
+        n_train += len(chunk)
+    if n_train < 2:
+        raise ConfigError("segments", f"the prior needs at least 2 training segments, got "
+                                      f"{n_train}")
+    if needs_train:
+        solver.prepare(train.segments, layout)
+    return n_train, dropped
+
+
 def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
     """Compute every fold of the experiment; nothing is written."""
     started = time.perf_counter()
@@ -255,6 +346,7 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
                "analysis_s": 0.0}
     plugins = select_plugins(cfg, registry)
     _check_segment_config(cfg)
+    _check_fit_chunk(cfg, plugins, registry)
     check_outputs_config(cfg.outputs)
     if cfg.video.source not in ("rendered", "file"):
         raise ConfigError("video.source", f"must be rendered or file, got "
@@ -335,17 +427,15 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
     results: list[FoldResult] = []
     offset = 0
     for index, ((fold, test), seed) in enumerate(
-            zip(tqdm(tests, desc="folds", unit="fold", disable=None, leave=False), seeds)):
+            zip(progress(tests, desc="folds", unit="fold"), seeds)):
         fit_rng, observe_rng = (np.random.default_rng(s) for s in seed.spawn(2))
         tick = time.perf_counter()
-        train, dropped = _without_nan(_cut(augment_by_rotation(fold_clips(fold)[0], angles),
-                                           cfg))
+        prior: Prior = plugins["prior"].make()
+        n_train, dropped = fit_prior(prior, solver, fold_clips(fold)[0], angles, cfg, layout,
+                                     fit_rng)
         if dropped:
             log.info("fold %d: %d training segment(s) with missing markers left out",
                      index + 1, dropped)
-        prior: Prior = plugins["prior"].make()
-        prior.fit(train.segments, fit_rng)
-        solver.prepare(train.segments, layout)
         timings["fit_s"] += time.perf_counter() - tick
 
         tick = time.perf_counter()
@@ -395,10 +485,10 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
         for label, other in extra.items():
             estimates[label] = np.asarray(other.segments if other.segments is not None
                                           else prior.decode(other.coeffs))
-        results.append(FoldResult(index, fold, prior, len(train), test, batch, solution,
+        results.append(FoldResult(index, fold, prior, n_train, test, batch, solution,
                                   analysis, estimates, dropped, context, extra, agreement))
         log.info("fold %d/%d: test %s, %d train / %d test segments", index + 1, len(tests),
-                 ", ".join(fold.test), len(train), len(test))
+                 ", ".join(fold.test), n_train, len(test))
     timings["compute_s"] = time.perf_counter() - started
     return RunState(cfg, plugins, observation, train_pool, test_pool, layout, results, timings)
 
@@ -477,16 +567,37 @@ def estimator_metrics(state: RunState) -> dict:
         truth, sequence, view) for name in names}
 
 
+@contextlib.contextmanager
+def blas_threads(threads: int | None):
+    """Run with at most ``threads`` BLAS/OpenMP threads (None: the library's own count).
+
+    A fold's problems are small (a few hundred segments of a few hundred values), where a
+    multi-threaded BLAS loses more to waking and spinning its threads than it gains: on 2
+    cores the default run computes in 0.73 s with one thread and 2.25 s with two
+    (benchmarks/README.md)."""
+    if threads is None:
+        yield
+        return
+    if int(threads) < 1:
+        raise ConfigError("blas_threads", f"must be at least 1 (or null for the BLAS "
+                                          f"library's default), got {threads}")
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=int(threads)):
+        yield
+
+
 def run_experiment(cfg: DictConfig, registry: PluginRegistry, run_dir: Path) -> dict:
     """Run the experiment of ``cfg`` and write its outputs into ``run_dir``."""
     from framework import run_outputs
 
     started = time.perf_counter()
-    state = run_folds(cfg, registry)
-    metrics = estimator_metrics(state)
-    results = run_outputs.build_results(state, metrics)
-    results["timings"]["total_s"] = time.perf_counter() - started
-    run_outputs.write_outputs(state, results, Path(run_dir))
+    with blas_threads(cfg.get("blas_threads")):
+        state = run_folds(cfg, registry)
+        metrics = estimator_metrics(state)
+        results = run_outputs.build_results(state, metrics)
+        results["timings"]["total_s"] = time.perf_counter() - started
+        run_outputs.write_outputs(state, results, Path(run_dir))
     try:
         registry.manager.hook.bayesmotion_run_complete(run_dir=Path(run_dir), results=results)
     except Exception:  # a reporting plugin must not turn a finished run into a failure

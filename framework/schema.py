@@ -44,6 +44,10 @@ class SegmentsConfig:
     normalize: Normalization = Normalization.none
     # Training copies turned about the vertical axis; the paper added one turned by 90.
     augment_angles_deg: list[float] = field(default_factory=lambda: [0.0, 90.0])
+    # null: the prior is fitted on the fold's training segments stacked. N: they are cut
+    # and streamed to the prior's partial_fit N at a time, never all held (a prior that
+    # declares 'partial_fit', such as pca_gaussian); N must exceed the prior's K.
+    fit_chunk: Optional[int] = None
 
 
 @dataclass
@@ -111,6 +115,10 @@ class OutputsConfig:
 @dataclass
 class ExperimentConfig:
     seed: int = 0
+    # BLAS threads of the run: 1 is fastest for a fold's small matrices (the default run
+    # takes a third of the compute time); null leaves the library's count (all cores),
+    # worth it only for batches of ~1e5 segments or more in one closed-form solve.
+    blas_threads: Optional[int] = 1
     # Frames per second every source is resampled to (the paper worked at about 20).
     fps: float = 20.0
     # An npz file with `observations (N, R)` and optionally `mask (N, R)` to use instead of

@@ -7,6 +7,7 @@ x, y, z (DESIGN section 1), so ``segments.reshape(N, L, M, 3)`` recovers the fra
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable, Iterator, Optional
 
 import numpy as np
 
@@ -70,11 +71,8 @@ def segment_starts(n_frames: int, length: int, stride: int) -> np.ndarray:
     return np.arange(0, n_frames - length + 1, stride, dtype=np.int64)
 
 
-def cut_segments(clips: list[Clip], length: int, stride: int) -> SegmentSet:
-    """Cut every clip into windows of ``length`` frames, ``stride`` apart, flattened.
-
-    Clips shorter than ``length`` give no segments. All clips must share their markers.
-    """
+def _common_layout(clips: list[Clip], length: int) -> SegmentLayout:
+    """The segment layout of clips that must share their markers."""
     if not clips:
         raise ValueError("no clips to cut into segments")
     names = clips[0].marker_names
@@ -83,7 +81,15 @@ def cut_segments(clips: list[Clip], length: int, stride: int) -> SegmentSet:
             raise ValueError(
                 f"clip '{clip.name}' has markers {clip.marker_names}, but clip "
                 f"'{clips[0].name}' has {names}: one experiment needs one marker set")
-    layout = SegmentLayout(length, names, clips[0].sticks)
+    return SegmentLayout(length, names, clips[0].sticks)
+
+
+def cut_segments(clips: list[Clip], length: int, stride: int) -> SegmentSet:
+    """Cut every clip into windows of ``length`` frames, ``stride`` apart, flattened.
+
+    Clips shorter than ``length`` give no segments. All clips must share their markers.
+    """
+    layout = _common_layout(clips, length)
     rows, sequence, start = [], [], []
     for clip in clips:
         starts = segment_starts(clip.n_frames, length, stride)
@@ -117,6 +123,67 @@ def rotate_clip(clip: Clip, angle_deg: float) -> Clip:
 def augment_by_rotation(clips: list[Clip], angles_deg: list[float]) -> list[Clip]:
     """Every clip once per angle (the paper added one copy turned by 90 degrees)."""
     return [rotate_clip(clip, angle) for clip in clips for angle in angles_deg]
+
+
+def concatenate_segment_sets(parts: list[SegmentSet], layout: SegmentLayout) -> SegmentSet:
+    """The segments of ``parts`` one after the other (none: an empty set of ``layout``)."""
+    if not parts:
+        return SegmentSet(np.zeros((0, layout.dim)), np.zeros(0, dtype=object),
+                          np.zeros(0, dtype=np.int64), layout)
+    if len(parts) == 1:
+        return parts[0]
+    return SegmentSet(np.concatenate([p.segments for p in parts]),
+                      np.concatenate([p.sequence for p in parts]),
+                      np.concatenate([p.start for p in parts]), layout)
+
+
+def iter_segment_chunks(clips: list[Clip], angles_deg: list[float], length: int,
+                        stride: int, chunk_rows: int,
+                        transform: Optional[Callable[[SegmentSet], SegmentSet]] = None
+                        ) -> Iterator[SegmentSet]:
+    """The segments of ``cut_segments(augment_by_rotation(clips, angles_deg), length,
+    stride)``, in the same order, as chunks of ``chunk_rows`` segments (the last one
+    shorter), without ever holding them all: for training sets too large to stack, fed to
+    a prior's ``partial_fit``.
+
+    At most about two chunks and one rotated clip are held at a time; a long clip is cut a
+    chunk's worth of windows at a time. ``transform``, applied to every piece before it is
+    chunked, may change or drop rows (the runner normalises and leaves out segments with
+    missing markers), so chunks keep their size whatever it drops. Yields
+    :class:`SegmentSet` chunks (segments, sequence and start, as the batch cut gives them).
+    """
+    if chunk_rows < 1:
+        raise ValueError(f"chunk_rows must be at least 1, got {chunk_rows}")
+    if not angles_deg:
+        raise ValueError("needs at least one angle (0 keeps the data as it is)")
+    layout = _common_layout(clips, length)
+    pending: list[SegmentSet] = []
+    n_pending = 0
+    for clip in clips:
+        starts = segment_starts(clip.n_frames, length, stride)
+        if len(starts) == 0:
+            continue
+        for angle in angles_deg:
+            turned = rotate_clip(clip, angle)
+            for first in range(0, len(starts), chunk_rows):
+                piece_starts = starts[first:first + chunk_rows]
+                windows = np.stack([turned.markers[s:s + length] for s in piece_starts])
+                piece = SegmentSet(layout.flatten(windows),
+                                   np.full(len(piece_starts), turned.name, dtype=object),
+                                   piece_starts.copy(), layout)
+                if transform is not None:
+                    piece = transform(piece)
+                if len(piece) == 0:
+                    continue
+                pending.append(piece)
+                n_pending += len(piece)
+                while n_pending >= chunk_rows:
+                    merged = concatenate_segment_sets(pending, layout)
+                    yield merged.select(slice(0, chunk_rows))
+                    rest = merged.select(slice(chunk_rows, None))
+                    pending, n_pending = ([rest], len(rest)) if len(rest) else ([], 0)
+    if n_pending:
+        yield concatenate_segment_sets(pending, layout)
 
 
 def normalize_segments(segments: np.ndarray, layout: SegmentLayout, mode: str) -> np.ndarray:

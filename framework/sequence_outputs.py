@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from framework.progress import progress
+
 log = logging.getLogger(__name__)
 
 #: scipy's relative tolerances for the figure fit: the tracks it is fitted to are estimates
@@ -87,7 +89,8 @@ def write_sequence_outputs(state, run_dir: Path) -> tuple[dict, list[Path]]:
     model = None
     if options.figure_fit and state.layout.sticks:
         model = FigureModel.from_sticks(state.layout.marker_names, state.layout.sticks)
-    for sequence, (track, fold) in sequence_tracks(state).items():
+    for sequence, (track, fold) in progress(sequence_tracks(state).items(),
+                                            desc="sequences", unit="sequence"):
         clip = state.test_clips[sequence]
         item: dict[str, Any] = {"frames": int(track.shape[0])}
         truth = clip.markers

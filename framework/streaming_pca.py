@@ -6,7 +6,9 @@ the batch fit's SVD needs them all in memory at once. The mean and the scatter
 merged exactly (Chan, Golub and LeVeque's pairwise update, stable where a running sum of
 squares would cancel); the basis and variances are then the eigendecomposition of the
 scatter, as the SVD gives them: ``X - m = U S V^T`` has ``V`` for eigenvectors and ``S^2``
-for eigenvalues of the scatter.
+for eigenvalues of the scatter. The scatter squares the condition number that the SVD works
+with, so a variance is found to about ``eps`` times the largest (the SVD: ``eps`` times the
+geometric mean of the two); PcaGaussianPrior.partial_fit says what that means for a prior.
 """
 
 from __future__ import annotations

@@ -23,6 +23,7 @@ import numpy as np
 
 from framework.errors import DataError
 from framework.outputs import atomic_path_write, atomic_write
+from framework.progress import progress
 
 log = logging.getLogger(__name__)
 
@@ -107,7 +108,7 @@ def _read_folder(folder: Path, max_frames: int | None) -> np.ndarray:
                                 f"({', '.join(sorted(IMAGE_EXTENSIONS))})")
     files = files[:max_frames]
     frames = []
-    for path in files:
+    for path in progress(files, desc=f"reading {folder.name}", unit="frame"):
         image = read_image(path)
         if frames and image.shape != frames[0].shape:
             raise DataError(path, f"is {image.shape[1]}x{image.shape[0]} pixels but "
@@ -251,7 +252,7 @@ def _write_mp4(path: Path, frames: np.ndarray, fps: float) -> None:
                                       f"open an MP4 (mp4v) file of {width}x{height} pixels; "
                                       f"this OpenCV build may lack an MPEG-4 encoder (write "
                                       f"a .gif, or frames as PNG, instead)")
-            for frame in frames:
+            for frame in progress(frames, desc=f"writing {path.name}", unit="frame"):
                 writer.write(_to_bgr(frame))
         finally:
             writer.release()
@@ -305,7 +306,7 @@ def write_frames(folder: Path | str, frames: np.ndarray, prefix: str = "frame_")
     frames = to_uint8(frames)
     digits = max(5, len(str(len(frames) - 1)))
     paths = []
-    for i, frame in enumerate(frames):
+    for i, frame in enumerate(progress(frames, desc=f"writing {folder.name}", unit="frame")):
         ok, encoded = cv2.imencode(".png", frame if frame.ndim == 2 else _to_bgr(frame))
         if not ok:
             raise DataError(folder, f"frame {i} could not be encoded as PNG")

@@ -20,6 +20,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from framework.camera import ImageCamera
+from framework.progress import progress
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +85,7 @@ def panels(frames: np.ndarray, estimate: np.ndarray, figure_markers: np.ndarray,
     markers = np.full((n, camera.height, camera.width, 3), 255, np.uint8)
     on_image, off_image = camera.to_pixels(estimate[:n]), side.to_pixels(estimate[:n])
     truth_pixels = None if truth is None else side.to_pixels(truth[:n])
-    for t in range(n):
+    for t in progress(range(n), desc="drawing video", unit="frame"):
         draw_sticks(overlay[t], on_image[t], sticks, ESTIMATE_BGR)
         if truth_pixels is not None:
             draw_sticks(markers[t], truth_pixels[t], sticks, TRUTH_BGR)

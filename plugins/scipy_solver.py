@@ -59,13 +59,13 @@ from typing import ClassVar, Optional
 import numpy as np
 import scipy.linalg
 import scipy.optimize
-from tqdm import tqdm
 
 from framework.errors import ConfigError
 from framework.hookspecs import hookimpl
 from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
 from framework.mixture_components import MixtureStrategy, solve_with_mixture, strategy
+from framework.progress import progress
 from framework.segments import SegmentLayout
 from framework.starts import closed_form_estimates, depth_mirrored_starts, moment_matched
 
@@ -272,11 +272,13 @@ class _SegmentEnergy:
         alpha = self.to_alpha(z)[None]
         self.evaluations += 1
         segments = self.prior.decode(alpha)
-        energy = (self.prior.energy(alpha)
-                  + self.observation.energy(segments, self.row, self.layout))[0]
+        # The gradient first: a model that renders (edge sensors) then computes its
+        # predictions and their Jacobian in one pass and the energy reuses the predictions.
         gradient = (self.prior.energy_gradient(alpha)
                     + self.observation.energy_gradient(segments, self.row, self.layout)
                     @ self.prior.basis_)[0]
+        energy = (self.prior.energy(alpha)
+                  + self.observation.energy(segments, self.row, self.layout))[0]
         return float(energy), gradient @ self.transform.forward     # chain rule
 
     def _numerical_gradient(self, z: np.ndarray) -> np.ndarray:
@@ -404,7 +406,7 @@ class ScipySolver(Solver):
         converged = np.zeros(n, dtype=bool)
         tally = _Tally()
         cap = self.config.max_starts
-        for i in tqdm(range(n), desc="scipy", unit="segment", disable=None, leave=False):
+        for i in progress(range(n), desc="scipy", unit="segment"):
             energy = _SegmentEnergy(prior, observation, batch.select(slice(i, i + 1)), layout,
                                     metric.transform(i, prior_mean), analytic)
             best: _Run | None = None

@@ -459,3 +459,17 @@ def test_no_sticks_give_zero() -> None:
     markers = np.zeros((2, 3, 3))
     assert np.all(blur.responses(markers, (), camera, grid) == 0)
     assert blur.responses_jacobian(markers, (), camera, grid).shape == (2, 80, 9)
+
+
+def test_responses_come_with_the_jacobian_in_one_pass() -> None:
+    # The fused pass sums the very terms stick_responses sums, in another grouping: equal
+    # to rounding (1e-12 of the largest response).
+    pixels = figure_frames(4)
+    pixels[2, 1] = np.nan                         # a stick with a missing end adds nothing
+    centres = SensorGrid(10, 8).centres(ImageCamera(width=100, height=110))
+    responses, jacobian = model.stick_responses_and_jacobian(pixels, FIGURE_STICKS, centres,
+                                                             SIGMA, STRENGTH)
+    alone = model.stick_responses(pixels, FIGURE_STICKS, centres, SIGMA, STRENGTH)
+    np.testing.assert_allclose(responses, alone, rtol=0, atol=1e-12 * np.abs(alone).max())
+    np.testing.assert_array_equal(jacobian, model.stick_responses_jacobian(
+        pixels, FIGURE_STICKS, centres, SIGMA, STRENGTH))

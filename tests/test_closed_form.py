@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.errors import ObservationError
+from framework.errors import ConfigError, ObservationError
 from framework.interfaces import ObservationBatch
 from framework.segments import SegmentLayout, augment_by_rotation, cut_segments
 from plugins.closed_form import ClosedFormConfig, ClosedFormSolver, GainForm
@@ -181,3 +181,152 @@ def test_deepmimic_segments_match_dense():
     batch = obs.simulate(test.segments, test.layout, np.random.default_rng(10))
     check_against_dense(prior, obs, test.layout, batch, "information")
     check_against_dense(prior, obs, test.layout, batch, "covariance")
+
+
+# --- the batched product: chunks, float32, the finite check, mixture weights ----------------
+
+def mixed_problem(seed=11, n=40):
+    """Per-segment missing values and noise levels: many patterns, several chunks."""
+    prior, x = fitted_prior(seed=seed, n=120)
+    obs = ortho(noise_std=0.04, missing_fraction=0.2)
+    rng = np.random.default_rng(seed + 1)
+    batch = obs.simulate(x[:n], LAYOUT, rng)
+    noise = np.where(rng.random(batch.values.shape) < 0.5, 0.04, 0.08)
+    return prior, obs, ObservationBatch(batch.values, batch.mask, noise)
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 10_000])
+def test_chunks_give_the_unchunked_estimates(chunk):
+    prior, obs, batch = mixed_problem()
+    whole = solver(chunk_segments=10_000).solve(prior, obs, batch, LAYOUT)
+    chunked = solver(chunk_segments=chunk).solve(prior, obs, batch, LAYOUT)
+    # The same gains applied to the same rows: only the BLAS's summation order may differ.
+    np.testing.assert_allclose(chunked.coeffs, whole.coeffs, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(chunked.alternatives["likelihood_only"],
+                               whole.alternatives["likelihood_only"], rtol=1e-12, atol=1e-12)
+
+
+def test_float32_is_within_its_rounding_of_float64():
+    prior, x = fitted_prior(seed=12, n=200)
+    obs = ortho(noise_std=0.05)
+    batch64 = obs.simulate(x, LAYOUT, np.random.default_rng(13))
+    batch32 = ObservationBatch(batch64.values.astype(np.float32), batch64.mask)
+    assert batch32.values.dtype == np.float32          # kept, not promoted
+    exact = solver(likelihood_only=False).solve(prior, obs, batch64, LAYOUT)
+    rounded = solver(likelihood_only=False, precision="float32").solve(prior, obs, batch32,
+                                                                          LAYOUT)
+    assert rounded.coeffs.dtype == np.float64 and rounded.info["precision"] == "float32"
+    # Rounding the values and the gain to float32 and summing R products in float32 errs by
+    # at most (R + 2) eps32 |y| @ |G^T| per coefficient (a standard dot-product bound).
+    projection = obs.matrix(LAYOUT)
+    design = projection @ prior.basis_
+    gain = linear_gaussian_gain(design, prior.variances_, obs.noise_std(LAYOUT) ** 2)
+    bound = (design.shape[0] + 2) * np.finfo(np.float32).eps * (np.abs(batch64.values)
+                                                                @ np.abs(gain).T)
+    error = np.abs(rounded.coeffs - exact.coeffs)
+    assert (error <= bound).all()
+    assert error.max() > 0                                  # it really ran in float32
+
+
+def linear_gaussian_gain(design, variances, noise_var):
+    from framework.linear_gaussian import posterior
+    return posterior(design, variances, noise_var).gain
+
+
+def test_nan_in_a_late_chunk_is_refused_naming_the_segment():
+    prior, obs, batch = mixed_problem()
+    values = batch.values.copy()
+    row, col = 33, int(np.flatnonzero(batch.mask[33])[2])
+    values[row, col] = np.inf
+    with pytest.raises(ObservationError, match=f"segment {row}, row {col}"):
+        solver(chunk_segments=8).solve(prior, obs, ObservationBatch(values, batch.mask,
+                                                                    batch.noise_std), LAYOUT)
+
+
+@pytest.mark.parametrize("chunk", [0, -3])
+def test_chunk_size_must_be_positive(chunk):
+    with pytest.raises(ConfigError, match="solver.chunk_segments"):
+        solver(chunk_segments=chunk)
+
+
+def mixture_problem():
+    from plugins.gmm import GmmConfig, GmmPrior
+    rng = np.random.default_rng(14)
+    base = rng.normal(size=(300, LAYOUT.dim)) * np.linspace(1.0, 0.1, LAYOUT.dim)
+    x = np.concatenate([base[:150] + 1.5, base[150:] - 1.5])   # two clusters
+    prior = GmmPrior(GmmConfig(plugin="gmm", n_components=6, mixture_components=2)).fit(
+        x, np.random.default_rng(0))
+    return prior, x
+
+
+def explicit_mixture_mean(prior, obs, batch):
+    """Per segment: each component's posterior mean and marginal likelihood of the observed
+    values (the R x R Gaussian written out), weighted."""
+    mixture = prior.gaussian_mixture()
+    projection = obs.matrix(LAYOUT)
+    noise = obs.batch_noise_std(batch, LAYOUT)
+    out = []
+    for values, seen, std in zip(batch.values, batch.mask, noise):
+        a = projection[seen] @ prior.basis_
+        logs, means = [], []
+        for w, mu, cov in zip(mixture.weights, mixture.means, mixture.covariances):
+            predicted = projection[seen] @ (prior.mean_ + prior.basis_ @ mu)
+            cov_y = a @ cov @ a.T + np.diag(std[seen] ** 2)
+            r = values[seen] - predicted
+            means.append(mu + cov @ a.T @ np.linalg.solve(cov_y, r))
+            logs.append(np.log(w) - 0.5 * (r @ np.linalg.solve(cov_y, r)
+                                           + np.linalg.slogdet(2 * np.pi * cov_y)[1]))
+        weights = np.exp(np.array(logs) - np.max(logs))
+        out.append((weights / weights.sum()) @ np.array(means))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("chunk", [5, 1000])
+def test_mixture_weights_from_the_information_equal_the_explicit_evidence(chunk):
+    prior, x = mixture_problem()
+    obs = ortho(noise_std=0.2, missing_fraction=0.2)
+    batch = obs.simulate(x[::10], LAYOUT, np.random.default_rng(15))
+    solution = solver(chunk_segments=chunk).solve(prior, obs, batch, LAYOUT)
+    expected = explicit_mixture_mean(prior, obs, batch)
+    np.testing.assert_allclose(solution.alternatives["mixture_mean"], expected, rtol=RTOL,
+                               atol=RTOL * np.abs(expected).max())
+    # Not a trivial mixture: some segment's weight is shared between the components.
+    assert solution.info["posterior_weight_of_heaviest_component_mean"] < 0.9999
+
+
+def test_mixture_with_a_noise_free_value_uses_the_explicit_evidence():
+    prior, x = mixture_problem()
+    obs = ortho(noise_std=0.2)
+    batch = obs.simulate(x[::30], LAYOUT, np.random.default_rng(16))
+    # Keep fewer values than K so that A Lam A^T + Sigma stays invertible without noise.
+    mask = np.zeros_like(batch.mask)
+    mask[:, :5] = True
+    noise = np.full(batch.values.shape, 0.2)
+    noise[:, 0] = 0.0
+    exact = ObservationBatch(np.where(mask, batch.values, np.nan), mask, noise)
+    solution = solver().solve(prior, obs, exact, LAYOUT)
+    expected = explicit_mixture_mean(
+        prior, type("Noise", (), {"matrix": obs.matrix,
+                                  "batch_noise_std": lambda self, b, l: noise})(), exact)
+    np.testing.assert_allclose(solution.alternatives["mixture_mean"], expected, rtol=1e-8,
+                               atol=1e-8 * np.abs(expected).max())
+
+
+def test_likelihood_only_with_noise_free_values_is_the_limit_of_tiny_noise():
+    from framework.linear_gaussian import likelihood_only_matrix
+    rng = np.random.default_rng(17)
+    design = rng.normal(size=(9, 4))
+    noise = np.array([0.0, 0.0, 0.1, 0.2, 0.1, 0.3, 0.1, 0.1, 0.2]) ** 2
+    limit = likelihood_only_matrix(design, noise)
+    # The weighted estimate with the zero variances replaced by 1e-12 of the others is the
+    # limit up to O(1e-12) relative; 1e-8 leaves room for rounding in the SVDs.
+    nearly = likelihood_only_matrix(design, np.where(noise == 0, 1e-14, noise))
+    np.testing.assert_allclose(limit, nearly, rtol=1e-8, atol=1e-8)
+    residuals = rng.normal(size=(3, 9))
+    estimate = residuals @ limit
+    np.testing.assert_allclose(estimate @ design[:2].T, residuals[:, :2], atol=1e-12)
+    # Without zeros it is the weighted pseudo-inverse, as before.
+    scale = 1 / np.sqrt(noise[2:])
+    np.testing.assert_allclose(likelihood_only_matrix(design[2:], noise[2:]),
+                               (np.linalg.pinv(design[2:] * scale[:, None]) * scale).T,
+                               rtol=1e-12, atol=1e-12)

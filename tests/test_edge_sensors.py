@@ -146,3 +146,32 @@ def test_a_video_that_is_too_short_or_missing_is_refused(walk):
     obs.bind(ObservationContext(context.renderer, context.camera, {"other": np.zeros((5, 8, 10))}))
     with pytest.raises(ObservationError, match="no video frames for test sequence 'walk'"):
         obs.observe(segments, rng, {walk.name: walk.n_frames})
+
+
+def test_an_energy_and_gradient_step_renders_once(walk):
+    """An iterative solver's step (gradient, then energy, at one point) costs one fused
+    render: responses and Jacobian together, nothing rendered twice."""
+    from unittest import mock
+
+    from framework.interfaces import ObservationBatch
+
+    obs = bound(walk)
+    segments = cut_segments([walk], 10, 5)
+    x = segments.segments[:1]
+    batch = ObservationBatch(obs.predict(x, segments.layout) * 1.01,
+                             np.ones((1, obs.predict(x, segments.layout).shape[1]), bool))
+    renderer = obs.renderer
+    calls = {name: mock.patch.object(renderer, name, wraps=getattr(renderer, name))
+             for name in ("responses", "responses_jacobian", "responses_and_jacobian")}
+    spies = {name: patch.start() for name, patch in calls.items()}
+    try:
+        moved = x + 1e-3
+        gradient = obs.energy_gradient(moved, batch, segments.layout)
+        energy = obs.energy(moved, batch, segments.layout)
+    finally:
+        for patch in calls.values():
+            patch.stop()
+    assert spies["responses_and_jacobian"].call_count == 1
+    assert spies["responses"].call_count == 0
+    assert spies["responses_jacobian"].call_count == 0
+    assert np.isfinite(energy).all() and np.abs(gradient).max() > 0

@@ -17,7 +17,8 @@ from framework.segments import SegmentLayout, SegmentSet
 class ObservationBatch:
     """Observations of N segments, R values each.
 
-    ``values (N, R)``: the observed numbers, NaN where nothing was observed;
+    ``values (N, R)``: the observed numbers, NaN where nothing was observed (float64, or
+    float32 when given so);
     ``mask (N, R)``: True where a value was observed. Solvers use only masked-in values.
     ``noise_std (N, R)``: optional per-value standard deviations (user springs each carry
     their own); None means the model's :meth:`Observation.noise_std` for every segment.
@@ -28,7 +29,10 @@ class ObservationBatch:
     noise_std: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        values = np.asarray(self.values, dtype=np.float64)
+        values = np.asarray(self.values)
+        # float32 stays float32 (half the memory, for solvers that compute in it); any
+        # other type becomes float64.
+        values = values if values.dtype == np.float32 else values.astype(np.float64, copy=False)
         mask = np.asarray(self.mask, dtype=bool)
         if values.ndim != 2 or mask.shape != values.shape:
             raise ObservationError(

@@ -30,7 +30,9 @@ class Prior(Plugin):
     Like a scikit-learn estimator, ``fit`` learns the state (``mean_ (D,)``, ``basis_ (D, K)``,
     ``variances_ (K,)`` for Gaussian priors) and returns ``self``. Capabilities a prior may
     declare: ``"gaussian"`` (one Gaussian, ``gaussian_mixture()`` has C = 1),
-    ``"gaussian_mixture"`` (``gaussian_mixture()`` is exact), ``"sampling"``, ``"density"``.
+    ``"gaussian_mixture"`` (``gaussian_mixture()`` is exact), ``"sampling"``, ``"density"``,
+    ``"partial_fit"`` (:meth:`partial_fit` learns from a stream of chunks: the runner's
+    ``segments.fit_chunk`` needs it).
     """
 
     kind: ClassVar[str] = "prior"
@@ -41,6 +43,21 @@ class Prior(Plugin):
     @abstractmethod
     def fit(self, segments: np.ndarray, rng: np.random.Generator) -> "Prior":
         """Learn the prior from training segments ``(N, D)``; return ``self``."""
+
+    def partial_fit(self, segments: np.ndarray, rng: np.random.Generator | None = None
+                    ) -> "Prior":
+        """Optional: learn from one more chunk of training segments ``(n, D)``; return
+        ``self``.
+
+        Like scikit-learn's ``partial_fit``: successive calls see successive chunks of one
+        training set, and after each call the prior is fitted on every segment seen so far,
+        as :meth:`fit` would be on them stacked, while holding only what it needs to go on
+        (not the segments). A prior that provides it declares the capability
+        ``"partial_fit"``; the others refuse with this error.
+        """
+        raise NotImplementedError(
+            f"prior '{self.name}' cannot be fitted from a stream of segments (it does not "
+            f"declare 'partial_fit'); fit it on all the segments with fit()")
 
     @abstractmethod
     def log_density(self, coeffs: np.ndarray) -> np.ndarray:

@@ -69,6 +69,15 @@ class Renderer(Plugin):
         responses depend on that frame's markers only); with ``"gradient"``."""
         raise NotImplementedError(f"renderer '{self.name}' has no Jacobian")
 
+    def responses_and_jacobian(self, markers: np.ndarray,
+                               sticks: tuple[tuple[int, int], ...], camera: ImageCamera,
+                               grid: SensorGrid) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`responses` and :meth:`responses_jacobian` at once, what an iterative
+        solver asks for at every step. Renderers whose Jacobian is built from the terms of
+        the responses override this to compute both in one pass."""
+        return (self.responses(markers, sticks, camera, grid),
+                self.responses_jacobian(markers, sticks, camera, grid))
+
     def casadi_responses(self, markers, sticks: tuple[tuple[int, int], ...],
                          camera: ImageCamera, grid: SensorGrid):
         """The responses ``(grid.size, 1)`` of one frame's symbolic markers ``(M * 3, 1)``

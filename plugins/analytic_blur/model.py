@@ -233,8 +233,9 @@ def stick_responses(pixels: np.ndarray, sticks: Sticks | np.ndarray, centres: np
 
 
 def _jacobian_block(pixels: np.ndarray, sticks: np.ndarray, centres: np.ndarray,
-                    sigma: float, strength: float) -> np.ndarray:
-    """``d r / d pixels`` for a block of frames; see the module docstring for the form.
+                    sigma: float, strength: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(r, d r / d pixels)`` for a block of frames; see the module docstring for the form.
+    The responses come along for free: the derivatives need every term they are made of.
 
     With ``e = p1 - p0`` and ``w = q - p0``: ``da/de = h n / l``, ``dh/de = -a n / l``,
     ``dl/de = d``, ``da/dw = d``, ``dh/dw = n``, hence ::
@@ -264,7 +265,8 @@ def _jacobian_block(pixels: np.ndarray, sticks: np.ndarray, centres: np.ndarray,
         de = de_n * n + de_d * d
         per_end[:, comp, len(sticks):] = de
         per_end[:, comp, :len(sticks)] = -de - dw_n * n - dw_d * d
-    return _scatter(per_end, sticks, pixels.shape[1])
+    responses = np.where(geo.valid[..., None], sg * e, 0.0).sum(axis=1)
+    return responses, _scatter(per_end, sticks, pixels.shape[1])
 
 
 def _scatter(per_end: np.ndarray, sticks: np.ndarray, n_markers: int) -> np.ndarray:
@@ -284,14 +286,24 @@ def stick_responses_jacobian(pixels: np.ndarray, sticks: Sticks | np.ndarray,
     Zero for markers of no stick and for sticks with a non-finite end; zero-length sticks
     get the symmetric (zero) derivative, see the module docstring.
     """
+    return stick_responses_and_jacobian(pixels, sticks, centres, sigma, strength)[1]
+
+
+def stick_responses_and_jacobian(pixels: np.ndarray, sticks: Sticks | np.ndarray,
+                                 centres: np.ndarray, sigma: float, strength: float = 1.0
+                                 ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`stick_responses` and :func:`stick_responses_jacobian` in one pass over the
+    geometry, for a solver that needs both at the same point."""
     pixels, centres = _check_inputs(pixels, centres, sigma, strength)
     sticks = check_sticks(sticks, pixels.shape[1])
-    out = np.zeros((pixels.shape[0], len(centres), pixels.shape[1], 2))
+    responses = np.zeros((pixels.shape[0], len(centres)))
+    jacobian = np.zeros((pixels.shape[0], len(centres), pixels.shape[1], 2))
     if not len(sticks):
-        return out
+        return responses, jacobian
     for block in _frame_blocks(len(pixels), len(sticks) * len(centres)):
-        out[block] = _jacobian_block(pixels[block], sticks, centres, sigma, strength)
-    return out
+        responses[block], jacobian[block] = _jacobian_block(pixels[block], sticks, centres,
+                                                            sigma, strength)
+    return responses, jacobian
 
 
 def _casadi_points(pixels: Any) -> list[tuple[Any, Any]]:

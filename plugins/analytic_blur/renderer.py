@@ -94,13 +94,19 @@ class AnalyticBlurRenderer(Renderer):
                            grid: SensorGrid) -> np.ndarray:
         """``(T, grid.size, M * 3)``: the pixel Jacobian chained through ``A`` of
         :meth:`ImageCamera.pixel_matrix` (d pixels / d point)."""
+        return self.responses_and_jacobian(markers, sticks, camera, grid)[1]
+
+    def responses_and_jacobian(self, markers: np.ndarray, sticks: Sticks,
+                               camera: ImageCamera, grid: SensorGrid
+                               ) -> tuple[np.ndarray, np.ndarray]:
+        """Both in one pass (:func:`model.stick_responses_and_jacobian`)."""
         sigma, strength = self._params()
         frames = as_frames(markers)
-        pixel_jac = model.stick_responses_jacobian(camera.to_pixels(frames), sticks,
-                                                   grid.centres(camera), sigma, strength)
+        responses, pixel_jac = model.stick_responses_and_jacobian(
+            camera.to_pixels(frames), sticks, grid.centres(camera), sigma, strength)
         a, _ = camera.pixel_matrix()
         jac = pixel_jac @ a                                          # (T, S, M, 3)
-        return jac.reshape(jac.shape[0], jac.shape[1], -1)
+        return responses, jac.reshape(jac.shape[0], jac.shape[1], -1)
 
     def casadi_responses(self, markers: Any, sticks: Sticks, camera: ImageCamera,
                          grid: SensorGrid) -> Any:

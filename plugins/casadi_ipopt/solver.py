@@ -56,12 +56,12 @@ from enum import Enum
 from typing import ClassVar, Optional
 
 import numpy as np
-from tqdm import tqdm
 
 from framework.errors import ConfigError
 from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
 from framework.mixture_components import MixtureStrategy, solve_with_mixture, strategy
+from framework.progress import progress
 from framework.segments import SegmentLayout
 from plugins.casadi_ipopt.constraints import (CONSTRAINT_KINDS, LearntConstraints,
                                               bone_length_rows, foot_height_indices,
@@ -377,8 +377,7 @@ class CasadiIpoptSolver(Solver):
         failures: list[dict] = []
         total_iterations = 0
         start_coeffs = [(name, prior.encode(seg), seg) for name, seg in starts]
-        for i in tqdm(range(n), desc="casadi_ipopt", unit="segment", disable=None,
-                      leave=False):
+        for i in progress(range(n), desc="casadi_ipopt", unit="segment"):
             params = np.concatenate([values[i], weights[i], problem.fixed_params])
             best = None
             for name, alpha0, seg0 in start_coeffs:

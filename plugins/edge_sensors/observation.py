@@ -166,14 +166,19 @@ class EdgeSensorsObservation(Observation):
         for the energy, then the gradient, at the same point."""
         segments = np.ascontiguousarray(np.atleast_2d(segments), dtype=np.float64)
         key = (segments.shape, segments.tobytes(), layout)
-        if self._last is not None and self._last[0] == key and (
-                not jacobian or self._last[2] is not None):
+        same = self._last is not None and self._last[0] == key
+        if same and (not jacobian or self._last[2] is not None):
             return self._last[1], self._last[2]
         frames = self._frames(segments, layout)
         camera, grid = self.camera(segments, layout), self.grid
-        raw = self.renderer.responses(frames, layout.sticks, camera, grid)
-        blocks = (self.renderer.responses_jacobian(frames, layout.sticks, camera, grid)
-                  if jacobian else None)
+        if not jacobian:
+            raw, blocks = self.renderer.responses(frames, layout.sticks, camera, grid), None
+        elif same:   # the responses are known: only the Jacobian is missing
+            raw = self._last[1]
+            blocks = self.renderer.responses_jacobian(frames, layout.sticks, camera, grid)
+        else:
+            raw, blocks = self.renderer.responses_and_jacobian(frames, layout.sticks, camera,
+                                                               grid)
         self._last = (key, raw, blocks)
         return raw, blocks
 
@@ -195,9 +200,9 @@ class EdgeSensorsObservation(Observation):
                         layout: SegmentLayout) -> np.ndarray:
         """``dE/dx (N, D)`` frame by frame, without the block-diagonal Jacobian."""
         segments = np.atleast_2d(segments)
+        blocks = self._frame_jacobians(segments, layout)   # renders the responses as well
         scaled = self.weighted_residuals(segments, batch, layout) / self.batch_noise_std(
             batch, layout)
-        blocks = self._frame_jacobians(segments, layout)
         per_frame = np.einsum("fs,fsd->fd", scaled.reshape(len(blocks), -1), blocks)
         return per_frame.reshape(len(segments), layout.dim)
 

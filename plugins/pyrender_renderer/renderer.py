@@ -32,11 +32,11 @@ from pathlib import Path
 from typing import Any, ClassVar, Optional
 
 import numpy as np
-from tqdm import tqdm
 
 from framework.camera import ImageCamera
 from framework.errors import ConfigError
 from framework.interfaces import PluginConfig, Renderer
+from framework.progress import progress
 from plugins.pyrender_renderer import gl
 
 log = logging.getLogger(__name__)
@@ -398,8 +398,7 @@ class PyrenderRenderer(Renderer):
         index = np.array(sticks, dtype=np.int64).reshape(-1, 2)
         import pyrender
 
-        for t in tqdm(range(n_frames), desc="pyrender", unit="frame", disable=None,
-                      leave=False):
+        for t in progress(range(n_frames), desc="pyrender", unit="frame"):
             frame = markers[t]
             matrices, drawn = stick_matrices(frame[index[:, 0]], frame[index[:, 1]], radii)
             points = frame[joints]
