@@ -65,12 +65,19 @@ def prior(k: int) -> PcaGaussianPrior:
     return PcaGaussianPrior(PcaGaussianConfig(plugin="pca_gaussian", n_components=k))
 
 
-def stream(args) -> dict:
+def start_measuring(args) -> tuple[np.ndarray, int, int, np.random.Generator, float]:
+    """The real segments to draw from, the generator, and the peak RSS before the work
+    (tracemalloc started when asked): what both modes begin with."""
     base, n_frames, n_markers = real_segments()
     rng = np.random.default_rng(args.seed)
     before = peak_rss_mb()
     if args.tracemalloc:
         tracemalloc.start()
+    return base, n_frames, n_markers, rng, before
+
+
+def stream(args) -> dict:
+    base, n_frames, n_markers, rng, before = start_measuring(args)
     p = prior(args.k)
     making = fitting = 0.0
     started = time.perf_counter()
@@ -98,11 +105,7 @@ def stream(args) -> dict:
 
 
 def batch(args) -> dict:
-    base, n_frames, n_markers = real_segments()
-    rng = np.random.default_rng(args.seed)
-    before = peak_rss_mb()
-    if args.tracemalloc:
-        tracemalloc.start()
+    base, n_frames, n_markers, rng, before = start_measuring(args)
     tick = time.perf_counter()
     stacked = np.empty((args.batch_segments, base.shape[1]))
     for first in range(0, args.batch_segments, args.chunk):
