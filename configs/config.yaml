@@ -15,6 +15,7 @@ defaults:
   - renderer: null
   - video_renderer: null
   - experiment: null
+  - override hydra/job_logging: bayesmotion
   - _self_
 
 seed: 0
@@ -23,6 +24,16 @@ fps: 20.0
 hydra:
   job:
     chdir: false
+  # Each run gets a folder no other run has (TIME, or TIME-2 for a second command started
+  # in the same second); a folder given with hydra.run.dir is locked while a run uses it,
+  # and holds only the last run that ended in it (framework/run_directory.py).
+  run:
+    dir: ${bayesmotion.new_dir:outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}}
+  sweep:
+    dir: ${bayesmotion.new_dir:multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}}
+  # The run writes .hydra/ (config.yaml, hydra.yaml, overrides.yaml) and run.log itself,
+  # into its staging folder, so that they describe the run that finished in the folder.
+  output_subdir: null
   # In a sweep (-m), a job that fails leaves failure.json in its folder and the others go
   # on; this callback lists the failed jobs afterwards and makes the command exit 1.
   callbacks:

@@ -18,6 +18,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from framework.errors import DataError
+from framework.input_files import load_npz
 from framework.outputs import write_npz
 
 log = logging.getLogger(__name__)
@@ -49,19 +51,27 @@ def cache_key(path: Path | str, loader: str, options: dict[str, Any]) -> str:
 
 def cached_arrays(path: Path | str, loader: str, options: dict[str, Any],
                   compute: Callable[[], dict[str, np.ndarray]], *,
-                  enabled: bool = True) -> dict[str, np.ndarray]:
-    """``compute()``'s arrays for ``path``, from the cache when an entry exists."""
+                  enabled: bool = True,
+                  check: Callable[[dict[str, np.ndarray]], None] | None = None
+                  ) -> dict[str, np.ndarray]:
+    """``compute()``'s arrays for ``path``, from the cache when an entry exists.
+
+    ``check(arrays)`` raises ValueError for arrays that are not what ``compute`` makes
+    (the right names, shapes and types): an entry that reads as an npz but holds anything
+    else (a damaged disk, another program's file of the same name) is parsed again."""
     if not enabled:
         return compute()
     entry = cache_dir() / loader / f"{cache_key(path, loader, options)}.npz"
     if entry.is_file():
         try:
-            with np.load(entry, allow_pickle=False) as data:
-                arrays = {name: data[name] for name in data.files}
+            arrays = load_npz(entry, "cache entry")
+            if check is not None:
+                check(arrays)
             log.debug("cache hit for %s (%s)", path, entry)
             return arrays
-        except Exception as exc:  # a damaged entry is not the user's problem: parse again
-            log.warning("cache entry %s is unreadable (%s); parsing %s again", entry, exc, path)
+        except (DataError, ValueError, KeyError, TypeError) as exc:
+            # A damaged entry is not the user's problem: parse again, and replace it.
+            log.warning("cache entry %s is unusable (%s); parsing %s again", entry, exc, path)
     arrays = compute()
     try:
         write_npz(entry, arrays)

@@ -1,37 +1,48 @@
 """The ``bayesmotion`` command: Hydra experiment runs, and ``bayesmotion plugins``.
 
 ``bayesmotion [OVERRIDES]`` composes the config (``configs/config.yaml`` plus overrides such
-as ``prior=pca_gaussian prior.n_components=30``) and runs the experiment into Hydra's run
+as ``prior=pca_gaussian prior.n_components=30``) and runs the experiment into its run
 directory; ``-m`` sweeps. ``bayesmotion plugins`` lists the discovered plugins;
 ``bayesmotion collect SWEEP_DIR`` tabulates a sweep's jobs (:mod:`framework.collect`).
 
-Errors that are the user's input (:class:`framework.errors.BayesmotionError`) are printed as
-one line without a traceback and exit with status 2; Hydra's own config errors exit with 1.
-In a sweep, a job that fails (for any exception) writes ``failure.json`` into its run
-directory and the other jobs go on (:mod:`framework.sweeps`); the command then lists the
-failed jobs and exits with status 1.
+Every failure the program foresees (bad input, a bad config key or value, an impossible
+plugin combination, a busy or unwritable run directory, a full disk) is one line on
+stderr and exit status 2, Hydra's own composition errors included; anything else is a
+bug and prints its traceback with a line saying where to report it, exit status 1
+(:mod:`framework.console`). A run directory holds only the run that last ended in it:
+its outputs, or its ``failure.json`` (:mod:`framework.run_directory`). In a sweep each
+job runs in a process of its own, so that a job that fails, or whose process is killed,
+leaves its failure record and the others go on (:mod:`framework.sweeps`); the command
+then lists the failed jobs and exits with status 1.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
 from pathlib import Path
+from typing import Any
 
-from framework.errors import BayesmotionError
+from framework import console
+from framework.console import printable
 from framework.plugin_manager import PluginRegistry, discover
 
 CONFIG_PATH = "pkg://framework.configs"
-EXIT_USAGE = 2
+PROGRAM = "bayesmotion"
+EXIT_USAGE = console.EXIT_USAGE
 EXIT_JOBS_FAILED = 1
 
 
-def _print_plugins(registry: PluginRegistry, stream=sys.stdout) -> None:
+def _print_plugins(registry: PluginRegistry, stream=None) -> None:
+    stream = stream or sys.stdout
     rows = [(info.kind, info.name, info.distribution,
              ", ".join(sorted(info.capabilities)) or "-",
              "; ".join(f"{kind}: {', '.join(sorted(caps))}"
                        for kind, caps in info.cls.requires.items()) or "-")
             for info in registry]
+    rows = [tuple(printable(cell) for cell in row) for row in rows]
     header = ("kind", "name", "distribution", "capabilities", "requires")
     widths = [max(len(str(row[i])) for row in rows + [header]) for i in range(4)]
     print("  ".join(h.ljust(w) for h, w in zip(header, widths)) + "  " + header[4], file=stream)
@@ -41,12 +52,14 @@ def _print_plugins(registry: PluginRegistry, stream=sys.stdout) -> None:
     if registry.marker_sets:
         print("\nmarker sets (markers.set=NAME):", file=stream)
         for name, (marker_set, distribution) in sorted(registry.marker_sets.items()):
-            print(f"  {name} ({distribution}): {len(marker_set.markers)} markers, namings "
-                  f"{', '.join(marker_set.namings)}; {marker_set.description}", file=stream)
+            print(printable(f"  {name} ({distribution}): {len(marker_set.markers)} markers, "
+                            f"namings {', '.join(marker_set.namings)}; "
+                            f"{marker_set.description}"), file=stream)
     if registry.broken:
         print(f"\nbroken plugins ({len(registry.broken)}):", file=stream)
         for broken in registry.broken:
-            print(f"  {broken.name} ({broken.distribution}): {broken.reason}", file=stream)
+            print(printable(f"  {broken.name} ({broken.distribution}): {broken.reason}"),
+                  file=stream)
 
 
 def plugins_command(argv: list[str]) -> int:
@@ -66,17 +79,19 @@ def plugins_command(argv: list[str]) -> int:
     return 0
 
 
-def _print_matrix(registry: PluginRegistry, stream=sys.stdout) -> None:
+def _print_matrix(registry: PluginRegistry, stream=None) -> None:
     from framework.capabilities import compatibility_matrix
 
-    rows = compatibility_matrix(registry)
+    stream = stream or sys.stdout
+    rows = [tuple(printable(cell) for cell in row[:3]) + (row[3],)
+            for row in compatibility_matrix(registry)]
     header = ("prior", "observation", "solver")
     widths = [max(len(r[i]) for r in rows + [header]) for i in range(3)]
     print("  ".join(h.ljust(w) for h, w in zip(header, widths)) + "  runs", file=stream)
     for prior, observation, solver, problems in rows:
         verdict = "yes" if not problems else "no: " + "; ".join(problems)
         print("  ".join(c.ljust(w) for c, w in zip((prior, observation, solver), widths))
-              + "  " + verdict, file=stream)
+              + "  " + printable(verdict), file=stream)
 
 
 def collect_command(argv: list[str]) -> int:
@@ -92,15 +107,11 @@ def collect_command(argv: list[str]) -> int:
     parser.add_argument("--output", "-o", type=Path, metavar="FILE.csv", default=None,
                         help="where to write the CSV (default: SWEEP_DIR/summary.csv)")
     args = parser.parse_args(argv)
-    try:
-        table = collect(args.sweep_dir)
-        output = write_csv(table, args.output or args.sweep_dir / "summary.csv")
-    except BayesmotionError as exc:
-        print(f"bayesmotion collect: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    print(markdown_table(table))
-    print(f"bayesmotion collect: {len(table.rows)} jobs, {table.n_failed} failed; wrote "
-          f"{output}", file=sys.stderr)
+    table = collect(args.sweep_dir)
+    output = write_csv(table, args.output or args.sweep_dir / "summary.csv")
+    print(printable(markdown_table(table), keep_newlines=True))
+    print(printable(f"bayesmotion collect: {len(table.rows)} jobs, {table.n_failed} failed; "
+                    f"wrote {output}"), file=sys.stderr)
     return 0
 
 
@@ -111,78 +122,152 @@ def _report_sweep() -> int:
     outcome, sweeps.last_outcome = sweeps.last_outcome, None
     if outcome is None or not outcome.failed:
         return 0
-    print(f"bayesmotion: {len(outcome.failed)} job(s) of the sweep in {outcome.sweep_dir} "
-          f"failed (each left a {sweeps.FAILURE_FILE}):", file=sys.stderr)
+    print(printable(f"bayesmotion: {len(outcome.failed)} job(s) of the sweep in "
+                    f"{outcome.sweep_dir} failed (each left a {sweeps.FAILURE_FILE}):"),
+          file=sys.stderr)
     for failed in outcome.failed:
-        print(f"  {failed.describe(outcome.sweep_dir)}", file=sys.stderr)
+        print(f"  {printable(failed.describe(outcome.sweep_dir))}", file=sys.stderr)
     return EXIT_JOBS_FAILED
 
 
-def _run_sweep_job(cfg, registry: PluginRegistry, run_dir: Path, hydra_cfg) -> dict | None:
-    """One job of a sweep: its failure is recorded in its run directory, not raised, so
-    that the launcher goes on with the other jobs."""
-    from framework import sweeps
-    from framework.runner import run_experiment
+def write_hydra_files(folder: Path, cfg: Any, hydra_cfg: Any) -> None:
+    """Hydra's record of a job, ``.hydra/config.yaml``, ``hydra.yaml`` and
+    ``overrides.yaml`` (what Hydra writes with ``hydra.output_subdir=.hydra``), written
+    into the run's staging folder so that it is committed with the run."""
+    from omegaconf import OmegaConf
 
-    job = hydra_cfg.job.get("num")
-    overrides = list(hydra_cfg.overrides.task)
-    sweeps.clear_failure(run_dir)
-    sweeps.apply_launcher_threads(job)
-    try:
-        return run_experiment(cfg, registry, run_dir)
-    except Exception as exc:  # every failure, a bug's too: the sweep must go on
-        sweeps.record_failure(run_dir, exc, overrides, job)
-        return None
+    from framework.outputs import write_text
+
+    record = Path(folder) / ".hydra"
+    write_text(record / "config.yaml", OmegaConf.to_yaml(cfg))
+    write_text(record / "hydra.yaml", OmegaConf.to_yaml(OmegaConf.create({"hydra": hydra_cfg})))
+    write_text(record / "overrides.yaml", OmegaConf.to_yaml(hydra_cfg.overrides.task))
 
 
-def _run_hydra(registry: PluginRegistry) -> None:
+def _job_setup(cfg: Any, hydra_cfg: Any, stack: contextlib.ExitStack):
+    """What every run adds to its staging folder first: Hydra's record, and the log."""
+    from framework.logs import run_log
+
+    def setup(staging: Path) -> None:
+        write_hydra_files(staging, cfg, hydra_cfg)
+        stack.enter_context(run_log(staging))
+
+    return setup
+
+
+def _run_hydra(registry: PluginRegistry) -> int:
     import hydra
     from hydra.core.hydra_config import HydraConfig
+    from hydra.errors import HydraException
     from hydra.types import RunMode
     from omegaconf import DictConfig
+    from omegaconf.errors import OmegaConfBaseException
 
+    from framework import sweeps
+    from framework.config_checks import hydra_error
+    from framework.run_directory import register_resolvers
     from framework.runner import run_experiment
     from framework.schema import store_schema
 
+    register_resolvers()
     store_schema()
     registry.store_configs()
+    outcome: dict[str, Any] = {}
 
     @hydra.main(config_path=CONFIG_PATH, config_name="config", version_base="1.3")
     def experiment(cfg: DictConfig) -> float | None:
         hydra_cfg = HydraConfig.get()
         run_dir = Path(hydra_cfg.runtime.output_dir)
         if hydra_cfg.mode == RunMode.MULTIRUN:
-            results = _run_sweep_job(cfg, registry, run_dir, hydra_cfg)
-            if results is None:
-                return None
-        else:
-            try:
-                results = run_experiment(cfg, registry, run_dir)
-            except BayesmotionError as exc:
-                # One line, no traceback: the message names the file, key or plugin to fix.
-                print(f"bayesmotion: error: {exc}", file=sys.stderr)
-                sys.exit(EXIT_USAGE)
-        if "bayes" not in results["metrics"]:
-            print(f"bayesmotion: no truth to score against; outputs in {run_dir}")
+            results = sweeps.run_job(cfg, registry, run_dir, hydra_cfg,
+                                     lambda stack: _job_setup(cfg, hydra_cfg, stack))
+            return _announce(results, run_dir)
+        try:
+            with contextlib.ExitStack() as stack:
+                results = run_experiment(cfg, registry, run_dir,
+                                         setup=_job_setup(cfg, hydra_cfg, stack),
+                                         overrides=list(hydra_cfg.overrides.task))
+        except BaseException as exc:  # noqa: BLE001 - reported by main(), not by Hydra
+            # Raised from here, Hydra would print its own lines about the job first.
+            outcome["error"] = exc
             return None
-        metric = results["metrics"]["bayes"]["mpjpe_depth_aligned_mm"]
-        print(f"bayesmotion: depth-aligned MPJPE {metric:.1f} mm; outputs in {run_dir}")
-        return metric
+        return _announce(results, run_dir)
 
-    experiment()
+    # Hydra's composition errors propagate (instead of Hydra's several lines and exit 1)
+    # so that main() prints them as one line like every other input error.
+    previous = os.environ.get("HYDRA_FULL_ERROR")
+    os.environ["HYDRA_FULL_ERROR"] = "1"
+    try:
+        experiment()
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise hydra_error(exc, _group_options(registry)) from None
+    finally:
+        if previous is None:
+            os.environ.pop("HYDRA_FULL_ERROR", None)
+        else:
+            os.environ["HYDRA_FULL_ERROR"] = previous
+    if "error" in outcome:
+        raise outcome["error"]
+    return _report_sweep()
+
+
+def _announce(results: dict | None, run_dir: Path) -> float | None:
+    if results is None:
+        return None
+    if "bayes" not in results["metrics"]:
+        print(printable(f"bayesmotion: no truth to score against; outputs in {run_dir}"))
+        return None
+    metric = results["metrics"]["bayes"]["mpjpe_depth_aligned_mm"]
+    print(printable(f"bayesmotion: depth-aligned MPJPE {metric:.1f} mm; outputs in {run_dir}"))
+    return metric
+
+
+def _group_options(registry: PluginRegistry) -> dict[str, list[str]]:
+    from framework.plugin_manager import ALIASES
+
+    options = {kind: registry.names(kind) for kind in ("source", "prior", "observation",
+                                                       "solver", "renderer")}
+    for kind, aliases in ALIASES.items():
+        for alias in aliases:
+            options[alias] = options.get(kind, [])
+    return options
+
+
+def plugin_modules(registry: PluginRegistry | None) -> dict[str, str]:
+    """Module name -> "plugin 'NAME' (DISTRIBUTION)" of every third-party plugin, to say
+    whose bug an unforeseen exception is."""
+    import framework
+
+    if registry is None:
+        return {}
+    own = f"bayesmotion {framework.__version__}"
+    return {info.module: f"'{info.name}' ({info.distribution})" for info in registry
+            if info.distribution != own}
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``bayesmotion`` console script."""
+    from framework.run_directory import terminate_on_sigterm
+
     if argv is not None:
-        sys.argv = [sys.argv[0] if sys.argv else "bayesmotion", *argv]
+        sys.argv = [sys.argv[0] if sys.argv else PROGRAM, *argv]
     args = sys.argv[1:]
-    if args[:1] == ["plugins"]:
-        return plugins_command(args[1:])
-    if args[:1] == ["collect"]:
-        return collect_command(args[1:])
-    _run_hydra(discover())
-    return _report_sweep()
+    registry = None
+    program = PROGRAM if args[:1] not in (["plugins"], ["collect"]) else f"{PROGRAM} {args[0]}"
+    try:
+        with terminate_on_sigterm():
+            if args[:1] == ["plugins"]:
+                return plugins_command(args[1:])
+            if args[:1] == ["collect"]:
+                return collect_command(args[1:])
+            registry = discover()
+            return _run_hydra(registry)
+    except SystemExit:
+        raise
+    except BaseException as exc:  # noqa: BLE001 - every failure ends as one line or a report
+        return console.handle(program, exc, plugin_modules(registry))
+    finally:
+        console.flush_quietly()
 
 
 if __name__ == "__main__":

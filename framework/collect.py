@@ -1,9 +1,10 @@
 """``bayesmotion collect SWEEP_DIR``: one table of every job of a sweep.
 
 A sweep (``bayesmotion -m ...``) leaves one run directory per job under its
-``hydra.sweep.dir``, next to Hydra's ``multirun.yaml``; each job directory has
-``.hydra/overrides.yaml`` (the job's own overrides) and either ``results.json`` (DESIGN
-section 3) or, when the job failed, ``failure.json`` (:mod:`framework.sweeps`). Comparing
+``hydra.sweep.dir``, next to Hydra's ``multirun.yaml``; each job directory holds either the
+job's finished run (``results.json``, DESIGN section 3, and ``.hydra/overrides.yaml``, the
+job's own overrides) or, when the job failed or its process died, its ``failure.json``
+alone, which names the overrides too (:mod:`framework.run_directory`). Comparing
 the jobs means opening every one of them, so this module reads them all into one
 :class:`SweepTable`, one row per job:
 
@@ -11,9 +12,9 @@ the jobs means opening every one of them, so this module reads them all into one
 * the swept overrides: every override key whose value is not the same in all jobs, in the
   order they were given (the overrides every job shares are kept in
   :attr:`SweepTable.constant`, shown above the markdown table, not as columns);
-* ``status``: ``ok``, ``failed: MESSAGE`` (from failure.json, which wins over a results.json
-  an earlier sweep may have left in the same folder) or ``missing: ...`` for a job that
-  left neither (still running, or killed);
+* ``status``: ``ok``, ``failed: MESSAGE`` (from failure.json; ``failed (killed): ...`` for a
+  job whose process was killed) or ``missing: ...`` for a job that left neither (still
+  running, or the whole sweep was killed);
 * the metrics: for each estimator in results.json ``metrics`` (``bayes``,
   ``likelihood_only``, ...) its scalar numbers, as ``ESTIMATOR.KEY`` (the per-sequence
   breakdowns stay in each results.json);
@@ -28,7 +29,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import logging
 import math
 import re
@@ -37,8 +37,9 @@ from pathlib import Path
 from typing import Any
 
 from framework.errors import DataError
+from framework.input_files import load_json, regular_file
 from framework.outputs import write_text
-from framework.sweeps import FAILURE_FILE, RESULTS_FILE
+from framework.run_directory import FAILURE_FILE, RESULTS_FILE, WORK_PREFIX
 
 log = logging.getLogger(__name__)
 
@@ -72,12 +73,7 @@ def _job_sort_key(name: str) -> tuple:
 
 
 def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise DataError(path, f"not valid JSON ({exc.msg})", line=exc.lineno) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(path, f"cannot be read: {exc}") from None
+    data = load_json(path, "JSON file")
     if not isinstance(data, dict):
         raise DataError(path, f"expected a JSON object, found {type(data).__name__}")
     return data
@@ -86,6 +82,7 @@ def _read_json(path: Path) -> dict[str, Any]:
 def _read_overrides(path: Path) -> list[str]:
     from omegaconf import OmegaConf
 
+    regular_file(path, "overrides file")
     try:
         overrides = OmegaConf.to_container(OmegaConf.load(path))
     except Exception as exc:  # yaml and omegaconf raise many types for a damaged file
@@ -102,8 +99,15 @@ def split_override(override: str) -> tuple[str, str]:
     return key.strip(), value.strip() if sep else ""
 
 
+def _is_job(folder: Path) -> bool:
+    """A job's folder holds its finished run (with ``.hydra/overrides.yaml``), its
+    failure record, or (still running, or killed) the lock and staging folder of a run."""
+    return ((folder / OVERRIDES_FILE).is_file() or (folder / FAILURE_FILE).is_file()
+            or any(p.name.startswith(WORK_PREFIX) for p in folder.iterdir()))
+
+
 def find_jobs(sweep_dir: Path) -> list[Path]:
-    """The job directories of a sweep: those with Hydra's ``.hydra/overrides.yaml``."""
+    """The job directories of a sweep (:func:`_is_job`), in job order."""
     sweep_dir = Path(sweep_dir)
     if not sweep_dir.exists():
         raise DataError(sweep_dir, "no such directory")
@@ -115,12 +119,15 @@ def find_jobs(sweep_dir: Path) -> list[Path]:
                 else "not a sweep directory")
         raise DataError(sweep_dir, f"{what} (no {MULTIRUN_FILE}); give the folder of a "
                                    f"sweep (bayesmotion -m ...), e.g. multirun/DATE/TIME")
-    jobs = sorted((path.parent.parent for path in sweep_dir.rglob(str(OVERRIDES_FILE))
-                   if path.parent.parent != sweep_dir),
+    jobs = sorted((folder for folder in sweep_dir.rglob("*")
+                   if folder.is_dir() and not folder.name.startswith(".") and _is_job(folder)
+                   and not any(part.startswith(".")
+                               for part in folder.relative_to(sweep_dir).parts)),
                   key=lambda job: _job_sort_key(job.relative_to(sweep_dir).as_posix()))
     if not jobs:
         raise DataError(sweep_dir, f"a sweep directory with no job directories (none has "
-                                   f"{OVERRIDES_FILE.as_posix()}); did the sweep start?")
+                                   f"{OVERRIDES_FILE.as_posix()} or {FAILURE_FILE}); did "
+                                   f"the sweep start?")
     return jobs
 
 
@@ -132,15 +139,28 @@ def _scalars(data: Any, prefix: str) -> dict[str, Cell]:
             if isinstance(value, (int, float, str, bool)) or value is None}
 
 
+def _failure_overrides(record: dict[str, Any], path: Path) -> list[str]:
+    overrides = record.get("overrides", [])
+    if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
+        raise DataError(path, "'overrides' should be a list of overrides such as 'prior=gmm'")
+    return overrides
+
+
 def _job_row(job_dir: Path) -> tuple[list[str], dict[str, Cell]]:
-    overrides = _read_overrides(job_dir / OVERRIDES_FILE)
     failure, results = job_dir / FAILURE_FILE, job_dir / RESULTS_FILE
     row: dict[str, Cell] = {}
-    if failure.is_file():
+    overrides = (_read_overrides(job_dir / OVERRIDES_FILE)
+                 if (job_dir / OVERRIDES_FILE).is_file() else [])
+    if failure.is_file():           # a failed job leaves its failure record alone
         record = _read_json(failure)
         message = " ".join(str(record.get("error", "unknown error")).split())
-        row[STATUS] = f"failed: {message}"
-    elif results.is_file():
+        status = str(record.get("status", "failed"))
+        row[STATUS] = f"failed: {message}" if status == "failed" else (
+            f"failed ({status}): {message}")
+        if "overrides" in record:   # the record names them: it has no .hydra beside it
+            overrides = _failure_overrides(record, failure)
+        return overrides, row
+    if results.is_file():
         data = _read_json(results)
         if "schema_version" not in data:
             raise DataError(results, "not a bayesmotion results.json (no schema_version)")

@@ -14,18 +14,27 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from framework import console
 from framework.clip import Clip
-from framework.errors import BayesmotionError, ConfigError, DataError
+from framework.console import printable
+from framework.errors import ConfigError, DataError
+from framework.input_files import regular_file
 from framework.interfaces import Source
+from framework.logs import EscapingFormatter
 from framework.plugin_manager import PluginRegistry, discover
+from framework.run_directory import terminate_on_sigterm
 
 log = logging.getLogger(__name__)
-EXIT_USAGE = 2
+PROGRAM = "bayesmotion-data"
+EXIT_USAGE = console.EXIT_USAGE
+#: The highest rate --fps takes (the experiment's `fps` has the same bound).
+MAX_FPS = 1000.0
 
 
 def source_for(path: Path, registry: PluginRegistry) -> Source:
@@ -48,8 +57,7 @@ def source_for(path: Path, registry: PluginRegistry) -> Source:
 
 def read_clip(path: Path, fps: float | None, marker_set: str | None,
               registry: PluginRegistry) -> Clip:
-    if not path.is_file():
-        raise DataError(path, "no such file")
+    regular_file(path, "motion file")
     clip = source_for(path, registry).load_file(path, fps)
     if marker_set:
         clip = registry.marker_set(marker_set).apply(clip)
@@ -101,23 +109,34 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``bayesmotion-data`` console script."""
+    """Entry point of the ``bayesmotion-data`` console script: one line and exit status 2
+    for any foreseen failure (a bad file, an unwritable output), a traceback and a report
+    line for a bug (:mod:`framework.console`)."""
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s")
-    registry = discover()
+    handler = logging.StreamHandler()
+    handler.setFormatter(EscapingFormatter("%(levelname)s: %(message)s"))
+    logging.basicConfig(level=logging.WARNING, handlers=[handler])
+    registry = None
     try:
-        if args.command == "info":
-            print(describe(read_clip(args.file, None, None, registry), registry))
-        else:
-            if args.fps is not None and not args.fps > 0:
-                raise ConfigError("--fps", f"must be positive, got {args.fps}")
-            clip = read_clip(args.input, args.fps, args.markers, registry)
-            written = write_clip(clip, args.output)
-            print(f"wrote {written}: {clip.n_frames} frames of {clip.n_markers} markers at "
-                  f"{clip.fps:g} fps")
-    except BayesmotionError as exc:
-        print(f"bayesmotion-data: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        with terminate_on_sigterm():
+            registry = discover()
+            if args.command == "info":
+                text = describe(read_clip(args.file, None, None, registry), registry)
+                print(printable(text, keep_newlines=True))
+            else:
+                if args.fps is not None and not (math.isfinite(args.fps)
+                                                 and 0 < args.fps <= MAX_FPS):
+                    raise ConfigError("--fps", f"must be in (0, {MAX_FPS:g}], got {args.fps}")
+                clip = read_clip(args.input, args.fps, args.markers, registry)
+                written = write_clip(clip, args.output)
+                print(printable(f"wrote {written}: {clip.n_frames} frames of "
+                                f"{clip.n_markers} markers at {clip.fps:g} fps"))
+    except BaseException as exc:  # noqa: BLE001 - one line, or a bug report
+        from framework.cli import plugin_modules
+
+        return console.handle(PROGRAM, exc, plugin_modules(registry))
+    finally:
+        console.flush_quietly()
     return 0
 
 

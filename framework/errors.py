@@ -42,6 +42,11 @@ class ObservationError(BayesmotionError, ValueError):
     """Observations that cannot be used as given (NaN where a value is claimed, bad shapes)."""
 
 
+class NumericalError(BayesmotionError, ArithmeticError):
+    """A computed number that is NaN or infinite, caught where it arose; the message names
+    the step and the plugin that produced it, and the segment or key where it appeared."""
+
+
 class PluginError(BayesmotionError):
     """A plugin that cannot be found, loaded or combined with the others."""
 

@@ -17,13 +17,14 @@ from typing import Any, ClassVar, Optional
 
 import numpy as np
 
+from framework.config_checks import number
 from framework.cache import cached_arrays
 from framework.clip import Clip
 from framework.errors import ConfigError, DataError
 from framework.interfaces.base import PluginConfig
 from framework.interfaces.source import Source
 from framework.progress import progress
-from framework.resample import resample_positions, trim
+from framework.resample import MAX_FRAMES, resample_positions, resampled_count, trim
 
 log = logging.getLogger(__name__)
 
@@ -48,6 +49,31 @@ class ParsedMotion:
                 "sticks": np.array(self.sticks, dtype=np.int64).reshape(-1, 2),
                 "units": np.array(self.units)}
 
+    @staticmethod
+    def check_arrays(arrays: dict[str, np.ndarray]) -> None:
+        """Raise ValueError unless ``arrays`` are what :meth:`to_arrays` makes: positions
+        ``(T, M, 3)`` floats (NaN for gaps, nothing infinite), M names, a positive finite
+        rate, sticks joining two of the M points, and the units."""
+        missing = {"positions", "names", "fps", "sticks", "units"} - set(arrays)
+        if missing:
+            raise ValueError(f"no array {', '.join(sorted(missing))}")
+        positions, names = arrays["positions"], arrays["names"]
+        if positions.dtype.kind != "f" or positions.ndim != 3 or positions.shape[2] != 3:
+            raise ValueError(f"positions of shape {positions.shape} and type "
+                             f"{positions.dtype}, not (T, M, 3) floats")
+        if np.isinf(positions).any():
+            raise ValueError("infinite positions")
+        if names.ndim != 1 or names.dtype.kind != "U" or len(names) != positions.shape[1]:
+            raise ValueError(f"{names.shape} names for {positions.shape[1]} points")
+        fps, sticks = arrays["fps"], arrays["sticks"]
+        if fps.shape != () or fps.dtype.kind != "f" or not (np.isfinite(fps) and fps > 0):
+            raise ValueError(f"frame rate {fps!r}")
+        if (sticks.ndim != 2 or sticks.shape[1] != 2 or sticks.dtype.kind not in "iu"
+                or (sticks.size and (sticks.min() < 0 or sticks.max() >= len(names)))):
+            raise ValueError(f"sticks of shape {sticks.shape} do not join the points")
+        if arrays["units"].shape != () or arrays["units"].dtype.kind != "U":
+            raise ValueError("units is not one string")
+
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "ParsedMotion":
         return cls(arrays["positions"], tuple(str(n) for n in arrays["names"]),
@@ -68,9 +94,9 @@ class FileSourceConfig(PluginConfig):
     """
 
     paths: list[str] = field(default_factory=list)
-    scale: Optional[float] = None
-    trim_start_s: float = 0.0
-    trim_end_s: Optional[float] = None
+    scale: Optional[float] = number(None, gt=0, le=1e6)
+    trim_start_s: float = number(0.0, ge=0, le=1e7)
+    trim_end_s: Optional[float] = number(None, ge=0, le=1e7)
     cache: bool = True
 
 
@@ -94,7 +120,8 @@ class FileSource(Source):
         """:meth:`read_file` through the on-disk cache."""
         enabled = bool(getattr(self.config, "cache", True))
         arrays = cached_arrays(path, self.name, self.cache_options(path),
-                               lambda: self.read_file(path).to_arrays(), enabled=enabled)
+                               lambda: self.read_file(path).to_arrays(), enabled=enabled,
+                               check=ParsedMotion.check_arrays)
         return ParsedMotion.from_arrays(arrays)
 
     def files(self) -> list[Path]:
@@ -130,6 +157,11 @@ class FileSource(Source):
             raise DataError(path, f"no frames left after trimming to "
                                   f"[{cfg.trim_start_s}, {cfg.trim_end_s}] s")
         rate = motion.fps if fps is None else float(fps)
+        count = resampled_count(positions.shape[0], motion.fps, rate)
+        if not count <= MAX_FRAMES:
+            raise DataError(path, f"{positions.shape[0]} frames at {motion.fps:g} fps would "
+                                  f"become {count:.3g} frames at {rate:g} fps, more than "
+                                  f"{MAX_FRAMES}: is its frame rate right?")
         positions = resample_positions(positions, motion.fps, rate)
         return Clip(path.stem, positions, rate, motion.names, motion.sticks, str(path),
                     {"source_fps": motion.fps, "units": motion.units, **motion.metadata})

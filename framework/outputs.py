@@ -2,6 +2,9 @@
 
 Every file is written to a temporary name in its final folder, flushed, then renamed over
 its final name: readers see the old file or the complete new one, never a partial one.
+Temporary files are created private (``tempfile.mkstemp`` makes them 0600) and given the
+permissions a plain ``open`` would have given them, ``0666`` less the user's umask, before
+they take their final name, so outputs are shared exactly as the user's other files are.
 """
 
 from __future__ import annotations
@@ -16,6 +19,31 @@ from typing import Any, Callable, IO
 import numpy as np
 
 
+def current_umask() -> int:
+    """The process's file-creation mask. Linux reports it in /proc (reading it there
+    changes nothing); elsewhere it is read by setting and restoring it."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def file_mode() -> int:
+    """The permissions ``open(path, "w")`` gives a new file: 0666 less the umask."""
+    return 0o666 & ~current_umask()
+
+
+def _share_like_open(descriptor: int) -> None:
+    if hasattr(os, "fchmod"):          # POSIX; Windows files have no mode bits to set
+        os.fchmod(descriptor, file_mode())
+
+
 def atomic_write(path: Path | str, write: Callable[[IO[bytes]], None]) -> Path:
     """Call ``write`` on a temporary file beside ``path``, then rename it to ``path``."""
     path = Path(path)
@@ -25,6 +53,7 @@ def atomic_write(path: Path | str, write: Callable[[IO[bytes]], None]) -> Path:
         with os.fdopen(handle, "wb") as stream:
             write(stream)
             stream.flush()
+            _share_like_open(stream.fileno())
             os.fsync(stream.fileno())
         os.replace(temporary, path)
     except BaseException:
@@ -76,6 +105,7 @@ def atomic_path_write(path: Path | str, write: Callable[[Path], None],
     try:
         write(temporary)
         with open(temporary, "rb+") as stream:
+            _share_like_open(stream.fileno())
             os.fsync(stream.fileno())
         os.replace(temporary, path)
     except BaseException:

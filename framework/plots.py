@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import logging
 import os
-import uuid
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -34,6 +33,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.ticker import NullLocator
+
+from framework.outputs import atomic_write
 
 __all__ = [
     "view_project",
@@ -183,29 +184,9 @@ def _new_figure(width_in: float, height_in: float) -> Figure:
 
 
 def _save(fig: Figure, path: str | os.PathLike) -> Path:
-    """Write ``fig`` as a PNG atomically: to a temporary file beside ``path``, then rename.
-
-    The temporary file is in the same folder so the rename is atomic (same file system); it
-    is created with ``O_EXCL`` and mode 0o666 so concurrent writers cannot collide and the
-    result gets the usual umask permissions. On any failure it is removed and the error
-    propagates, leaving whatever was at ``path`` before untouched.
-    """
-    dest = Path(path)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dest.with_name(f".{dest.name}.{os.getpid()}.{uuid.uuid4().hex}.tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=DPI)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, dest)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    """Write ``fig`` as a PNG atomically (:func:`framework.outputs.atomic_write`): a
+    failure leaves whatever was at ``path`` before untouched."""
+    dest = atomic_write(path, lambda stream: fig.savefig(stream, format="png", dpi=DPI))
     logger.debug("wrote figure %s", dest)
     return dest
 

@@ -1,8 +1,13 @@
 """Plugin discovery: entry points -> pluggy -> a registry of plugin classes by kind and name.
 
-Discovery never lets one broken plugin take the others down: a module that fails to import,
-a hook that raises, or a class that does not follow the interface is recorded as a
-:class:`BrokenPlugin` (name, distribution, reason) and reported by ``bayesmotion plugins``.
+Discovery never lets one broken plugin take the others down: a module that fails to import
+(or calls ``sys.exit``, or raises KeyboardInterrupt, at import), a hook that raises, a class
+that does not follow the interface (a name that is not an identifier, ``capabilities`` that
+are not a set of strings, ``requires`` that is not a mapping of kinds to such sets, a
+``Config`` that is not a dataclass OmegaConf can store or that cannot be built with its
+defaults) is recorded as a :class:`BrokenPlugin` (name, distribution, reason), left out of
+the registry, and reported by ``bayesmotion plugins``. Everything the rest of the program
+reads of a plugin class is checked here, once, so no later phase meets a broken one.
 """
 
 from __future__ import annotations
@@ -13,7 +18,8 @@ import importlib.metadata
 import logging
 import os
 from dataclasses import dataclass
-from typing import Any, Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
+from typing import Any
 
 import pluggy
 
@@ -154,6 +160,24 @@ def new_manager() -> pluggy.PluginManager:
     return manager
 
 
+def _is_string_set(value: Any) -> bool:
+    return isinstance(value, (set, frozenset)) and all(isinstance(v, str) for v in value)
+
+
+def _config_problem(cls: Any) -> str | None:
+    """Why OmegaConf cannot store ``cls.Config`` (Hydra's ConfigStore needs it) or its
+    defaults cannot be built, or None."""
+    from omegaconf import OmegaConf
+
+    try:
+        cls.Config(plugin=cls.name)
+        OmegaConf.structured(cls.Config)
+    except Exception as exc:    # noqa: BLE001 - any reason makes the plugin unusable
+        first = " ".join(str(exc).split("\n")[0].split())
+        return f"{cls.__name__}.Config cannot be used as a config: {type(exc).__name__}: {first}"
+    return None
+
+
 def _class_problem(cls: Any) -> str | None:
     """Why ``cls`` is not a usable plugin class, or None."""
     if not isinstance(cls, type) or not issubclass(cls, Plugin):
@@ -172,7 +196,15 @@ def _class_problem(cls: Any) -> str | None:
     if getattr(cls, "__abstractmethods__", None):
         return (f"{cls.__name__} does not implement "
                 f"{', '.join(sorted(cls.__abstractmethods__))}")
-    return None
+    if not _is_string_set(getattr(cls, "capabilities", None)):
+        return (f"{cls.__name__}.capabilities must be a set of strings, got "
+                f"{cls.capabilities!r}")
+    requires = getattr(cls, "requires", None)
+    if not isinstance(requires, Mapping) or not all(
+            kind in KINDS and _is_string_set(caps) for kind, caps in requires.items()):
+        return (f"{cls.__name__}.requires must map plugin kinds ({', '.join(KINDS)}) to "
+                f"sets of strings, got {requires!r}")
+    return _config_problem(cls)
 
 
 def _distribution_of(entry_point: importlib.metadata.EntryPoint) -> str:
@@ -190,26 +222,19 @@ def _entry_point_modules(registry: PluginRegistry) -> Iterable[tuple[str, str, A
         if (entry_point.name, entry_point.value) in seen:
             continue  # the same distribution found twice on sys.path
         seen.add((entry_point.name, entry_point.value))
-        try:
-            module = entry_point.load()
-        except Exception as exc:  # any import failure must not take the others down
-            registry.broken.append(BrokenPlugin(entry_point.name, distribution,
-                                                f"{type(exc).__name__}: {exc}"))
-            log.warning("plugin %s (%s) failed to load: %s", entry_point.name, distribution, exc)
-            continue
-        yield entry_point.name, distribution, module
+        module = _guarded(registry, entry_point.name, distribution, "import",
+                          entry_point.load)
+        if module is not None:
+            yield entry_point.name, distribution, module
 
 
 def _environment_modules(registry: PluginRegistry,
                          value: str | None) -> Iterable[tuple[str, str, Any]]:
     for module_name in filter(None, (part.strip() for part in (value or "").split(","))):
-        try:
-            module = importlib.import_module(module_name)
-        except Exception as exc:
-            registry.broken.append(BrokenPlugin(module_name, LOCAL_DISTRIBUTION,
-                                                f"{type(exc).__name__}: {exc}"))
-            continue
-        yield module_name, LOCAL_DISTRIBUTION, module
+        module = _guarded(registry, module_name, LOCAL_DISTRIBUTION, "import",
+                          lambda name=module_name: importlib.import_module(name))
+        if module is not None:
+            yield module_name, LOCAL_DISTRIBUTION, module
 
 
 def discover(environment: dict[str, str] | None = None) -> PluginRegistry:
@@ -245,9 +270,50 @@ def _call_hook(registry: PluginRegistry, module: Any, name: str, distribution: s
     impl = getattr(module, hook, None)
     if impl is None:
         return None
-    try:
-        return list(impl() or [])
-    except Exception as exc:
-        registry.broken.append(BrokenPlugin(name, distribution,
-                                            f"{hook}() raised {type(exc).__name__}: {exc}"))
-        return None
+    return _guarded(registry, name, distribution, f"{hook}()", lambda: list(impl() or []))
+
+
+class _Interrupt:
+    """Tells a real Ctrl-C during discovery from a plugin that raises KeyboardInterrupt
+    itself: while installed, SIGINT sets ``pressed`` before Python raises."""
+
+    def __init__(self) -> None:
+        self.pressed = False
+        self._previous: Any = None
+
+    def __enter__(self) -> "_Interrupt":
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            def pressed(signum: int, frame: Any) -> None:
+                self.pressed = True
+                raise KeyboardInterrupt
+
+            self._previous = signal.signal(signal.SIGINT, pressed)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._previous is not None:
+            import signal
+
+            signal.signal(signal.SIGINT, self._previous)
+
+
+def _guarded(registry: PluginRegistry, name: str, distribution: str, step: str,
+             call: Any) -> Any:
+    """``call()``, or None with the plugin recorded as broken if it raises anything:
+    an exception, ``sys.exit`` or a KeyboardInterrupt of its own making (a real Ctrl-C
+    still stops the program)."""
+    with _Interrupt() as interrupt:
+        try:
+            return call()
+        except BaseException as exc:  # noqa: BLE001 - a plugin must not end the program
+            if isinstance(exc, KeyboardInterrupt) and interrupt.pressed:
+                raise
+            what = (f"called sys.exit({exc.code!r})" if isinstance(exc, SystemExit)
+                    else f"{type(exc).__name__}: {exc}")
+            reason = f"{what} at {step}" if step == "import" else f"{step} {what}"
+            registry.broken.append(BrokenPlugin(name, distribution, reason))
+            log.warning("plugin %s (%s) is broken: %s", name, distribution, reason)
+            return None

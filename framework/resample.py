@@ -5,11 +5,26 @@ from __future__ import annotations
 import numpy as np
 
 
+#: The most frames a resampled clip may have (about 14 hours at 20 fps): a file whose
+#: frame time is far longer than the experiment's would otherwise ask for any number.
+MAX_FRAMES = 1_000_000
+
+
+def resampled_count(n_frames: int, fps_in: float, fps_out: float) -> float:
+    """How many frames resampling ``n_frames`` from ``fps_in`` to ``fps_out`` gives (a
+    float, so that an absurd count is seen before anything is allocated)."""
+    if n_frames <= 0:
+        return 0.0
+    return float(np.floor((n_frames - 1) / fps_in * fps_out + 1e-9)) + 1.0
+
+
 def sample_times(n_frames: int, fps_in: float, fps_out: float) -> np.ndarray:
     """Times (s) of the output frames: 0, 1/fps_out, ... up to the last input frame."""
-    duration = (n_frames - 1) / fps_in
-    count = int(np.floor(duration * fps_out + 1e-9)) + 1
-    return np.arange(count) / fps_out
+    count = resampled_count(n_frames, fps_in, fps_out)
+    if not count <= MAX_FRAMES:
+        raise ValueError(f"resampling {n_frames} frames from {fps_in:g} to {fps_out:g} fps "
+                         f"gives {count:.3g} frames, more than {MAX_FRAMES}")
+    return np.arange(int(count)) / fps_out
 
 
 def resample_positions(positions: np.ndarray, fps_in: float, fps_out: float) -> np.ndarray:

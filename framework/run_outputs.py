@@ -241,4 +241,4 @@ def write_outputs(state, results: dict, run_dir: Path) -> None:
     results["figures"] = [str(path.relative_to(run_dir)) for path in figures]
     write_text(run_dir / "report.md", report.render(results))
     write_json(run_dir / "results.json", results)
-    log.info("wrote %s", run_dir)
+    log.debug("outputs written to %s", run_dir)

@@ -9,30 +9,38 @@ everything has been computed, each file atomically, results.json last.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from framework.analysis import PosteriorAnalysis, analyse_posterior
 from framework.bones import bone_lengths, rescale_bones
 from framework.capabilities import check_combination
 from framework.clip import Clip
 from framework.composite import CompositeObservation
-from framework.errors import ConfigError, DataError, ObservationError
+from framework.config_checks import check_known_keys, check_values, hydra_error
+from framework.errors import ConfigError, DataError, NumericalError, ObservationError
+from framework.finite import check_array, check_results, nonfinite_rows
 from framework.folds import Fold, make_folds
+from framework.input_files import load_npz
 from framework.interfaces import (Observation, ObservationBatch, ObservationContext, Plugin,
                                   Prior, Solution, Solver, Source)
+from framework.logs import log_tail
 from framework.metrics import mpjpe_summary
 from framework.sequence_outputs import check_outputs_config
 from framework.video_input import (needs_images, real_context, synthetic_context,
                                    video_clip)
 from framework.plugin_manager import PluginRegistry
 from framework.progress import progress
+from framework.run_directory import Terminated, failure_record, transaction
 from framework.segments import (SegmentLayout, SegmentSet, augment_by_rotation, cut_segments,
                                 iter_segment_chunks, normalize_segments)
 
@@ -66,6 +74,19 @@ def plugin_config(kind: str, node: Any, cls: type[Plugin]) -> Any:
         except TypeError as exc:
             raise ConfigError(kind, f"does not fit plugin '{cls.name}': {exc}") from None
     raise ConfigError(kind, f"expected the config of plugin '{cls.name}', got {obj!r}")
+
+
+def check_config(cfg: DictConfig, registry: PluginRegistry) -> None:
+    """Refuse a key that no config dataclass has (``+prior.n_componets=30``) and any
+    number that is not finite or lies outside its declared bounds, naming the key."""
+    names = {info.cls.Config: info.name for info in registry}
+    check_known_keys(cfg, names=names)
+    try:
+        values = OmegaConf.to_object(cfg)
+    except OmegaConfBaseException as exc:
+        raise hydra_error(exc) from None
+    if dataclasses.is_dataclass(values):
+        check_values(values)
 
 
 def select_plugins(cfg: DictConfig, registry: PluginRegistry) -> dict[str, SelectedPlugin]:
@@ -149,12 +170,38 @@ def _load_clips(source: Source, fps: float) -> dict[str, Clip]:
         raise ConfigError("source", f"source '{source.name}' produced no clips")
     by_name: dict[str, Clip] = {}
     for clip in clips:
+        _check_clip_values(clip, source.name)
         if clip.name in by_name:
             raise DataError(clip.origin or source.name,
                             f"two clips are called '{clip.name}'; sequence names must be "
                             f"unique")
         by_name[clip.name] = clip
     return by_name
+
+
+def _check_clip_values(clip: Clip, source: str) -> None:
+    """A clip must show something, and only finite positions (NaN is a gap)."""
+    where = clip.origin or f"source '{source}', sequence '{clip.name}'"
+    markers = np.asarray(clip.markers, dtype=np.float64)
+    if markers.size and not np.isfinite(markers).any() and not np.isinf(markers).any():
+        raise DataError(where, f"every marker is missing in every frame ({clip.n_frames} "
+                               f"frames of gaps): nothing to learn from or test on")
+    infinite = np.isinf(markers)
+    if infinite.any():
+        frame = int(np.argwhere(infinite)[0][0])
+        raise DataError(where, "holds infinite marker positions", frame=frame)
+
+
+def _check_prior(prior: Prior, fold: int) -> None:
+    """A fitted prior's parameters must be finite: a NaN here would spread everywhere."""
+    what = f"prior '{prior.name}' fitted for fold {fold + 1}"
+    for name in ("mean_", "basis_", "variances_"):
+        if hasattr(prior, name):
+            check_array(getattr(prior, name), f"{what}: {name}")
+    if "gaussian_mixture" in prior.capabilities:
+        mixture = prior.gaussian_mixture()
+        for name in ("weights", "means", "covariances"):
+            check_array(getattr(mixture, name), f"{what}: gaussian_mixture().{name}")
 
 
 def _cut(clips: list[Clip], cfg: DictConfig) -> SegmentSet:
@@ -184,17 +231,14 @@ def _check_segment_config(cfg: DictConfig) -> None:
 def load_observations_file(path: str, n_segments: int, n_values: int) -> ObservationBatch:
     """Observations saved by an earlier run (or by hand): ``observations (N, R)`` and an
     optional boolean ``mask``; without a mask every value must be finite."""
+    data = load_npz(path, "observations file")
+    if "observations" not in data:
+        raise DataError(path, f"no array 'observations' (it has: {', '.join(data)})")
     try:
-        with np.load(path) as data:
-            if "observations" not in data:
-                raise DataError(path, f"no array 'observations' (it has: "
-                                      f"{', '.join(data.files)})")
-            values = np.asarray(data["observations"], dtype=np.float64)
-            mask = np.asarray(data["mask"], dtype=bool) if "mask" in data else None
-    except DataError:
-        raise
-    except (OSError, ValueError) as exc:
-        raise DataError(path, f"cannot read as an npz file: {exc}") from None
+        values = np.asarray(data["observations"], dtype=np.float64)
+        mask = np.asarray(data["mask"], dtype=bool) if "mask" in data else None
+    except (TypeError, ValueError) as exc:
+        raise DataError(path, f"'observations' and 'mask' must be numbers ({exc})") from None
     if values.shape != (n_segments, n_values):
         raise DataError(path, f"'observations' has shape {values.shape}, but this run's "
                               f"test segments need ({n_segments}, {n_values})")
@@ -344,6 +388,7 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
     started = time.perf_counter()
     timings = {"load_s": 0.0, "fit_s": 0.0, "observe_s": 0.0, "solve_s": 0.0,
                "analysis_s": 0.0}
+    check_config(cfg, registry)
     plugins = select_plugins(cfg, registry)
     _check_segment_config(cfg)
     _check_fit_chunk(cfg, plugins, registry)
@@ -390,8 +435,10 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
             raise ConfigError("video.path", "the video is the test sequence: leave out "
                                             "test_source")
         reference = next(iter(train_pool.values()))
-        video, video_frames = video_clip(str(cfg.video.path), float(cfg.fps),
-                                         reference.marker_names, reference.sticks)
+        video, video_frames = video_clip(
+            str(cfg.video.path), float(cfg.fps), reference.marker_names, reference.sticks,
+            max_frames=int(cfg.video.max_frames),
+            max_bytes=int(float(cfg.video.max_gigabytes) * 2 ** 30))
         test_pool = {video.name: video}
         folds = [Fold(tuple(train_pool), (video.name,))]
     timings["load_s"] = time.perf_counter() - tick
@@ -433,6 +480,7 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
         prior: Prior = plugins["prior"].make()
         n_train, dropped = fit_prior(prior, solver, fold_clips(fold)[0], angles, cfg, layout,
                                      fit_rng)
+        _check_prior(prior, index)
         if dropped:
             log.info("fold %d: %d training segment(s) with missing markers left out",
                      index + 1, dropped)
@@ -460,12 +508,14 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
 
         tick = time.perf_counter()
         solution = solver.solve(prior, observation, batch, layout)
-        _check_solution(solution, len(test), prior.n_components, solver.name)
+        _check_solution(solution, test, batch, prior.n_components, f"solver '{solver.name}'")
         extra = {}
         for label, (part, columns) in reduced.items():
             part.bind(context)
-            extra[label] = solver.solve(prior, part, _columns(batch, columns(layout)), layout)
-            _check_solution(extra[label], len(test), prior.n_components, solver.name)
+            reduced_batch = _columns(batch, columns(layout))
+            extra[label] = solver.solve(prior, part, reduced_batch, layout)
+            _check_solution(extra[label], test, reduced_batch, prior.n_components,
+                            f"solver '{solver.name}' ({label})")
         timings["solve_s"] += time.perf_counter() - tick
 
         tick = time.perf_counter()
@@ -485,6 +535,9 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
         for label, other in extra.items():
             estimates[label] = np.asarray(other.segments if other.segments is not None
                                           else prior.decode(other.coeffs))
+        for name, estimate in estimates.items():
+            _check_rows(estimate, f"estimate '{name}' (prior '{prior.name}' decoding "
+                                  f"solver '{solver.name}''s coefficients)", test, batch)
         results.append(FoldResult(index, fold, prior, n_train, test, batch, solution,
                                   analysis, estimates, dropped, context, extra, agreement))
         log.info("fold %d/%d: test %s, %d train / %d test segments", index + 1, len(tests),
@@ -546,11 +599,33 @@ def _columns(batch: ObservationBatch, columns: np.ndarray) -> ObservationBatch:
                             None if batch.noise_std is None else batch.noise_std[:, columns])
 
 
-def _check_solution(solution: Solution, n_segments: int, n_coeffs: int, solver: str) -> None:
+def _check_rows(values: np.ndarray, what: str, test: SegmentSet,
+                batch: ObservationBatch) -> None:
+    """Refuse per-segment results with NaN or infinite rows, naming the first segment and
+    how large its observations are (values near 1e300 overflow any solver)."""
+    bad = nonfinite_rows(values)
+    if not len(bad):
+        return
+    row = int(bad[0])
+    observed = np.abs(batch.values[row][batch.mask[row]])
+    largest = f"; its largest observed value is {observed.max():.3g}" if observed.size else ""
+    raise NumericalError(f"{what}: NaN or infinite values for {len(bad)} of {len(values)} "
+                         f"segments (first: sequence '{test.sequence[row]}', frame "
+                         f"{int(test.start[row])}{largest})")
+
+
+def _check_solution(solution: Solution, test: SegmentSet, batch: ObservationBatch,
+                    n_coeffs: int, solver: str) -> None:
+    """The shapes a solver promised, and only finite numbers in them; ``solver`` names
+    it (``"solver 'scipy'"``)."""
+    n_segments = len(test)
     for name, coeffs in [("coeffs", solution.coeffs), *solution.alternatives.items()]:
         if np.shape(coeffs) != (n_segments, n_coeffs):
-            raise ObservationError(f"solver '{solver}' returned {name} of shape "
+            raise ObservationError(f"{solver} returned {name} of shape "
                                    f"{np.shape(coeffs)}, expected ({n_segments}, {n_coeffs})")
+        _check_rows(coeffs, f"{solver}: {name}", test, batch)
+    if solution.segments is not None:
+        _check_rows(solution.segments, f"{solver}: segments", test, batch)
 
 
 def estimator_metrics(state: RunState) -> dict:
@@ -587,8 +662,10 @@ def blas_threads(threads: int | None):
         yield
 
 
-def run_experiment(cfg: DictConfig, registry: PluginRegistry, run_dir: Path) -> dict:
-    """Run the experiment of ``cfg`` and write its outputs into ``run_dir``."""
+def write_run(cfg: DictConfig, registry: PluginRegistry, directory: Path) -> dict:
+    """Compute the experiment of ``cfg`` and write its outputs into ``directory``; returns
+    the content of results.json. Nothing is written until every number is computed and
+    checked to be finite (:func:`framework.finite.check_results`)."""
     from framework import run_outputs
 
     started = time.perf_counter()
@@ -597,12 +674,46 @@ def run_experiment(cfg: DictConfig, registry: PluginRegistry, run_dir: Path) -> 
         metrics = estimator_metrics(state)
         results = run_outputs.build_results(state, metrics)
         results["timings"]["total_s"] = time.perf_counter() - started
-        run_outputs.write_outputs(state, results, Path(run_dir))
-    try:
-        registry.manager.hook.bayesmotion_run_complete(run_dir=Path(run_dir), results=results)
-    except Exception:  # a reporting plugin must not turn a finished run into a failure
-        log.exception("a bayesmotion_run_complete hook failed")
+        check_results(results)
+        run_outputs.write_outputs(state, results, Path(directory))
     return results
 
 
-__all__ = ["FoldResult", "RunState", "run_experiment", "run_folds", "select_plugins"]
+def run_complete(registry: PluginRegistry, run_dir: Path, results: dict) -> None:
+    """Tell the plugins that a run finished (``bayesmotion_run_complete``); a reporting
+    plugin that fails, even by ``sys.exit``, is logged and does not undo the run."""
+    try:
+        registry.manager.hook.bayesmotion_run_complete(run_dir=Path(run_dir), results=results)
+    except (KeyboardInterrupt, Terminated):
+        raise
+    except BaseException:
+        log.exception("a bayesmotion_run_complete hook failed")
+
+
+def run_experiment(cfg: DictConfig, registry: PluginRegistry, run_dir: Path, *,
+                   setup: Callable[[Path], None] | None = None, overrides: Sequence[str] = (),
+                   job: int | str | None = None) -> dict:
+    """Run the experiment of ``cfg`` into ``run_dir`` and return results.json's content.
+
+    The run directory is locked for the run, the outputs are written into a staging
+    folder and committed when all are written (:mod:`framework.run_directory`); any
+    failure leaves ``failure.json`` alone in ``run_dir`` (with ``overrides`` and ``job``)
+    and is re-raised. ``setup(staging)`` adds files of the caller's before the run starts
+    (the command line: Hydra's config copy and the run's log).
+    """
+    run_dir = Path(run_dir)
+    with log_tail() as tail:
+        def describe(exc: BaseException) -> dict:
+            return failure_record(exc, overrides=overrides, job=job, log_tail=tail.lines())
+
+        with transaction(run_dir, describe) as staging:
+            if setup is not None:
+                setup(staging)
+            results = write_run(cfg, registry, staging)
+    log.info("wrote %s", run_dir)
+    run_complete(registry, run_dir, results)
+    return results
+
+
+__all__ = ["FoldResult", "RunState", "run_complete", "run_experiment", "run_folds",
+           "select_plugins", "write_run"]

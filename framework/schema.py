@@ -14,6 +14,8 @@ from typing import Any, Optional
 
 from omegaconf import MISSING
 
+from framework.config_checks import number
+
 
 class Normalization(str, Enum):
     """How training and test segments are normalised before the prior sees them.
@@ -39,15 +41,16 @@ class SplitMode(str, Enum):
 
 @dataclass
 class SegmentsConfig:
-    length: int = 10
-    stride: int = 5
+    length: int = number(10, ge=2, le=1000)
+    stride: int = number(5, ge=1, le=1000)
     normalize: Normalization = Normalization.none
     # Training copies turned about the vertical axis; the paper added one turned by 90.
-    augment_angles_deg: list[float] = field(default_factory=lambda: [0.0, 90.0])
+    augment_angles_deg: list[float] = number(default_factory=lambda: [0.0, 90.0], ge=-360,
+                                             le=360)
     # null: the prior is fitted on the fold's training segments stacked. N: they are cut
     # and streamed to the prior's partial_fit N at a time, never all held (a prior that
     # declares 'partial_fit', such as pca_gaussian); N must exceed the prior's K.
-    fit_chunk: Optional[int] = None
+    fit_chunk: Optional[int] = number(None, ge=1, le=10_000_000)
 
 
 @dataclass
@@ -70,14 +73,14 @@ class MarkersConfig:
 @dataclass
 class AnalysisConfig:
     # How many of the modes the observation reduces least to report (paper Fig. 6).
-    n_least_reduced: int = 3
+    n_least_reduced: int = number(3, ge=0, le=1000)
     # The test sequence drawn in the figures; null takes the first fold's.
     sequence: Optional[str] = None
-    n_prior_draws: int = 3
+    n_prior_draws: int = number(3, ge=0, le=100)
     # Consecutive overlapping segments blended for the Fig. 5 comparison.
-    n_figure_segments: int = 3
+    n_figure_segments: int = number(3, ge=1, le=100)
     # The 3-D figures are seen from this many degrees off the camera's azimuth.
-    view_offset_deg: float = 60.0
+    view_offset_deg: float = number(60.0, ge=-360, le=360)
     figures: bool = True
 
 
@@ -89,14 +92,18 @@ class VideoConfig:
     # A video file or a folder of images, for source=file.
     path: Optional[str] = None
     # The rendered video's size in pixels (a real video has its own).
-    width: int = 160
-    height: int = 128
+    width: int = number(160, ge=16, le=4096)
+    height: int = number(128, ge=16, le=4096)
     # The camera frames the test clip with this fraction of the image to spare per side.
-    margin: float = 0.1
+    margin: float = number(0.1, ge=0, lt=0.5)
     # A real video's scale; null estimates it from the springs on frame 0 (units=pixels).
-    pixels_per_metre: Optional[float] = None
+    pixels_per_metre: Optional[float] = number(None, gt=0, le=1e6)
     # Write the video's frames as an MP4 beside the figures.
     write_mp4: bool = True
+    # A user's video is read up to this many frames (the rest is left out, with a warning)
+    # and refused if its frames would need more memory than max_gigabytes (as float64).
+    max_frames: int = number(10_000, ge=1, le=1_000_000)
+    max_gigabytes: float = number(4.0, gt=0, le=1024)
 
 
 @dataclass
@@ -114,13 +121,13 @@ class OutputsConfig:
 
 @dataclass
 class ExperimentConfig:
-    seed: int = 0
+    seed: int = number(0, ge=0, lt=2 ** 63)
     # BLAS threads of the run: 1 is fastest for a fold's small matrices (the default run
     # takes a third of the compute time); null leaves the library's count (all cores),
     # worth it only for batches of ~1e5 segments or more in one closed-form solve.
-    blas_threads: Optional[int] = 1
+    blas_threads: Optional[int] = number(1, ge=1, le=1024)
     # Frames per second every source is resampled to (the paper worked at about 20).
-    fps: float = 20.0
+    fps: float = number(20.0, gt=0, le=1000)
     # An npz file with `observations (N, R)` and optionally `mask (N, R)` to use instead of
     # simulated observations, for example the estimates.npz of an earlier run.
     observations_file: Optional[str] = None

@@ -1,74 +1,159 @@
-"""What a sweep (``bayesmotion -m ...``) needs beyond a single run: job failures that do
-not stop the other jobs, and the list of failed jobs once all have returned.
+"""What a sweep (``bayesmotion -m ...``) needs beyond a single run: jobs that fail or die
+without stopping the others, and the list of failed jobs once all have returned.
 
 Why here and not in Hydra: Hydra's sweeper raises the first failed job's exception once
 its batch has run, so one bad value (``prior.n_components=5000`` among others) ends the
-command with a traceback, leaves no record in the failed job's directory, and skips every
-later batch (``hydra.sweeper.max_batch_size``). So in a multirun the CLI catches a job's
-exception itself, writes ``failure.json`` into the job's run directory (atomically, like
-every output) and returns normally; :class:`SweepFailures`, a Hydra callback named in
-``configs/config.yaml``, then finds this sweep's failure records in the parent process,
-where the CLI turns them into a list of the failed jobs and a non-zero exit.
+command with a traceback and skips every later batch; and a job whose process is killed
+(out of memory, ``kill -9``) takes the launcher's worker with it (joblib then cancels the
+whole sweep). So each job (:func:`run_job`) locks its run directory in the launcher's
+process, as a single run does, and computes in a process of its own
+(``python -m framework.job_process``): whatever happens to that process, the launcher's
+side writes the job's ``failure.json`` (atomically; a killed job's record says which
+signal) and returns normally. The price is one Python start per job, about a second.
+:class:`SweepFailures`, a Hydra callback named in ``configs/config.yaml``, then finds the
+sweep's failure records in the parent process, where the CLI turns them into a list of
+the failed jobs and a non-zero exit.
 
 Threads: the joblib launcher runs jobs in loky worker processes, and loky sets
 ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` (and the other BLAS
-variables) to ``max(cores // n_jobs, 1)`` in each worker's environment before our code
-imports numpy, so jobs do not oversubscribe the cores (README "Sweeps": on 2 cores, 23 s
-for four jobs against 42 s with every job at 2 threads, 217 s while other processes used
-the cores). Ray sets ``OMP_NUM_THREADS`` to a task's CPUs, but in a worker process it
-reuses, the BLAS library may have started before that; so each job applies the launcher's
-variable with threadpoolctl (:func:`apply_launcher_threads`, a no-op where it already
-holds) and logs the BLAS thread count it runs with, which the tests check.
+variables) to ``max(cores // n_jobs, 1)`` in each worker's environment, which a job's own
+process inherits before it imports numpy, so jobs do not oversubscribe the cores (README
+"Sweeps": on 2 cores, 23 s for four jobs against 42 s with every job at 2 threads, 217 s
+while other processes used the cores). Ray sets ``OMP_NUM_THREADS`` to a task's CPUs. Each
+job applies the launcher's variable with threadpoolctl as well
+(:func:`apply_launcher_threads`, a no-op where it already holds) and logs the BLAS thread
+count it runs with, which the tests check.
 """
 
 from __future__ import annotations
 
+import collections
+import contextlib
+import json
 import logging
 import os
+import pickle
+import signal
+import subprocess
+import sys
 import time
-import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
 
-from framework.errors import BayesmotionError
-from framework.outputs import write_json
+from framework.logs import RUN_LOG, log_tail
+from framework.run_directory import (FAILURE_FILE, RESULTS_FILE, WORK_PREFIX, Terminated,
+                                     failure_record, transaction)
 
 log = logging.getLogger(__name__)
 
-FAILURE_FILE = "failure.json"
-RESULTS_FILE = "results.json"
+#: Where a job's own process writes its failure record inside the staging folder.
+JOB_FAILURE = WORK_PREFIX + "job-failure.json"
 
 
-def clear_failure(run_dir: Path) -> None:
-    """Remove the failure record a previous sweep left in this job directory, so that a
-    rerun into the same ``hydra.sweep.dir`` that now succeeds is not reported failed."""
-    (Path(run_dir) / FAILURE_FILE).unlink(missing_ok=True)
+class JobFailed(Exception):
+    """A sweep job's own process failed or died; ``record`` is its failure record."""
+
+    def __init__(self, record: dict[str, Any]) -> None:
+        super().__init__(record.get("error", "the job failed"))
+        self.record = record
 
 
-def record_failure(run_dir: Path, exc: BaseException, overrides: list[str],
-                   job: int | str | None = None) -> dict[str, Any]:
-    """Write ``failure.json`` for a job that raised ``exc`` and log one line for it.
+def _signal_name(number: int) -> str:
+    try:
+        return signal.Signals(number).name
+    except ValueError:
+        return f"signal {number}"
 
-    A :class:`BayesmotionError` is the user's input: its message names what to fix, so
-    the record holds the message only. Anything else is a bug, so its traceback goes into
-    the record too (the log line stays one line; the record is where to look)."""
-    record: dict[str, Any] = {
-        "status": "failed",
-        "error": str(exc) or type(exc).__name__,
-        "error_type": f"{type(exc).__module__}.{type(exc).__qualname__}",
-        "user_error": isinstance(exc, BayesmotionError),
-        "overrides": list(overrides),
-        "job": job,
-    }
-    if not isinstance(exc, BayesmotionError):
-        record["traceback"] = "".join(traceback.format_exception(exc))
-    path = write_json(Path(run_dir) / FAILURE_FILE, record)
-    log.error("job %s failed (%s): %s: %s; see %s", job, " ".join(overrides) or "no overrides",
-              type(exc).__name__, record["error"], path)
-    return record
+
+def _outcome_of(returncode: int, staging: Path) -> dict[str, Any] | None:
+    """The failure record of a job process that ended with ``returncode``, or None."""
+    written = staging / JOB_FAILURE
+    if written.is_file():
+        try:
+            return json.loads(written.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            return failure_record(None, error=f"the job's failure record is unreadable: {exc}")
+    if returncode < 0:
+        name = _signal_name(-returncode)
+        why = (" (the system kills the largest process this way when memory runs out)"
+               if name == "SIGKILL" else "")
+        return failure_record(None, status="killed",
+                              error=f"the job's process was killed by {name}{why}")
+    if returncode != 0:
+        return failure_record(None, error=f"the job's process exited with status "
+                                          f"{returncode} without a failure record")
+    if not (staging / RESULTS_FILE).is_file():
+        return failure_record(None, error="the job's process ended without writing "
+                                          "results.json")
+    return None
+
+
+def _run_in_own_process(cfg: Any, staging: Path, job: int | str | None) -> dict:
+    """Compute the job ``cfg`` into ``staging`` in a new Python process; its results."""
+    import copy
+
+    from omegaconf import OmegaConf
+
+    cfg = copy.deepcopy(cfg)
+    OmegaConf.resolve(cfg)          # ${hydra:...} and ${now:...} resolve here, not there
+    payload = pickle.dumps({"cfg": cfg, "job": job})
+    command = [sys.executable, "-m", "framework.job_process", str(staging)]
+    done = subprocess.run(command, input=payload, check=False)
+    record = _outcome_of(done.returncode, staging)
+    if record is not None:
+        raise JobFailed(record)
+    return json.loads((staging / RESULTS_FILE).read_text(encoding="utf-8"))
+
+
+def _last_lines(path: Path, count: int = 40) -> list[str]:
+    try:
+        with open(path, encoding="utf-8", errors="replace") as stream:
+            return [line.rstrip("\n") for line in collections.deque(stream, maxlen=count)]
+    except OSError:
+        return []
+
+
+def run_job(cfg: Any, registry: Any, run_dir: Path, hydra_cfg: Any,
+            setup: Callable[[contextlib.ExitStack], Callable[[Path], None]]) -> dict | None:
+    """One job of a sweep: lock and stage its run directory here, compute in a process of
+    its own, commit. A failure, or the death of that process, leaves ``failure.json`` and
+    returns None, so that the launcher goes on with the other jobs; Ctrl-C and SIGTERM
+    still stop the sweep."""
+    from framework.runner import run_complete
+
+    job = hydra_cfg.job.get("num")
+    overrides = list(hydra_cfg.overrides.task)
+    folder: list[Path] = []
+    try:
+        with log_tail() as tail, contextlib.ExitStack() as stack:
+            def describe(exc: BaseException) -> dict:
+                # The job's own process logged into the staged run.log, which goes with
+                # the failed run: its end is kept in the record.
+                lines = _last_lines(folder[0] / RUN_LOG) if folder else tail.lines()
+                if isinstance(exc, JobFailed):
+                    record = dict(exc.record)
+                    record.update(overrides=overrides, job=job)
+                    record["log_tail"] = lines or record.get("log_tail") or []
+                    return record
+                return failure_record(exc, overrides=overrides, job=job, log_tail=lines)
+
+            with transaction(run_dir, describe) as staging:
+                folder.append(staging)
+                setup(stack)(staging)
+                results = _run_in_own_process(cfg, staging, job)
+    except (KeyboardInterrupt, Terminated):
+        raise
+    except BaseException as exc:  # noqa: BLE001 - recorded; the sweep goes on
+        error = exc.record.get("error") if isinstance(exc, JobFailed) else exc
+        log.error("job %s failed (%s): %s; see %s", job,
+                  " ".join(overrides) or "no overrides", error, Path(run_dir) / FAILURE_FILE)
+        return None
+    run_complete(registry, run_dir, results)
+    return results
 
 
 def blas_threads() -> dict[str, int]:
@@ -119,8 +204,9 @@ class FailedJob:
             where = str(self.job_dir)
         overrides = " ".join(self.record.get("overrides") or [])
         error = str(self.record.get("error", "unknown error"))
-        if not self.record.get("user_error", True):     # a bug: say which exception
-            error = f"{str(self.record.get('error_type', '')).rsplit('.', 1)[-1]}: {error}"
+        error_type = self.record.get("error_type")
+        if not self.record.get("user_error", True) and error_type:   # a bug: which exception
+            error = f"{str(error_type).rsplit('.', 1)[-1]}: {error}"
         return f"{where} ({overrides}): {error}"
 
 

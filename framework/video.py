@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from framework.errors import DataError
+from framework.input_files import read_bytes, regular_file
 from framework.outputs import atomic_path_write, atomic_write
 from framework.progress import progress
 
@@ -33,6 +34,44 @@ IMAGE_EXTENSIONS = frozenset({".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"})
 VIDEO_EXTENSIONS = frozenset({".mp4", ".gif"})
 #: The rate of a sequence whose file gives none (a folder of images).
 DEFAULT_FPS = 20.0
+#: Limits of what is read (see :func:`read_frames`): frames are float64, 8 bytes a pixel.
+MAX_FRAMES = 10_000
+MAX_BYTES = 4 << 30
+MAX_FRAME_PIXELS = 8192 * 8192
+
+
+class _Budget:
+    """Counts the frames and bytes read so far against the limits, so that no video (a
+    GIF of a few bytes whose frame delays ask for hours, a declared canvas of 65535 x
+    65535) can fill memory before it is refused."""
+
+    def __init__(self, path: Path, max_frames: int | None, max_bytes: int | None) -> None:
+        self.path = path
+        self.max_frames = MAX_FRAMES if max_frames is None else int(max_frames)
+        self.max_bytes = MAX_BYTES if max_bytes is None else int(max_bytes)
+
+    def check_size(self, width: int, height: int, frame: int | None = None) -> None:
+        if width * height > MAX_FRAME_PIXELS:
+            raise DataError(self.path, f"has frames of {width}x{height} pixels, more than "
+                                       f"the {MAX_FRAME_PIXELS} pixels a frame may have",
+                            frame=frame)
+
+    def check_frames(self, count: int, width: int, height: int) -> None:
+        need = count * width * height * 8
+        if need > self.max_bytes:
+            raise DataError(self.path, f"{count} frames of {width}x{height} pixels would need "
+                                       f"{need / 2**30:.1f} GiB as float64, more than the "
+                                       f"{self.max_bytes / 2**30:.1f} GiB allowed "
+                                       f"(video.max_gigabytes); use a shorter or smaller "
+                                       f"video, or fewer frames (video.max_frames)")
+
+    def keep(self, count: int) -> int:
+        """How many of ``count`` frames to keep: at most max_frames, with a warning."""
+        if count > self.max_frames:
+            log.warning("%s has %d frames; reading the first %d (video.max_frames)",
+                        self.path, count, self.max_frames)
+            return self.max_frames
+        return count
 
 
 # -- reading ------------------------------------------------------------------------------
@@ -72,11 +111,10 @@ def read_image(path: Path | str) -> np.ndarray:
     """One image file as grey ``(H, W)`` float64 in [0, 1]; a clear error if it is missing or
     cannot be decoded (an empty, truncated or non-image file)."""
     path = Path(path)
-    if not path.is_file():
-        raise DataError(path, "no such image file" if not path.exists() else "is not a file")
     # imdecode of the bytes, not imread: imread cannot open non-ASCII paths on Windows and
     # says nothing about why it failed.
-    data = np.fromfile(path, dtype=np.uint8)
+    # OpenCV refuses images beyond its own pixel limit (CV_IO_MAX_IMAGE_PIXELS, 2^30).
+    data = np.frombuffer(read_bytes(path, "image file", MAX_BYTES), dtype=np.uint8)
     image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     if image is None:
         raise DataError(path, "cannot be read as an image (empty, truncated or not an "
@@ -101,15 +139,16 @@ def image_files(folder: Path | str) -> list[Path]:
     return sorted(files, key=_natural_key)
 
 
-def _read_folder(folder: Path, max_frames: int | None) -> np.ndarray:
+def _read_folder(folder: Path, budget: _Budget) -> np.ndarray:
     files = image_files(folder)
     if not files:
         raise DataError(folder, f"contains no image files "
                                 f"({', '.join(sorted(IMAGE_EXTENSIONS))})")
-    files = files[:max_frames]
+    files = files[:budget.keep(len(files))]
     frames = []
     for path in progress(files, desc=f"reading {folder.name}", unit="frame"):
         image = read_image(path)
+        budget.check_frames(len(frames) + 1, image.shape[1], image.shape[0])
         if frames and image.shape != frames[0].shape:
             raise DataError(path, f"is {image.shape[1]}x{image.shape[0]} pixels but "
                                   f"{files[0].name} (the first frame) is "
@@ -119,19 +158,28 @@ def _read_folder(folder: Path, max_frames: int | None) -> np.ndarray:
     return np.stack(frames)
 
 
-def _read_gif(path: Path) -> tuple[np.ndarray, float | None]:
+def _read_gif(path: Path, budget: _Budget) -> tuple[np.ndarray, float | None]:
     """A GIF's frames at a constant rate: the shortest frame delay is the frame period, and a
     frame shown for k periods is repeated k times. Writers merge identical consecutive
-    frames into one longer one (Pillow does), so this gives their frames back too."""
+    frames into one longer one (Pillow does), so this gives their frames back too. The
+    repeats count against the budget before they are made: one frame of 655 s beside one
+    of 10 ms would otherwise be 65,500 copies."""
     from PIL import Image, ImageSequence, UnidentifiedImageError
 
     frames, delays = [], []
     try:
         with Image.open(path) as image:
+            budget.check_size(*image.size)
             for i, frame in enumerate(ImageSequence.Iterator(image)):
+                if i >= budget.max_frames:
+                    break
+                budget.check_frames(i + 1, *image.size)
                 frames.append(to_grey(np.asarray(frame.convert("L")), path, frame=i))
                 delays.append(float(frame.info.get("duration") or 0.0))
-    except (OSError, UnidentifiedImageError, SyntaxError, ValueError) as error:
+    except DataError:
+        raise
+    except (OSError, UnidentifiedImageError, SyntaxError, ValueError, EOFError,
+            Image.DecompressionBombError) as error:
         raise DataError(path, f"cannot be read as a GIF ({' '.join(str(error).split())})"
                         ) from None
     if not frames:
@@ -140,11 +188,18 @@ def _read_gif(path: Path) -> tuple[np.ndarray, float | None]:
     if not positive:
         return np.stack(frames), None
     period = min(positive)
-    repeats = [max(1, int(round(d / period))) if d > 0 else 1 for d in delays]
-    return np.repeat(np.stack(frames), repeats, axis=0), 1000.0 / period
+    repeats = np.array([max(1, int(min(round(d / period), budget.max_frames))) if d > 0
+                        else 1 for d in delays])
+    total = budget.keep(int(repeats.sum()))
+    cut = np.minimum(repeats, np.maximum(total - np.concatenate([[0], np.cumsum(repeats)[:-1]]),
+                                         0))
+    height, width = frames[0].shape
+    budget.check_frames(int(cut.sum()), width, height)
+    return np.repeat(np.stack(frames), cut, axis=0), 1000.0 / period
 
 
-def _read_capture(path: Path, max_frames: int | None) -> tuple[np.ndarray, float | None]:
+def _read_capture(path: Path, budget: _Budget) -> tuple[np.ndarray, float | None]:
+    regular_file(path, "video file")
     capture = cv2.VideoCapture(str(path))
     try:
         if not capture.isOpened():
@@ -152,10 +207,16 @@ def _read_capture(path: Path, max_frames: int | None) -> tuple[np.ndarray, float
                                   "format this OpenCV build cannot decode)")
         fps = capture.get(cv2.CAP_PROP_FPS)
         frames: list[np.ndarray] = []
-        while max_frames is None or len(frames) < max_frames:
+        while True:
             ok, frame = capture.read()
             if not ok:
                 break
+            if len(frames) == budget.max_frames:
+                log.warning("%s has more than %d frames; reading the first %d "
+                            "(video.max_frames)", path, budget.max_frames, budget.max_frames)
+                break
+            budget.check_size(frame.shape[1], frame.shape[0], len(frames))
+            budget.check_frames(len(frames) + 1, frame.shape[1], frame.shape[0])
             grey = to_grey(frame, path, frame=len(frames))
             if frames and grey.shape != frames[0].shape:
                 raise DataError(path, f"is {grey.shape[1]}x{grey.shape[0]} pixels but frame "
@@ -170,15 +231,17 @@ def _read_capture(path: Path, max_frames: int | None) -> tuple[np.ndarray, float
 
 
 def read_frames(path: Path | str, fps: float | None = None, *,
-                max_frames: int | None = None) -> tuple[np.ndarray, float]:
+                max_frames: int | None = None, max_bytes: int | None = None
+                ) -> tuple[np.ndarray, float]:
     """Grey frames ``(T, H, W)`` float64 in [0, 1] and their rate from ``path``.
 
     ``path`` is a video file (anything OpenCV decodes: .mp4, .avi, ...), a GIF, a folder of
     images (frames ordered by name, numbers compared as numbers), or one image (a
     one-frame sequence). Colour is converted to grey. The rate is the file's own where it
     has one; ``fps`` (default 20) is the rate of a folder or image, and of a video whose file
-    gives none. ``max_frames`` keeps only the first frames (a long video as float64 frames
-    fills memory fast: 10 minutes of 640x480 at 30 fps is 44 GB).
+    gives none. ``max_frames`` (default 10,000) keeps only the first frames, with a
+    warning; frames that would need more than ``max_bytes`` (default 4 GiB) as float64 are
+    refused (10 minutes of 640x480 at 30 fps would be 44 GB).
     """
     path = Path(path)
     default = float(fps) if fps is not None else DEFAULT_FPS
@@ -186,17 +249,20 @@ def read_frames(path: Path | str, fps: float | None = None, *,
         raise ValueError(f"fps must be a positive number, got {fps}")
     if max_frames is not None and max_frames < 1:
         raise ValueError(f"max_frames must be a positive number of frames, got {max_frames}")
+    if max_bytes is not None and max_bytes < 1:
+        raise ValueError(f"max_bytes must be positive, got {max_bytes}")
     if not path.exists():
         raise DataError(path, "no such file or folder")
+    budget = _Budget(path, max_frames, max_bytes)
     if path.is_dir():
-        frames, rate = _read_folder(path, max_frames), None
+        frames, rate = _read_folder(path, budget), None
     elif path.suffix.lower() in IMAGE_EXTENSIONS:
         frames, rate = read_image(path)[None], None
     elif path.suffix.lower() == ".gif":
-        frames, rate = _read_gif(path)
+        frames, rate = _read_gif(regular_file(path, "GIF file"), budget)
     else:
-        frames, rate = _read_capture(path, max_frames)
-    frames = frames[:max_frames]
+        frames, rate = _read_capture(path, budget)
+    frames = frames[:budget.max_frames]
     rate = rate if rate is not None else default
     log.debug("read %d frames of %dx%d at %g fps from %s", len(frames), frames.shape[2],
               frames.shape[1], rate, path)

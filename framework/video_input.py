@@ -63,17 +63,26 @@ def synthetic_context(observation: Observation, test_clips: list[Clip], video_cf
 
 
 def video_clip(path: str, fps: float, marker_names: tuple[str, ...],
-               sticks: tuple[tuple[int, int], ...]) -> tuple[Clip, np.ndarray]:
+               sticks: tuple[tuple[int, int], ...], *, max_frames: int | None = None,
+               max_bytes: int | None = None) -> tuple[Clip, np.ndarray]:
     """A user's video as a test sequence without truth: its frames at the experiment's
     ``fps`` (nearest frame in time) and a clip of the same length whose markers are all NaN
-    (unknown), named by the file's stem."""
+    (unknown), named by the file's stem. At most ``max_frames`` frames are read, and the
+    resampled sequence keeps at most as many (a file that claims a rate of 0.001 fps would
+    otherwise repeat each frame 20,000 times)."""
     from pathlib import Path
 
-    from framework.video import read_frames
+    from framework.video import MAX_FRAMES, read_frames
 
-    frames, video_fps = read_frames(path)
+    frames, video_fps = read_frames(path, max_frames=max_frames, max_bytes=max_bytes)
+    limit = MAX_FRAMES if max_frames is None else int(max_frames)
     duration = len(frames) / video_fps
-    picks = np.minimum(np.round(np.arange(0.0, duration, 1.0 / fps) * video_fps).astype(int),
+    count = int(min(np.ceil(duration * fps - 1e-9), limit))
+    if duration * fps > limit + 1:
+        log.warning("video %s: %d frames at %g fps are %.3g frames at the experiment's %g "
+                    "fps; keeping the first %d (video.max_frames)", path, len(frames),
+                    video_fps, duration * fps, fps, limit)
+    picks = np.minimum(np.round(np.arange(count) * (1.0 / fps) * video_fps).astype(int),
                        len(frames) - 1)
     frames = frames[picks]
     name = Path(path).stem

@@ -24,8 +24,8 @@ from typing import ClassVar
 import numpy as np
 from scipy.special import logsumexp
 
+from framework.config_checks import number
 from framework import linear_gaussian
-from framework.errors import ConfigError
 from framework.hookspecs import hookimpl
 from framework.interfaces import (GaussianMixture, Observation, ObservationBatch,
                                   PluginConfig, Prior, Solution, Solver)
@@ -62,7 +62,7 @@ class ClosedFormConfig(PluginConfig):
     precision: Precision = Precision.float64
     # Segments per matrix product: the working memory is about chunk_segments x R values;
     # a few thousand rows keep the BLAS at full speed.
-    chunk_segments: int = 4096
+    chunk_segments: int = number(4096, ge=1, le=10_000_000)
 
 
 @dataclass(frozen=True)
@@ -123,12 +123,6 @@ class ClosedFormSolver(Solver):
         "prior": frozenset({"gaussian_mixture"}),
         "observation": frozenset({"linear", "gaussian_noise"}),
     }
-
-    def __init__(self, config: ClosedFormConfig | None = None) -> None:
-        super().__init__(config)
-        if int(self.config.chunk_segments) < 1:
-            raise ConfigError("solver.chunk_segments",
-                              f"must be at least 1, got {self.config.chunk_segments}")
 
     def solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
               layout: SegmentLayout) -> Solution:

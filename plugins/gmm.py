@@ -41,6 +41,7 @@ import numpy as np
 from scipy.linalg import solve_triangular
 from scipy.special import logsumexp
 
+from framework.config_checks import number
 from framework.errors import ConfigError
 from framework.hookspecs import hookimpl
 from framework.interfaces import GaussianMixture, PluginConfig, Prior
@@ -74,23 +75,23 @@ class MixtureEstimate(str, Enum):
 @dataclass
 class GmmConfig(PluginConfig):
     # K, the number of basis motions kept (as pca_gaussian's) ...
-    n_components: Optional[int] = 20
+    n_components: Optional[int] = number(20, ge=1, le=100_000)
     # ... or, when set, the smallest K that explains this fraction of the variance.
-    explained_variance: Optional[float] = None
+    explained_variance: Optional[float] = number(None, gt=0, le=1)
     # C, the number of mixture components (ignored when select_by_bic is true).
-    mixture_components: int = 3
+    mixture_components: int = number(3, ge=1, le=1000)
     covariance_type: CovarianceType = CovarianceType.full
     # Passed unchanged to scikit-learn, which fits on whitened coefficients: in coefficient
     # space it adds reg_covar * lambda_k to the k-th diagonal entry of every covariance.
-    reg_covar: float = 1e-6
+    reg_covar: float = number(1e-6, ge=0, le=1e6)
     # Seed of scikit-learn's k-means initialisation; the fit depends only on data and seed.
-    seed: int = 0
+    seed: int = number(0, ge=0, lt=2 ** 32)
     # EM restarts (the best lower bound is kept) and iterations per restart.
-    n_init: int = 1
-    max_iter: int = 100
+    n_init: int = number(1, ge=1, le=1000)
+    max_iter: int = number(100, ge=1, le=1_000_000)
     # Choose C in 1..max_mixture_components by the lowest BIC on the training coefficients.
     select_by_bic: bool = False
-    max_mixture_components: int = 8
+    max_mixture_components: int = number(8, ge=1, le=1000)
     # The point estimate solvers report: map (heaviest posterior component) or mmse.
     estimate: MixtureEstimate = MixtureEstimate.map
 
@@ -129,12 +130,6 @@ class GmmPrior(Prior):
         cfg = self.config
         covariance_type = _enum(CovarianceType, cfg.covariance_type, "prior.covariance_type")
         _enum(MixtureEstimate, cfg.estimate, "prior.estimate")
-        if not cfg.reg_covar >= 0:
-            raise ConfigError("prior.reg_covar", f"must be >= 0, got {cfg.reg_covar}")
-        if cfg.n_init < 1:
-            raise ConfigError("prior.n_init", f"must be at least 1, got {cfg.n_init}")
-        if cfg.max_iter < 1:
-            raise ConfigError("prior.max_iter", f"must be at least 1, got {cfg.max_iter}")
 
         pca = PcaGaussianPrior(PcaGaussianConfig(
             plugin="pca_gaussian", n_components=cfg.n_components,

@@ -14,6 +14,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from framework.config_checks import number
 from framework.camera import camera_axes
 from framework.errors import ConfigError
 from framework.hookspecs import hookimpl
@@ -24,15 +25,15 @@ from framework.segments import SegmentLayout
 @dataclass
 class OrthographicConfig(PluginConfig):
     # Camera azimuth about the vertical: 0 looks along +y; 90 looks along -x.
-    azimuth_deg: float = 0.0
+    azimuth_deg: float = number(0.0, ge=-360, le=360)
     # Standard deviation of the image noise, metres.
-    noise_std: float = 0.005
+    noise_std: float = number(0.005, ge=1e-9, le=1e3)
     # Per-marker standard deviations overriding noise_std, by marker name.
-    marker_noise_std: dict[str, float] = field(default_factory=dict)
+    marker_noise_std: dict[str, float] = number(default_factory=dict, ge=1e-9, le=1e3)
     # Markers never observed (their rows are removed from P and y).
     missing_markers: list[str] = field(default_factory=list)
     # Probability that a marker is missing in a frame, independently (occlusion).
-    missing_fraction: float = 0.0
+    missing_fraction: float = number(0.0, ge=0, lt=1)
 
 
 @functools.lru_cache(maxsize=32)
@@ -57,23 +58,15 @@ class OrthographicObservation(Observation):
         {"linear", "gaussian_noise", "gradient", "casadi"})
 
     def _check(self, layout: SegmentLayout) -> None:
+        """The markers the options name must be the layout's (the numbers were checked
+        against their declared bounds when the model was made)."""
         cfg = self.config
-        if not (np.isfinite(cfg.noise_std) and cfg.noise_std > 0):
-            raise ConfigError("observation.noise_std",
-                              f"must be a positive number of metres, got {cfg.noise_std}")
-        if not 0 <= cfg.missing_fraction < 1:
-            raise ConfigError("observation.missing_fraction",
-                              f"must be in [0, 1), got {cfg.missing_fraction}")
         for key, names in (("observation.missing_markers", cfg.missing_markers),
                            ("observation.marker_noise_std", list(cfg.marker_noise_std))):
             unknown = [n for n in names if n not in layout.marker_names]
             if unknown:
                 raise ConfigError(key, f"unknown marker(s) {unknown}; the markers are "
                                        f"{', '.join(layout.marker_names)}")
-        for marker, std in cfg.marker_noise_std.items():
-            if not (np.isfinite(std) and std > 0):
-                raise ConfigError(f"observation.marker_noise_std.{marker}",
-                                  f"must be a positive number of metres, got {std}")
 
     def matrix(self, layout: SegmentLayout) -> np.ndarray:
         return projection_matrix(layout.n_frames * layout.n_markers, self.config.azimuth_deg)

@@ -15,6 +15,7 @@ from typing import ClassVar, Optional
 
 import numpy as np
 
+from framework.config_checks import number
 from framework.errors import ConfigError
 from framework.hookspecs import hookimpl
 from framework.interfaces import GaussianMixture, PluginConfig, Prior
@@ -28,9 +29,9 @@ RANK_TOLERANCE = 1e-12
 @dataclass
 class PcaGaussianConfig(PluginConfig):
     # K, the number of basis motions kept (the paper used 50) ...
-    n_components: Optional[int] = 50
+    n_components: Optional[int] = number(50, ge=1, le=100_000)
     # ... or, when set, the smallest K that explains this fraction of the variance.
-    explained_variance: Optional[float] = None
+    explained_variance: Optional[float] = number(None, gt=0, le=1)
 
 
 class PcaGaussianPrior(Prior):
@@ -145,18 +146,12 @@ class PcaGaussianPrior(Prior):
     def _choose_k(self, rank: int, n_samples: int, dim: int) -> int:
         cfg = self.config
         if cfg.explained_variance is not None:
-            if not 0 < cfg.explained_variance <= 1:
-                raise ConfigError("prior.explained_variance",
-                                  f"must be in (0, 1], got {cfg.explained_variance}")
             cumulative = np.cumsum(self.explained_variance_ratio_[:rank])
             return int(min(np.searchsorted(cumulative, cfg.explained_variance - 1e-12) + 1,
                            rank))
         if cfg.n_components is None:
             raise ConfigError("prior.n_components",
                               "set n_components or explained_variance")
-        if cfg.n_components < 1:
-            raise ConfigError("prior.n_components", f"must be at least 1, got "
-                                                    f"{cfg.n_components}")
         if cfg.n_components > rank:
             raise ConfigError(
                 "prior.n_components",

@@ -60,6 +60,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
+from framework.config_checks import number
 from framework.errors import ConfigError
 from framework.hookspecs import hookimpl
 from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
@@ -114,14 +115,14 @@ class ScipyConfig(PluginConfig):
     # the problems where the preconditioner is only approximate (nonlinear observations,
     # mixtures, preconditioner=prior: there 1e-10 still leaves ~1e-4). Below ~1e-12 the
     # gradient test meets E's rounding floor (see rounding_floor_stops in the results).
-    tolerance: float = 1e-10
+    tolerance: float = number(1e-10, gt=0, le=1)
     # Per start; TNC counts function evaluations instead of iterations.
-    max_iterations: int = 2000
+    max_iterations: int = number(2000, ge=1, le=10_000_000)
     # Which starts to run, in this order. The lowest final energy wins; a later start must
     # beat an earlier one by more than tolerance * max(1, |E|), else the earlier one wins.
     starts: list[StartName] = field(default_factory=lambda: list(StartName))
     # At most this many starts per segment, taken in order (each mirrored copy counts).
-    max_starts: Optional[int] = None
+    max_starts: Optional[int] = number(None, ge=1, le=1000)
     # The change of variables the optimiser works in (module docstring).
     preconditioner: Preconditioner = Preconditioner.gauss_newton
     # A prior with several Gaussian components: components (one problem per component,
@@ -353,15 +354,6 @@ class ScipySolver(Solver):
             raise ConfigError("solver.method", f"unknown method '{cfg.method}'; the methods "
                                                f"are {', '.join(m.value for m in Method)}"
                               ) from None
-        if not (np.isfinite(cfg.tolerance) and cfg.tolerance > 0):
-            raise ConfigError("solver.tolerance",
-                              f"must be a positive number, got {cfg.tolerance}")
-        if cfg.max_iterations < 1:
-            raise ConfigError("solver.max_iterations",
-                              f"must be at least 1, got {cfg.max_iterations}")
-        if cfg.max_starts is not None and cfg.max_starts < 1:
-            raise ConfigError("solver.max_starts",
-                              f"must be at least 1 (or null for all), got {cfg.max_starts}")
         try:
             starts = [StartName(getattr(s, "value", s)) for s in cfg.starts]
             mode = Preconditioner(getattr(cfg.preconditioner, "value", cfg.preconditioner))

@@ -14,7 +14,6 @@ experiments on motion capture where the truth is known, are drawn from the truth
 from __future__ import annotations
 
 import csv
-import json
 import logging
 import math
 from dataclasses import dataclass, field
@@ -23,6 +22,8 @@ from typing import ClassVar, Mapping, Optional
 
 import numpy as np
 
+from framework import input_files
+from framework.config_checks import number
 from framework.errors import ConfigError, DataError
 from framework.hookspecs import hookimpl
 from framework.interfaces import Observation, ObservationBatch, PluginConfig
@@ -52,12 +53,12 @@ class SpringsConfig(PluginConfig):
     path: Optional[str] = None
     # Without a file: springs drawn from the truth every n frames on these markers (all when
     # empty), with `std` noise; 0 disables drawing.
-    every_n_frames: int = 0
+    every_n_frames: int = number(0, ge=0, le=100_000)
     markers: list[str] = field(default_factory=list)
     # Standard deviation (metres) of drawn springs, and of file springs without a `std`.
-    std: float = 0.01
+    std: float = number(0.01, ge=1e-9, le=1e6)
     # The camera the springs were clicked in (as the orthographic observation's).
-    azimuth_deg: float = 0.0
+    azimuth_deg: float = number(0.0, ge=-360, le=360)
     # x and z (and std) in metres of the image plane, or in pixels of a video (x the
     # column, z the row from the top), converted with the video's camera.
     units: str = "metres"
@@ -96,15 +97,9 @@ def read_springs(path: Path | str, default_std: float) -> list[Spring]:
     z and optionally std) or a JSON file (a list of objects with those keys, or an object
     with such a list under "springs"). Errors name the file and line (JSON: the item)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(path, f"cannot read the springs file: {exc}") from None
+    text = input_files.read_text(path, "springs file", input_files.MAX_JSON_BYTES)
     if path.suffix.lower() == ".json":
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise DataError(path, f"not valid JSON: {exc.msg}", line=exc.lineno) from None
+        data = input_files.parse_json(text, path)
         items = data.get("springs") if isinstance(data, dict) else data
         if not isinstance(items, list):
             raise DataError(path, "expected a list of springs (or {\"springs\": [...]})")
@@ -123,15 +118,15 @@ def read_springs(path: Path | str, default_std: float) -> list[Spring]:
         raise DataError(path, f"the header must name the columns {', '.join(FIELDS[:5])} "
                               f"(and optionally std), got {', '.join(header)}", line=1)
     springs = []
-    for number, row in enumerate(rows[1:], start=2):
+    for line_number, row in enumerate(rows[1:], start=2):
         if not any(cell.strip() for cell in row):
             continue
         if len(row) > len(header):
             raise DataError(path, f"{len(row)} values, the header has {len(header)}",
-                            line=number)
+                            line=line_number)
         row = row + [""] * (len(header) - len(row))    # trailing optional cells left out
-        springs.append(_spring(dict(zip(header, (c.strip() for c in row))), path, number,
-                               default_std))
+        springs.append(_spring(dict(zip(header, (c.strip() for c in row))), path,
+                               line_number, default_std))
     return springs
 
 

@@ -389,13 +389,9 @@ def test_missing_marker_removes_its_sticks(clip) -> None:
                                         ("blur_px", math.nan), ("blur_px", math.inf),
                                         ("edge_strength", 0.0), ("edge_strength", math.nan)])
 def test_bad_config_names_its_key(key: str, value: float) -> None:
-    blur = renderer(**{key: value})
-    camera = ImageCamera()
     with pytest.raises(ConfigError) as err:
-        blur.responses(np.zeros((1, 2, 3)), ((0, 1),), camera, SensorGrid())
+        renderer(**{key: value})
     assert err.value.key == f"renderer.{key}"
-    with pytest.raises(ConfigError, match=f"renderer.{key}"):
-        blur.render(np.zeros((1, 2, 3)), ((0, 1),), camera)
 
 
 @pytest.mark.parametrize("markers, sticks, match", [

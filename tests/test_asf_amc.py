@@ -508,7 +508,7 @@ def test_amc_needs_no_skeleton_file_for_the_parser(tmp_path):
     text = MINI_AMC.replace("upper 0 0 0\nlower 0 0", "lower 0 0\nupper 0 0 0\nstub")
     motion = parse_amc_bytes(tmp_path / "x.amc", text.encode(), {**counts, "stub": 0})
     np.testing.assert_allclose(motion.values["upper"], [[0, 0, 0], [90, 0, 0]])
-    with pytest.raises(DataError, match="x.amc: cannot read the file"):
+    with pytest.raises(DataError, match="x.amc: no such file"):
         parse_amc(tmp_path / "x.amc", counts)
 
 

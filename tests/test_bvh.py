@@ -478,5 +478,5 @@ def test_huge_declared_frame_count_is_quick(tmp_path):
 
 
 def test_missing_file_is_a_data_error(tmp_path):
-    with pytest.raises(DataError, match="cannot read"):
+    with pytest.raises(DataError, match="nowhere.bvh: no such BVH file"):
         read_bvh(tmp_path / "nowhere.bvh")

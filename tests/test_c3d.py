@@ -659,7 +659,7 @@ def test_corrupt_files_in_process(tmp_path, files):
         with pytest.raises(DataError) as info:
             source().read_file(path)
         assert info.value.path == str(path)
-    with pytest.raises(DataError, match="cannot read"):
+    with pytest.raises(DataError, match="missing.c3d: no such C3D file"):
         source().read_file(tmp_path / "missing.c3d")
 
 

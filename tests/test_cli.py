@@ -13,11 +13,13 @@ RESULT_FILES = ("results.json", "prior.npz", "estimates.npz", "report.md")
 
 
 def assert_clean_failure(result, *fragments: str, returncode: int | None = None) -> None:
-    """A non-zero exit, no traceback, the fragments in the message, no results files."""
+    """A non-zero exit, no traceback, one line on stderr holding the fragments, no
+    results files."""
     assert result.returncode != 0, result.output
     if returncode is not None:
         assert result.returncode == returncode, result.output
     assert "Traceback" not in result.output, result.output
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
     for fragment in fragments:
         assert fragment in result.output, result.output
     for name in RESULT_FILES:
@@ -88,8 +90,9 @@ def test_same_seed_same_numbers(cli):
 
 def test_unknown_plugin_lists_the_available(cli):
     result = cli(QUICK + ["prior=pca_gausian"])
-    assert_clean_failure(result, "prior/pca_gausian", "Available options in 'prior'",
-                         "pca_gaussian")
+    assert_clean_failure(result, "config key 'prior': no option 'pca_gausian'; did you mean "
+                                 "prior=pca_gaussian? (available: gmm, pca_gaussian)",
+                         returncode=2)
 
 
 def test_unknown_plugin_in_a_config_node_lists_the_available(cli):

@@ -114,9 +114,8 @@ def test_a_missing_renderer_names_the_config_group(walk):
                                         ("grid_columns", 0), ("contrast_floor", -0.1)])
 def test_bad_options_name_the_key(walk, key, value):
     segments = cut_segments([walk], 10, 5)
-    obs = bound(walk, **{key: value})
     with pytest.raises(ConfigError, match=f"observation.{key}"):
-        obs.noise_std(segments.layout)
+        bound(walk, **{key: value}).noise_std(segments.layout)
 
 
 # -- observing video frames ------------------------------------------------------------------

@@ -163,12 +163,11 @@ def test_nan_in_the_truth_is_missing_in_the_observation():
     ({"marker_noise_std": {"knee": float("nan")}}, "observation.marker_noise_std.knee"),
 ])
 def test_bad_options_raise_config_error_naming_the_key(options, key):
-    obs = ortho(**options)
+    """Numbers out of their declared range are refused when the model is made, names of
+    markers when it first meets the layout; either way the error names the key."""
     with pytest.raises(ConfigError) as info:
-        obs.simulate(segments(2), LAYOUT, np.random.default_rng(0))
+        ortho(**options).simulate(segments(2), LAYOUT, np.random.default_rng(0))
     assert info.value.key == key and key in str(info.value)
-    with pytest.raises(ConfigError):
-        obs.noise_std(LAYOUT)
 
 
 def test_unknown_marker_message_lists_the_markers():

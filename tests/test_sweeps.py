@@ -20,6 +20,8 @@ from omegaconf import OmegaConf
 from conftest import HELPER_PLUGINS
 from framework import sweeps
 from framework.cli import main
+from framework.outputs import write_json
+from framework.run_directory import failure_record
 
 # The fastest real experiment: four clips, K = 20, no figures, no per-sequence files.
 FAST = ["experiment=quick", "analysis.figures=false", "outputs.sequences=false"]
@@ -104,10 +106,10 @@ def test_joblib_sweep_runs_its_jobs_in_parallel_and_collects(tmp_path, monkeypat
         assert f"prior={prior}" in overrides and f"solver={solver}" in overrides
         results = json.loads((job / "results.json").read_text())
         assert results["plugins"]["prior"] == prior and results["plugins"]["solver"] == solver
-        # Each job ran in a worker process, not in the command's own. No oversubscription:
+        # Each job ran in a process of its own, not in the command's. No oversubscription:
         # loky gave each worker max(cores // n_jobs, 1) BLAS threads, and n_jobs=-1 means
-        # n_jobs = cores, so one thread per job.
-        log_text = (job / "cli.log").read_text()
+        # n_jobs = cores, so one thread per job (the job's process inherits the worker's).
+        log_text = (job / "run.log").read_text()
         line = re.search(r"job \d+: BLAS threads (.*) on (\d+) CPUs \(process (\d+)\)",
                          log_text)
         assert line, log_text
@@ -157,9 +159,9 @@ def test_a_failing_job_does_not_stop_the_sweep(tmp_path, monkeypatch, capsys):
     assert record["user_error"] is True and "traceback" not in record
     assert "prior.n_components=5000" in record["overrides"] and record["job"] == 1
     assert "K=5000 is more than the training data allows" in record["error"]
-    assert [p.name for p in failed.iterdir() if p.name.endswith(".tmp")] == []
-    log_lines = [line for line in (failed / "cli.log").read_text().splitlines()
-                 if "job 1 failed" in line]
+    # The failure record is all that is left of the job: its log's end is inside it.
+    assert [p.name for p in failed.iterdir()] == [sweeps.FAILURE_FILE]
+    log_lines = [line for line in record["log_tail"] if "job 1 failed" in line]
     assert len(log_lines) == 1 and "ConfigError" in log_lines[0]
 
     code, out, err = collect_cli(monkeypatch, capsys, str(sweep), "--output",
@@ -197,7 +199,8 @@ def test_a_bug_in_one_job_is_recorded_with_its_traceback(tmp_path):
 def test_failures_of_an_earlier_sweep_into_the_same_folder_are_not_reported(tmp_path):
     old, new = tmp_path / "5", tmp_path / "1"
     for job in (old, new):
-        sweeps.record_failure(job, ValueError("bad"), [f"seed={job.name}"], int(job.name))
+        write_json(job / sweeps.FAILURE_FILE, failure_record(
+            ValueError("bad"), overrides=[f"seed={job.name}"], job=int(job.name)))
     an_hour_ago = time.time() - 3600
     os.utime(old / sweeps.FAILURE_FILE, (an_hour_ago, an_hour_ago))
     callback = sweeps.SweepFailures()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC
 from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping
@@ -47,6 +48,12 @@ class Plugin(ABC):
     def __init__(self, config: Any = None) -> None:
         if config is None:
             config = self.Config(plugin=self.name)
+        if dataclasses.is_dataclass(config):
+            # Every number finite and within its field's declared bounds, whoever built
+            # the config (a run checks the whole config first, under its own keys).
+            from framework.config_checks import check_values
+
+            check_values(config, self.kind)
         self.config = config
 
     def __repr__(self) -> str:

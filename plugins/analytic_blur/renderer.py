@@ -22,8 +22,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from framework.config_checks import number
 from framework.camera import ImageCamera
-from framework.errors import ConfigError
 from framework.interfaces import PluginConfig, Renderer, SensorGrid
 from plugins.analytic_blur import model
 
@@ -35,9 +35,9 @@ Sticks = tuple[tuple[int, int], ...]
 @dataclass
 class AnalyticBlurConfig(PluginConfig):
     # Standard deviation of the Gaussian blur of the edge map, pixels.
-    blur_px: float = 8.0
+    blur_px: float = number(8.0, gt=0, le=1000)
     # Edge strength per pixel of stick length (the response scale).
-    edge_strength: float = 1.0
+    edge_strength: float = number(1.0, gt=0, le=1e9)
 
 
 def as_frames(markers: np.ndarray) -> np.ndarray:
@@ -61,20 +61,8 @@ class AnalyticBlurRenderer(Renderer):
         {"sensors", "images", "gradient", "casadi"})
 
     def _params(self) -> tuple[float, float]:
-        """``(blur_px, edge_strength)`` after checking them; checked at use (the constructor
-        only stores the config), so a bad value fails before any work with its key."""
-        values = []
-        for key in ("blur_px", "edge_strength"):
-            value = getattr(self.config, key)
-            try:
-                number = float(value)
-            except (TypeError, ValueError):
-                number = math.nan
-            if not (math.isfinite(number) and number > 0):
-                raise ConfigError(f"renderer.{key}", f"must be a positive finite number, "
-                                                     f"got {value!r}")
-            values.append(number)
-        return values[0], values[1]
+        """``(blur_px, edge_strength)``, positive and finite (their declared bounds)."""
+        return float(self.config.blur_px), float(self.config.edge_strength)
 
     @property
     def peak(self) -> float:

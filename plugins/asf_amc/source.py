@@ -17,6 +17,7 @@ from typing import Any, ClassVar, Optional
 
 import numpy as np
 
+from framework.config_checks import number
 from framework.axes import y_up_to_z_up
 from framework.cache import file_digest
 from framework.errors import ConfigError, DataError
@@ -46,7 +47,7 @@ class AsfAmcConfig(FileSourceConfig):
     """
 
     skeleton: Optional[str] = None
-    file_fps: float = CMU_FPS
+    file_fps: float = number(CMU_FPS, gt=0, le=100_000)
 
 
 def skeleton_for(amc: Path) -> Path:

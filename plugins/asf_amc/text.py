@@ -13,6 +13,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from framework import input_files
 from framework.errors import DataError
 
 #: Bytes a line may hold outside a comment: tab and printable ASCII.
@@ -23,10 +24,7 @@ _BOM = b"\xef\xbb\xbf"
 
 def read_bytes(path: Path) -> bytes:
     """The file's bytes; a missing or unreadable file is a :class:`DataError`."""
-    try:
-        return Path(path).read_bytes()
-    except OSError as exc:
-        raise DataError(path, f"cannot read the file: {exc.strerror or exc}") from None
+    return input_files.read_bytes(path)
 
 
 def text_lines(path: Path, data: bytes) -> list[tuple[int, str]]:

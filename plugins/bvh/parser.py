@@ -48,6 +48,7 @@ from typing import Iterator
 
 import numpy as np
 
+from framework import input_files
 from framework.errors import DataError
 
 logger = logging.getLogger(__name__)
@@ -522,8 +523,5 @@ def read_bvh(path: str | Path) -> BvhFile:
     reported as a :class:`DataError` at its line instead of a ``UnicodeDecodeError``.
     """
     path = str(path)
-    try:
-        data = Path(path).read_bytes()
-    except OSError as exc:
-        raise DataError(path, f"cannot read the file: {exc.strerror or exc}") from None
+    data = input_files.read_bytes(path, "BVH file")
     return parse_bvh(data.decode("utf-8", errors="replace"), path)

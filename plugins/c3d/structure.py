@@ -52,6 +52,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional, Union
 
+from framework import input_files
 from framework.errors import DataError
 
 BLOCK = 512
@@ -246,7 +247,7 @@ def _count(groups: dict[str, dict[str, Parameter]], group: str, name: str) -> in
 
 def check_structure(path: Path | str) -> C3dStructure:
     """Check ``path``'s C3D structure as described in the module docstring."""
-    path = Path(path)
+    path = input_files.regular_file(path, "C3D file")
     try:
         size = os.stat(path).st_size
         with open(path, "rb") as stream:

@@ -57,6 +57,7 @@ from typing import ClassVar, Optional
 
 import numpy as np
 
+from framework.config_checks import number
 from framework.errors import ConfigError
 from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
@@ -103,15 +104,15 @@ class CasadiIpoptConfig(PluginConfig):
     # Decision variables: coefficients, segment, or auto (segment with bone lengths).
     formulation: Formulation = Formulation.auto
     # Per-dimension residual std (metres) of the segment formulation; None: from training.
-    residual_std: Optional[float] = None
+    residual_std: Optional[float] = number(None, gt=0, le=1e3)
     # The floor: this percentile of the training foot heights, minus a margin (metres).
-    floor_percentile: float = 0.5
-    floor_margin: float = 0.0
+    floor_percentile: float = number(0.5, ge=0, le=100)
+    floor_margin: float = number(0.0, ge=-10, le=10)
     # Starting points: prior_mean, closed_form, mirror_figure, mirror_limbs.
     starts: list[str] = field(default_factory=lambda: list(START_KINDS))
     # IPOPT's tol; 1e-10 makes the unconstrained solve agree with closed_form to ~1e-9.
-    tolerance: float = 1e-10
-    max_iterations: int = 3000
+    tolerance: float = number(1e-10, gt=0, le=1)
+    max_iterations: int = number(3000, ge=1, le=10_000_000)
     # A prior with several Gaussian components: components (one NLP per component,
     # Laplace-weighted; the closed form's estimator) or energy (the mixture's log-sum-exp
     # energy, whose minimum is the posterior mode). See framework.mixture_components.
@@ -207,18 +208,6 @@ class CasadiIpoptSolver(Solver):
                                                f"{list(START_KINDS)}")
         if not cfg.starts:
             raise ConfigError("solver.starts", "needs at least one starting point")
-        if not (np.isfinite(cfg.tolerance) and cfg.tolerance > 0):
-            raise ConfigError("solver.tolerance", f"must be positive, got {cfg.tolerance}")
-        if int(cfg.max_iterations) < 1:
-            raise ConfigError("solver.max_iterations",
-                              f"must be at least 1, got {cfg.max_iterations}")
-        if cfg.residual_std is not None and not (np.isfinite(cfg.residual_std)
-                                                 and cfg.residual_std > 0):
-            raise ConfigError("solver.residual_std",
-                              f"must be a positive number of metres, got {cfg.residual_std}")
-        if not 0 <= cfg.floor_percentile <= 100:
-            raise ConfigError("solver.floor_percentile",
-                              f"must be in [0, 100], got {cfg.floor_percentile}")
         Formulation(cfg.formulation)
         BoneLengthSource(cfg.bone_lengths)
         strategy(cfg.mixture)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from framework import input_files
 from framework.errors import DataError
 
 logger = logging.getLogger(__name__)
@@ -165,10 +166,7 @@ def parse_motion(text: str, path: str = "<string>") -> Motion:
 def read_motion_file(path: str | Path) -> Motion:
     """Read and check one DeepMimic motion file (see the module docstring for the format)."""
     path = str(path)
-    try:
-        text = Path(path).read_bytes().decode("utf-8", errors="replace")
-    except OSError as exc:
-        raise DataError(path, f"cannot read the motion file: {exc.strerror or exc}") from None
+    text = input_files.read_bytes(path, "motion file").decode("utf-8", errors="replace")
     motion = parse_motion(text, path)
     logger.debug("%s: %d frames, %.3f s", path, motion.n_frames, motion.duration)
     return motion

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from framework import input_files
 from framework.errors import DataError
 
 logger = logging.getLogger(__name__)
@@ -152,10 +153,7 @@ def parse_urdf(path: str | Path) -> UrdfModel:
     child, a link with two parents, a cycle, or more than one root link.
     """
     path = str(path)
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as exc:
-        raise DataError(path, f"cannot read the URDF: {exc.strerror or exc}") from None
+    raw = input_files.read_bytes(path, "URDF file")
     text = _XML_INVALID.sub("", raw.decode("utf-8", errors="replace"))
     try:
         robot = ET.fromstring(text)

@@ -27,6 +27,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from framework.config_checks import number
 from framework.camera import ImageCamera, camera_axes
 from framework.errors import ConfigError, ObservationError
 from framework.hookspecs import hookimpl
@@ -51,21 +52,21 @@ class Normalization(str, Enum):
 @dataclass
 class EdgeSensorsConfig(PluginConfig):
     # The sensor grid (paper: 10 x 8).
-    grid_columns: int = 10
-    grid_rows: int = 8
+    grid_columns: int = number(10, ge=1, le=1000)
+    grid_rows: int = number(8, ge=1, le=1000)
     # The image pipeline: final blur and local-contrast blur (pixels), contrast floor.
-    blur_px: float = 8.0
-    contrast_blur_px: float = 32.0
-    contrast_floor: float = 0.05
+    blur_px: float = number(8.0, gt=0, le=1000)
+    contrast_blur_px: float = number(32.0, gt=0, le=1000)
+    contrast_floor: float = number(0.05, ge=0, le=1e6)
     # Standard deviation of a (normalised) response: how far the image's responses may lie
     # from the stick model's (s_R of Eq. 7). Measured: pyrender frames of the DeepMimic
     # clips against the analytic prediction at the true poses leave 0.56 to 0.87 RMS.
-    noise_std: float = 0.7
+    noise_std: float = number(0.7, ge=1e-9, le=1e6)
     normalize: Normalization = Normalization.frame_mean
     # Multiplies the raw responses when normalize=none.
-    gain: float = 1.0
+    gain: float = number(1.0, gt=0, le=1e9)
     # The camera's azimuth about the vertical (as the orthographic observation's).
-    azimuth_deg: float = 0.0
+    azimuth_deg: float = number(0.0, ge=-360, le=360)
 
 
 class EdgeSensorsObservation(Observation):
@@ -86,22 +87,10 @@ class EdgeSensorsObservation(Observation):
     @property
     def grid(self) -> SensorGrid:
         cfg = self.config
-        for key in ("grid_columns", "grid_rows"):
-            if int(getattr(cfg, key)) < 1:
-                raise ConfigError(f"observation.{key}", f"must be at least 1, got "
-                                                        f"{getattr(cfg, key)}")
         return SensorGrid(int(cfg.grid_columns), int(cfg.grid_rows))
 
     def _options(self) -> PipelineOptions:
-        cfg = self.config
-        for key in ("blur_px", "contrast_blur_px", "noise_std", "gain"):
-            value = getattr(cfg, key)
-            if not (np.isfinite(value) and value > 0):
-                raise ConfigError(f"observation.{key}", f"must be a positive number, got "
-                                                        f"{value}")
-        if not (np.isfinite(cfg.contrast_floor) and cfg.contrast_floor >= 0):
-            raise ConfigError("observation.contrast_floor",
-                              f"must be a number >= 0, got {cfg.contrast_floor}")
+        cfg = self.config       # its numbers are in range (their declared bounds)
         return PipelineOptions(float(cfg.blur_px), float(cfg.contrast_blur_px),
                                float(cfg.contrast_floor))
 

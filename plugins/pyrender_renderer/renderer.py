@@ -27,12 +27,13 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, Optional
 
 import numpy as np
 
+from framework.config_checks import check_values, number
 from framework.camera import ImageCamera
 from framework.errors import ConfigError
 from framework.interfaces import PluginConfig, Renderer
@@ -83,58 +84,27 @@ class PyrenderConfig(PluginConfig):
             software OpenGL. The joint spheres' detail follows their size in pixels.
     """
 
-    radius: float = 0.04
-    stick_radius: dict[str, float] = field(default_factory=dict)
-    joint_radius: Optional[float] = None
+    radius: float = number(0.04, gt=0, le=10)
+    stick_radius: dict[str, float] = number(default_factory=dict, gt=0, le=10)
+    joint_radius: Optional[float] = number(None, ge=0, le=10)
     background: str = "plain"
-    background_level: float = 0.0
-    noise_std: float = 0.1
-    seed: int = 0
+    background_level: float = number(0.0, ge=0, le=1)
+    noise_std: float = number(0.1, ge=0, le=10)
+    seed: int = number(0, ge=0, lt=2 ** 63)
     texture_path: Optional[str] = None
-    light_intensity: float = 0.7
-    ambient: float = 0.3
-    figure_level: float = 1.0
-    sections: int = 16
-
-
-def _finite(value: Any) -> bool:
-    try:
-        return bool(np.isfinite(float(value)))
-    except (TypeError, ValueError):
-        return False
+    light_intensity: float = number(0.7, ge=0, le=10)
+    ambient: float = number(0.3, ge=0, le=10)
+    figure_level: float = number(1.0, ge=0, le=1)
+    sections: int = number(16, ge=3, le=256)
 
 
 def check_config(cfg: PyrenderConfig) -> None:
-    """Refuse values that cannot draw a figure, naming the key (``renderer.KEY``)."""
-    def positive(key: str, value: Any, allow_zero: bool = False) -> None:
-        if not (_finite(value) and (float(value) >= 0 if allow_zero else float(value) > 0)):
-            kind = "a non-negative" if allow_zero else "a positive"
-            raise ConfigError(f"renderer.{key}", f"must be {kind} number, got {value!r}")
-
-    def unit(key: str, value: Any) -> None:
-        if not (_finite(value) and 0.0 <= float(value) <= 1.0):
-            raise ConfigError(f"renderer.{key}", f"must be a grey level in [0, 1], "
-                                                 f"got {value!r}")
-
-    positive("radius", cfg.radius)
-    for key, value in dict(cfg.stick_radius).items():
-        positive(f"stick_radius.{key}", value)
-    if cfg.joint_radius is not None:
-        positive("joint_radius", cfg.joint_radius, allow_zero=True)
+    """Refuse values that cannot draw a figure, naming the key (``renderer.KEY``); the
+    numbers are checked against their declared bounds (:func:`check_values`) first."""
+    check_values(cfg, "renderer")
     if cfg.background not in BACKGROUNDS:
         raise ConfigError("renderer.background", f"must be one of {', '.join(BACKGROUNDS)}, "
                                                  f"got {cfg.background!r}")
-    unit("background_level", cfg.background_level)
-    unit("figure_level", cfg.figure_level)
-    positive("noise_std", cfg.noise_std, allow_zero=True)
-    positive("light_intensity", cfg.light_intensity, allow_zero=True)
-    positive("ambient", cfg.ambient, allow_zero=True)
-    if not isinstance(cfg.seed, (int, np.integer)) or isinstance(cfg.seed, bool):
-        raise ConfigError("renderer.seed", f"must be an integer, got {cfg.seed!r}")
-    if (not isinstance(cfg.sections, (int, np.integer)) or isinstance(cfg.sections, bool)
-            or cfg.sections < 3):
-        raise ConfigError("renderer.sections", f"must be an integer of at least 3, "
-                                               f"got {cfg.sections!r}")
     if cfg.background == "texture":
         if not cfg.texture_path:
             raise ConfigError("renderer.texture_path", "is needed by "
