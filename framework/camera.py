@@ -80,6 +80,14 @@ class ImageCamera:
         v = (self.height - 1) / 2.0 - (plane[..., 1] - self.centre[1]) * self.pixels_per_metre
         return np.stack([u, v], axis=-1)
 
+    def pixels_to_plane(self, pixels: np.ndarray) -> np.ndarray:
+        """Pixels ``(..., 2)`` (column, row from the top) to image-plane metres ``(..., 2)``
+        (right, up): the inverse of :meth:`plane_to_pixels`, for the user's clicks."""
+        pixels = np.asarray(pixels, dtype=np.float64)
+        x = self.centre[0] + (pixels[..., 0] - (self.width - 1) / 2.0) / self.pixels_per_metre
+        z = self.centre[1] - (pixels[..., 1] - (self.height - 1) / 2.0) / self.pixels_per_metre
+        return np.stack([x, z], axis=-1)
+
     def pixel_matrix(self) -> tuple[np.ndarray, np.ndarray]:
         """``(A (2, 3), b (2,))`` with ``pixels = A @ point + b``: the map is affine, which
         the analytic renderer's Jacobian and CasADi form use."""

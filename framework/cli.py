@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import logging
 import os
 import sys
 from pathlib import Path
@@ -169,6 +170,9 @@ def _run_hydra(registry: PluginRegistry) -> int:
     from framework.runner import run_experiment
     from framework.schema import store_schema
 
+    # Python's warnings (numpy's overflow warnings among them) go to the run's log, not as
+    # extra lines on stderr: a failure stays one line.
+    logging.captureWarnings(True)
     register_resolvers()
     store_schema()
     registry.store_configs()
@@ -200,7 +204,8 @@ def _run_hydra(registry: PluginRegistry) -> int:
     try:
         experiment()
     except (HydraException, OmegaConfBaseException) as exc:
-        raise hydra_error(exc, _group_options(registry)) from None
+        raise hydra_error(exc, _group_options(registry),
+                          {b.name: b.reason for b in registry.broken}) from None
     finally:
         if previous is None:
             os.environ.pop("HYDRA_FULL_ERROR", None)
@@ -241,7 +246,7 @@ def plugin_modules(registry: PluginRegistry | None) -> dict[str, str]:
     if registry is None:
         return {}
     own = f"bayesmotion {framework.__version__}"
-    return {info.module: f"'{info.name}' ({info.distribution})" for info in registry
+    return {info.module: f"'{info.name}' from {info.distribution}" for info in registry
             if info.distribution != own}
 
 

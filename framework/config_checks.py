@@ -151,7 +151,8 @@ def check_known_keys(node: Any, prefix: str = "", names: Mapping[type, str] | No
                      ) -> None:
     """Refuse any key of the composed config ``node`` (a DictConfig) that the dataclass it
     was built from does not have, in every nested config; dicts keep free keys, but their
-    values are checked when they are configs themselves (``observations.NAME``)."""
+    values are checked when they are configs themselves (``observations.NAME``).
+    ``names``: a label per plugin config dataclass (``"prior 'gmm'"``) for the message."""
     from omegaconf import DictConfig, OmegaConf
 
     if not isinstance(node, DictConfig):
@@ -161,7 +162,7 @@ def check_known_keys(node: Any, prefix: str = "", names: Mapping[type, str] | No
     if isinstance(config_type, type) and dataclasses.is_dataclass(config_type):
         known = {item.name for item in dataclasses.fields(config_type)}
         if names and config_type in names and prefix:
-            owner = f"the options of {prefix} '{names[config_type]}'"
+            owner = f"the options of {names[config_type]}"
         else:
             owner = f"'{prefix}'" if prefix else "the experiment's config"
         for key in node.keys():
@@ -196,12 +197,13 @@ def _first_line(text: str) -> str:
     return lines[0] if lines else ""
 
 
-def hydra_error(exc: BaseException, known_options: Mapping[str, Iterable[str]] | None = None
-                ) -> ConfigError:
+def hydra_error(exc: BaseException, known_options: Mapping[str, Iterable[str]] | None = None,
+                broken: Mapping[str, str] | None = None) -> ConfigError:
     """One :class:`ConfigError` for an error Hydra or OmegaConf raised while composing the
     config (a misspelt key, an unknown group option, a value of the wrong type, bad
     override syntax), naming the key and, for a typo, the closest known one.
-    ``known_options``: per config group, its options (for ``prior=gmmm``)."""
+    ``known_options``: per config group, its options (for ``prior=gmmm``); ``broken``:
+    the reasons of the plugins that are installed but broken, by name."""
     message = str(exc)
     missing = re.search(r"Could not find '([^']+)/([^'/]+)'", message)
     if missing:
@@ -209,6 +211,9 @@ def hydra_error(exc: BaseException, known_options: Mapping[str, Iterable[str]] |
         options = list((known_options or {}).get(group, ()))
         if not options:
             options = re.findall(r"^\t(\S+)$", message, flags=re.MULTILINE)
+        if broken and option in broken:
+            return ConfigError(group, f"'{option}' is installed but broken: "
+                                      f"{broken[option]}")
         suggestion = closest(option, options)
         hint = f"did you mean {group}={suggestion}? " if suggestion else ""
         return ConfigError(group, f"no option '{option}'; {hint}(available: "
@@ -233,9 +238,9 @@ def hydra_error(exc: BaseException, known_options: Mapping[str, Iterable[str]] |
     if keyed is not None:
         return ConfigError(str(keyed.full_key), _first_line(getattr(keyed, "msg", "")
                                                             or str(keyed)))
-    parse = re.search(r"Error parsing override '([^']*)'", message)
-    if parse:
-        detail = message.splitlines()[1:2]
-        return ConfigError(parse.group(1), "cannot be parsed as an override"
-                           + (f" ({detail[0].strip()})" if detail else ""))
+    override_text = getattr(exc, "override", None)
+    if isinstance(override_text, str):          # hydra.errors.OverrideParseException
+        return ConfigError(override_text, f"cannot be parsed as an override "
+                                          f"({_first_line(getattr(exc, 'message', message))}; "
+                                          f"see Hydra's override grammar)")
     return ConfigError("config", " ".join(message.split()))

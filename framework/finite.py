@@ -51,7 +51,7 @@ def first_nonfinite(value: Any, path: str = "") -> str | None:
     if isinstance(value, np.ndarray):
         if value.dtype.kind in "fc" and not np.isfinite(value).all():
             index = tuple(int(i) for i in np.argwhere(~np.isfinite(value))[0])
-            return f"{path}{list(index)}"
+            return f"{path}[{', '.join(str(i) for i in index)}]"
         return None
     if isinstance(value, Mapping):
         for key, item in value.items():

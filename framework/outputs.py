@@ -9,9 +9,11 @@ they take their final name, so outputs are shared exactly as the user's other fi
 
 from __future__ import annotations
 
+import errno
 import io
 import json
 import os
+import stat
 import tempfile
 from pathlib import Path
 from typing import Any, Callable, IO
@@ -44,9 +46,30 @@ def _share_like_open(descriptor: int) -> None:
         os.fchmod(descriptor, file_mode())
 
 
+def _check_replaceable(path: Path) -> None:
+    """Refuse to rename a new file over anything but a regular file: ``path`` may name a
+    folder, or a device such as /dev/null that a rename would replace for everyone."""
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        return
+    if not stat.S_ISREG(info.st_mode):
+        raise OSError(errno.EISDIR if stat.S_ISDIR(info.st_mode) else errno.EEXIST,
+                      "exists and is not a regular file, so it is not replaced", str(path))
+
+
+def _raise_naming(exc: BaseException, path: Path) -> None:
+    """Re-raise ``exc``; a system error that names no file (a full disk fails ``write``,
+    not ``open``) is raised again naming the file that could not be written."""
+    if isinstance(exc, OSError) and exc.filename is None and exc.errno is not None:
+        raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+    raise exc
+
+
 def atomic_write(path: Path | str, write: Callable[[IO[bytes]], None]) -> Path:
     """Call ``write`` on a temporary file beside ``path``, then rename it to ``path``."""
     path = Path(path)
+    _check_replaceable(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -56,9 +79,9 @@ def atomic_write(path: Path | str, write: Callable[[IO[bytes]], None]) -> Path:
             _share_like_open(stream.fileno())
             os.fsync(stream.fileno())
         os.replace(temporary, path)
-    except BaseException:
+    except BaseException as exc:
         Path(temporary).unlink(missing_ok=True)
-        raise
+        _raise_naming(exc, path)
     return path
 
 
@@ -96,6 +119,7 @@ def atomic_path_write(path: Path | str, write: Callable[[Path], None],
     name choose right (ezc3d wants a lower-case ``.c3d``).
     """
     path = Path(path)
+    _check_replaceable(path)
     suffix = path.suffix if suffix is None else suffix
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{suffix}",
@@ -108,7 +132,7 @@ def atomic_path_write(path: Path | str, write: Callable[[Path], None],
             _share_like_open(stream.fileno())
             os.fsync(stream.fileno())
         os.replace(temporary, path)
-    except BaseException:
+    except BaseException as exc:
         temporary.unlink(missing_ok=True)
-        raise
+        _raise_naming(exc, path)
     return path

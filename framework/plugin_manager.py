@@ -31,6 +31,11 @@ from framework.markersets import MarkerSet
 log = logging.getLogger(__name__)
 
 ENV_VAR = "BAYESMOTION_PLUGINS"
+#: Set (to anything) to load no other distribution's entry points: only bayesmotion's own
+#: built-ins and the BAYESMOTION_PLUGINS modules (as pytest's PYTEST_DISABLE_PLUGIN_AUTOLOAD;
+#: the project's tests use it so that their verdict does not depend on what is installed).
+AUTOLOAD_VAR = "BAYESMOTION_DISABLE_PLUGIN_AUTOLOAD"
+OWN_DISTRIBUTION = "bayesmotion"
 LOCAL_DISTRIBUTION = "(BAYESMOTION_PLUGINS)"
 
 
@@ -99,7 +104,7 @@ class PluginRegistry:
                        f"{other.distribution} ({other.module})")
         if problem is not None:
             self.broken.append(BrokenPlugin(str(label), distribution, problem))
-            log.warning("plugin %s from %s is broken: %s", label, distribution, problem)
+            log.debug("plugin %s from %s is broken: %s", label, distribution, problem)
             return
         self._plugins[cls.kind][cls.name] = PluginInfo(
             cls.kind, cls.name, cls, distribution, module or cls.__module__)
@@ -214,11 +219,15 @@ def _distribution_of(entry_point: importlib.metadata.EntryPoint) -> str:
     return f"{dist.metadata['Name']} {dist.version}"
 
 
-def _entry_point_modules(registry: PluginRegistry) -> Iterable[tuple[str, str, Any]]:
-    """(name, distribution, module) of every loadable ``bayesmotion`` entry point."""
+def _entry_point_modules(registry: PluginRegistry, own_only: bool = False
+                         ) -> Iterable[tuple[str, str, Any]]:
+    """(name, distribution, module) of every loadable ``bayesmotion`` entry point (only
+    bayesmotion's own with ``own_only``)."""
     seen: set[tuple[str, str]] = set()
     for entry_point in importlib.metadata.entry_points(group=hookspecs.ENTRY_POINT_GROUP):
         distribution = _distribution_of(entry_point)
+        if own_only and distribution.split(" ")[0] != OWN_DISTRIBUTION:
+            continue
         if (entry_point.name, entry_point.value) in seen:
             continue  # the same distribution found twice on sys.path
         seen.add((entry_point.name, entry_point.value))
@@ -238,10 +247,12 @@ def _environment_modules(registry: PluginRegistry,
 
 
 def discover(environment: dict[str, str] | None = None) -> PluginRegistry:
-    """Find every plugin: the ``bayesmotion`` entry points, then ``BAYESMOTION_PLUGINS``."""
+    """Find every plugin: the ``bayesmotion`` entry points (only bayesmotion's own where
+    ``BAYESMOTION_DISABLE_PLUGIN_AUTOLOAD`` is set), then ``BAYESMOTION_PLUGINS``."""
     environment = os.environ if environment is None else environment
     registry = PluginRegistry()
-    sources = list(_entry_point_modules(registry)) + list(
+    own_only = bool(environment.get(AUTOLOAD_VAR))
+    sources = list(_entry_point_modules(registry, own_only)) + list(
         _environment_modules(registry, environment.get(ENV_VAR)))
     for name, distribution, module in sources:
         if registry.manager.is_registered(module):
@@ -312,8 +323,9 @@ def _guarded(registry: PluginRegistry, name: str, distribution: str, step: str,
             if isinstance(exc, KeyboardInterrupt) and interrupt.pressed:
                 raise
             what = (f"called sys.exit({exc.code!r})" if isinstance(exc, SystemExit)
-                    else f"{type(exc).__name__}: {exc}")
+                    else f"{type(exc).__name__}: {exc}" if str(exc)
+                    else f"raised {type(exc).__name__}")
             reason = f"{what} at {step}" if step == "import" else f"{step} {what}"
             registry.broken.append(BrokenPlugin(name, distribution, reason))
-            log.warning("plugin %s (%s) is broken: %s", name, distribution, reason)
+            log.debug("plugin %s (%s) is broken: %s", name, distribution, reason)
             return None

@@ -28,6 +28,7 @@ commands started in the same second get ``TIME`` and ``TIME-2``
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import json
 import logging
@@ -95,18 +96,35 @@ def terminate_on_sigterm() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+_claimed: list[Path] = []
+
+
+def _remove_unused_claims() -> None:
+    """At exit: the folders :func:`claim_new_directory` made that no run used (a command
+    that only printed its config, or failed before its run began) are removed again."""
+    for folder in reversed(_claimed):
+        with contextlib.suppress(OSError):
+            folder.rmdir()          # only if still empty
+    _claimed.clear()
+
+
 def claim_new_directory(base: str) -> str:
     """``base``, or ``base-2``, ``base-3``, ... : the first that did not exist, created
     now (``mkdir`` is atomic), so that two commands started in the same second never
-    share a folder."""
+    share a folder. Folders it makes that stay empty are removed when the process ends."""
     root = Path(base)
+    missing = [p for p in (root.parent, *root.parent.parents) if not p.exists()]
     root.parent.mkdir(parents=True, exist_ok=True)
+    if not _claimed:
+        atexit.register(_remove_unused_claims)
+    _claimed.extend(reversed(missing))
     for number in range(1, 10_000):
         candidate = root if number == 1 else root.with_name(f"{root.name}-{number}")
         try:
             candidate.mkdir()
         except FileExistsError:
             continue
+        _claimed.append(candidate)
         return str(candidate)
     raise RunDirectoryError(f"{root.parent}: more than 10000 runs started in one second "
                             f"under '{root.name}'; give hydra.run.dir explicitly")
@@ -302,6 +320,14 @@ class RunDirectory:
             return None
 
 
+def _message(exc: BaseException) -> str:
+    from framework.console import os_error_message
+
+    if isinstance(exc, OSError):
+        return os_error_message(exc)
+    return str(exc) or type(exc).__name__
+
+
 def failure_status(exc: BaseException) -> str:
     if isinstance(exc, KeyboardInterrupt):
         return "interrupted"
@@ -323,7 +349,7 @@ def failure_record(exc: BaseException | None, *, overrides: Iterable[str] = (),
     user_error = exc is not None and is_foreseen(exc)
     record: dict[str, Any] = {
         "status": status or (failure_status(exc) if exc is not None else "failed"),
-        "error": error or (str(exc) or type(exc).__name__ if exc is not None else "unknown"),
+        "error": error or (_message(exc) if exc is not None else "unknown"),
         "error_type": (f"{type(exc).__module__}.{type(exc).__qualname__}"
                        if exc is not None else None),
         "user_error": user_error,

@@ -138,6 +138,22 @@ def _agreement_summary(folds) -> dict:
             "folds": per_fold}
 
 
+def _cameras(folds) -> list[dict]:
+    """The image camera of each fold that had one (the video's: rendered, or fitted to the
+    user's clicks), so that the estimates can be projected into the video again."""
+    cameras = []
+    for f in folds:
+        camera = getattr(f.context, "camera", None)
+        if camera is None:
+            continue
+        cameras.append({"fold": f.index, "test": list(f.fold.test),
+                        "azimuth_deg": float(camera.azimuth_deg),
+                        "width": int(camera.width), "height": int(camera.height),
+                        "pixels_per_metre": float(camera.pixels_per_metre),
+                        "centre_m": [float(c) for c in camera.centre]})
+    return cameras
+
+
 def build_results(state, metrics: dict) -> dict:
     """The content of results.json (DESIGN section 3)."""
     cfg = state.cfg
@@ -204,6 +220,7 @@ def build_results(state, metrics: dict) -> dict:
         "findings": _findings(posterior, metrics),
         "metrics": metrics,
         "observation_check": _agreement_summary(folds),
+        "cameras": _cameras(folds),
         "solver": {"name": state.plugins["solver"].cls.name,
                    "segments_solved": int(sum(len(f.test) for f in folds)),
                    "failed": failed,

@@ -28,7 +28,7 @@ from framework.clip import Clip
 from framework.composite import CompositeObservation
 from framework.config_checks import check_known_keys, check_values, hydra_error
 from framework.errors import ConfigError, DataError, NumericalError, ObservationError
-from framework.finite import check_array, check_results, nonfinite_rows
+from framework.finite import check_array, check_results, first_nonfinite, nonfinite_rows
 from framework.folds import Fold, make_folds
 from framework.input_files import load_npz
 from framework.interfaces import (Observation, ObservationBatch, ObservationContext, Plugin,
@@ -79,7 +79,7 @@ def plugin_config(kind: str, node: Any, cls: type[Plugin]) -> Any:
 def check_config(cfg: DictConfig, registry: PluginRegistry) -> None:
     """Refuse a key that no config dataclass has (``+prior.n_componets=30``) and any
     number that is not finite or lies outside its declared bounds, naming the key."""
-    names = {info.cls.Config: info.name for info in registry}
+    names = {info.cls.Config: f"{info.kind} '{info.name}'" for info in registry}
     check_known_keys(cfg, names=names)
     try:
         values = OmegaConf.to_object(cfg)
@@ -388,6 +388,12 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
     started = time.perf_counter()
     timings = {"load_s": 0.0, "fit_s": 0.0, "observe_s": 0.0, "solve_s": 0.0,
                "analysis_s": 0.0}
+    if registry.broken:
+        # Said once, in the run's log; the listing says why (discovery runs before any
+        # logging is set up, and a broken plugin must not add lines to every error).
+        log.warning("%d installed plugin(s) are broken and left out: %s (`bayesmotion "
+                    "plugins` says why)", len(registry.broken),
+                    ", ".join(b.name for b in registry.broken))
     check_config(cfg, registry)
     plugins = select_plugins(cfg, registry)
     _check_segment_config(cfg)
@@ -637,9 +643,19 @@ def estimator_metrics(state: RunState) -> dict:
     sequence = np.concatenate([f.test.sequence for f in state.folds])
     names = list(state.folds[0].estimates)
     view = state.observation.view_direction()
-    return {name: mpjpe_summary(
-        layout.unflatten(np.concatenate([f.estimates[name] for f in state.folds])),
-        truth, sequence, view) for name in names}
+    metrics = {}
+    for name in names:
+        estimate = np.concatenate([f.estimates[name] for f in state.folds])
+        metrics[name] = mpjpe_summary(layout.unflatten(estimate), truth, sequence, view)
+        where = first_nonfinite(metrics[name])
+        if where is not None:       # finite estimates so large that their errors overflow
+            observed = np.concatenate([np.abs(f.batch.values[f.batch.mask]) for f in
+                                       state.folds])
+            raise NumericalError(
+                f"the MPJPE of estimate '{name}' is not finite ({where}): the estimates "
+                f"reach {np.abs(estimate).max():.3g} m, from observations that reach "
+                f"{observed.max():.3g}")
+    return metrics
 
 
 @contextlib.contextmanager

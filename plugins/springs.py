@@ -14,6 +14,7 @@ experiments on motion capture where the truth is known, are drawn from the truth
 from __future__ import annotations
 
 import csv
+import io
 import logging
 import math
 from dataclasses import dataclass, field
@@ -109,7 +110,9 @@ def read_springs(path: Path | str, default_std: float) -> list[Spring]:
                 raise DataError(path, f"spring {index} is not an object", line=index)
             springs.append(_spring(item, path, index, default_std))
         return springs
-    rows = list(csv.reader(text.splitlines()))
+    # csv's own line splitting (\n, \r\n): str.splitlines would also split inside a
+    # cell at the Unicode line separators, and shift every later line number.
+    rows = list(csv.reader(io.StringIO(text, newline="")))
     if not rows:
         raise DataError(path, "the springs file is empty")
     header = [name.strip().lower() for name in rows[0]]
@@ -171,10 +174,8 @@ class SpringsObservation(Observation):
         if camera is None:
             raise ConfigError("observations.springs.units", "springs in pixels need a "
                                                             "video's camera (experiment=video)")
-        scale = camera.pixels_per_metre
-        x = camera.centre[0] + (spring.x - (camera.width - 1) / 2.0) / scale
-        z = camera.centre[1] - (spring.z - (camera.height - 1) / 2.0) / scale
-        return x, z, spring.std / scale
+        x, z = camera.pixels_to_plane((spring.x, spring.z))
+        return float(x), float(z), spring.std / camera.pixels_per_metre
 
     def matrix(self, layout: SegmentLayout) -> np.ndarray:
         return projection_matrix(layout.n_frames * layout.n_markers, self.config.azimuth_deg)

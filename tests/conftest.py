@@ -1,4 +1,12 @@
-"""Shared fixtures: running the ``bayesmotion`` command as a user would."""
+"""Shared fixtures: running the ``bayesmotion`` command as a user would, and what a test
+needs from the machine.
+
+Two things a machine may lack: the real CMU motion capture in ``../shared/data`` (or
+``$BAYESMOTION_TEST_DATA``), and OpenGL. A test that needs one is marked ``needs_cmu`` or
+``needs_opengl``; where it is missing the test is skipped with the reason, except under CI
+(``$CI`` set, as ``.ci/run`` and CI services set it), where both must be there and a
+missing one fails the test: a skip there would hide a feature that no longer works.
+"""
 
 from __future__ import annotations
 
@@ -10,9 +18,66 @@ from pathlib import Path
 
 import pytest
 
+# The suite's verdict must not depend on what else is installed: only bayesmotion's own
+# plugins, and those a test names in BAYESMOTION_PLUGINS, are loaded (subprocesses
+# inherit it); the README plugin's tests turn it off to find their installed plugin.
+os.environ["BAYESMOTION_DISABLE_PLUGIN_AUTOLOAD"] = "1"
+os.environ.pop("BAYESMOTION_PLUGINS", None)
+
 REPO = Path(__file__).resolve().parents[1]
 HELPER_PLUGINS = Path(__file__).resolve().parent / "helper_plugins"
-SHARED_DATA = REPO.parent / "shared" / "data"
+SHARED_DATA = Path(os.environ.get("BAYESMOTION_TEST_DATA") or REPO.parent / "shared" / "data")
+CMU = SHARED_DATA / "cmu"
+IN_CI = bool(os.environ.get("CI"))
+
+
+def require(available: bool, what: str) -> None:
+    """Skip the test for want of ``what``; under CI, fail it."""
+    if available:
+        return
+    if IN_CI:
+        pytest.fail(f"{what}, which CI must have", pytrace=False)
+    pytest.skip(what)
+
+
+def cmu_file(name: str) -> Path:
+    """``../shared/data/cmu/NAME``, or the test is skipped (failed under CI)."""
+    path = CMU / name
+    require(path.is_file(), f"the CMU test data is not here: {path} (see "
+                            f"shared/data/README.md)")
+    return path
+
+
+_opengl: list[str | None] = []
+
+
+def opengl_problem() -> str | None:
+    """Why OpenGL cannot render offscreen here (the pyrender renderer's own message), or
+    None; asked once per session."""
+    if not _opengl:
+        from framework.errors import PluginError
+        from plugins.pyrender_renderer import gl
+
+        try:
+            gl.offscreen_renderer(16, 16)
+            _opengl.append(None)
+        except PluginError as error:
+            _opengl.append(str(error))
+    return _opengl[0]
+
+
+def pytest_configure(config) -> None:
+    config.addinivalue_line("markers", "needs_cmu: reads the CMU files in ../shared/data")
+    config.addinivalue_line("markers", "needs_opengl: renders with OpenGL (pyrender)")
+
+
+def pytest_runtest_setup(item) -> None:
+    if item.get_closest_marker("needs_cmu"):
+        require(CMU.is_dir(), f"the CMU test data is not here: {CMU} (see "
+                              f"shared/data/README.md)")
+    if item.get_closest_marker("needs_opengl"):
+        problem = opengl_problem()
+        require(problem is None, f"no OpenGL: {problem}")
 
 
 @dataclass
@@ -28,10 +93,14 @@ class CliResult:
 
 
 def run_cli(args: list[str], run_dir: Path, *, plugins: str = "",
-            extra_path: list[Path] = (), timeout: float = 300) -> CliResult:
-    """Run ``python -m framework.cli ARGS`` with its Hydra run directory at ``run_dir``."""
+            extra_path: list[Path] = (), timeout: float = 300,
+            third_party: bool = False) -> CliResult:
+    """Run ``python -m framework.cli ARGS`` with its Hydra run directory at ``run_dir``;
+    ``third_party`` loads installed distributions' plugins too."""
     env = dict(os.environ)
     env.pop("HYDRA_FULL_ERROR", None)
+    if third_party:
+        env.pop("BAYESMOTION_DISABLE_PLUGIN_AUTOLOAD", None)
     paths = [str(p) for p in extra_path] + ([str(HELPER_PLUGINS)] if plugins else [])
     if paths:
         env["PYTHONPATH"] = os.pathsep.join(paths + [env.get("PYTHONPATH", "")]).rstrip(

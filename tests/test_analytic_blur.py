@@ -8,6 +8,7 @@ errors are far below the relative 1e-6 asked of the Jacobian.
 from __future__ import annotations
 
 import math
+import os
 
 import casadi
 import numpy as np
@@ -17,8 +18,12 @@ from framework.camera import ImageCamera
 from framework.errors import ConfigError
 from framework.interfaces import SensorGrid
 from framework.plugin_manager import _class_problem
-from plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer, bayesmotion_plugins
-from plugins.analytic_blur import model
+from plugins.analytic_blur import (
+    AnalyticBlurConfig,
+    AnalyticBlurRenderer,
+    bayesmotion_plugins,
+    model,
+)
 
 SIGMA = 4.0
 STRENGTH = 1.7
@@ -440,7 +445,7 @@ def test_plugin_manager_loads_it_and_hydra_types_its_config() -> None:
 
     from framework.plugin_manager import discover
 
-    registry = discover({"BAYESMOTION_PLUGINS": "plugins.analytic_blur"})
+    registry = discover({**os.environ, "BAYESMOTION_PLUGINS": "plugins.analytic_blur"})
     assert registry.broken == []
     assert registry.get("renderer", "analytic_blur") is AnalyticBlurRenderer
     node = OmegaConf.structured(AnalyticBlurConfig)

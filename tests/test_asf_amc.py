@@ -17,17 +17,17 @@ import pytest
 from framework.axes import y_up_to_z_up
 from framework.errors import ConfigError, DataError
 from plugins.asf_amc import AsfAmcConfig, AsfAmcSource, bayesmotion_plugins
+from conftest import CMU
 from plugins.asf_amc.amc import parse_amc, parse_amc_bytes
 from plugins.asf_amc.asf import parse_asf, parse_asf_bytes
 from plugins.asf_amc.cmu import BVH_TO_ASF
 from plugins.asf_amc.kinematics import euler_matrix
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "cmu"
+DATA = CMU
 ASF = DATA / "01.asf"
 AMC = DATA / "01_01.amc"
 BVH = DATA / "01_01.bvh"
-needs_data = pytest.mark.skipif(not (ASF.is_file() and AMC.is_file()),
-                                reason=f"CMU's 01.asf / 01_01.amc are not in {DATA}")
+needs_data = pytest.mark.needs_cmu
 #: CMU: lengths in 1/0.45 inch.
 SCALE = (1.0 / 0.45) * 2.54 / 100
 #: Agreement with the BVH (mm), no alignment: measured max 0.0052, RMS 0.0020 over all 2751
@@ -206,7 +206,6 @@ def check_agreement(result: dict) -> None:
 
 
 @needs_data
-@pytest.mark.skipif(not BVH.is_file(), reason=f"CMU's 01_01.bvh is not in {DATA}")
 def test_bvh_and_asf_amc_give_the_same_joints(tmp_path):
     """Every 8th frame: the BVH's joints by bvhio = the ASF bone ends (see plugins.asf_amc.cmu)."""
     check_agreement(compare_with_bvh(tmp_path, step=8))
@@ -214,7 +213,6 @@ def test_bvh_and_asf_amc_give_the_same_joints(tmp_path):
 
 @pytest.mark.slow
 @needs_data
-@pytest.mark.skipif(not BVH.is_file(), reason=f"CMU's 01_01.bvh is not in {DATA}")
 def test_bvh_and_asf_amc_agree_on_every_frame(tmp_path):
     result = compare_with_bvh(tmp_path, step=1)
     assert result["frames"] == 2751

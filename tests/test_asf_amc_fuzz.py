@@ -19,21 +19,18 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from conftest import CMU
 from framework.errors import DataError
 from plugins.asf_amc import AsfAmcConfig, AsfAmcSource
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "cmu"
+DATA = CMU
 ASF = DATA / "01.asf"
 AMC = DATA / "01_01.amc"
 SEED_FRAMES = 20
 #: A read of the small seeds takes a few milliseconds; this catches a hang or a blow-up.
 HANG_SECONDS = 5
 
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(not (ASF.is_file() and AMC.is_file()),
-                       reason=f"CMU's 01.asf / 01_01.amc are not in {DATA}"),
-]
+pytestmark = [pytest.mark.slow, pytest.mark.needs_cmu]
 
 FUZZ = settings(max_examples=1000, derandomize=True, database=None, deadline=2000,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,

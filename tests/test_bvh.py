@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from conftest import CMU, require
 from framework.errors import ConfigError, DataError
 from plugins.bvh import CMU_SCALE, BvhConfig, BvhSource, bayesmotion_plugins
 from plugins.bvh.kinematics import forward_kinematics, local_rotation
 from plugins.bvh.parser import parse_bvh, read_bvh
 
-CMU = Path(__file__).resolve().parents[2] / "shared" / "data" / "cmu"
 CMU_FILES = ("01_01", "131_01", "131_02", "131_03")
 #: The bvhio comparison covers each whole file at this many frames at most (every k-th
 #: frame), since bvhio takes about 1.5 ms a frame to read.
@@ -25,8 +25,8 @@ BVHIO_FRAMES = 150
 
 def cmu_file(name: str) -> Path:
     path = CMU / f"{name}.bvh"
-    if not path.is_file():
-        pytest.skip(f"the CMU test data is not here: {path} (see shared/data/README.md)")
+    require(path.is_file(), f"the CMU test data is not here: {path} (see "
+                            f"shared/data/README.md)")
     return path
 
 

@@ -16,13 +16,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from conftest import CMU
 from framework.errors import DataError
 from framework.file_source import ParsedMotion
 from plugins.bvh import BvhConfig, BvhSource
 
 pytestmark = pytest.mark.slow
 
-CMU = Path(__file__).resolve().parents[2] / "shared" / "data" / "cmu"
 CMU_FILES = ("01_01", "131_01", "131_02", "131_03")
 SEED_FRAMES = 20
 
@@ -79,8 +79,7 @@ def mutate(data: bytes, draw) -> bytes:
     return data
 
 
-@pytest.mark.skipif(not SEEDS, reason=f"the CMU test data is not here: {CMU} "
-                                      f"(see shared/data/README.md)")
+@pytest.mark.needs_cmu
 @settings(max_examples=1000, deadline=2000, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(data=st.data())
@@ -105,7 +104,7 @@ def test_damaged_files_parse_or_raise_data_error(workdir, data):
     assert parsed.fps > 0 and np.isfinite(parsed.fps)
 
 
-@pytest.mark.skipif(not SEEDS, reason=f"the CMU test data is not here: {CMU}")
+@pytest.mark.needs_cmu
 def test_the_seeds_themselves_parse(tmp_path):
     for k, seed in enumerate(SEEDS):
         path = tmp_path / f"seed_{k}.bvh"

@@ -37,18 +37,19 @@ def fitted_prior(k=6, seed=0, layout=LAYOUT, n=80):
     return PcaGaussianPrior(PcaGaussianConfig(plugin="pca_gaussian", n_components=k)).fit(x), x
 
 
-def dense_reference(prior, observation, layout, values, mask):
+def dense_reference(prior, observation, layout, values, mask, noise=None):
     """Per segment, in a plain loop: (a) the conditional mean of alpha given the observed
     values from the joint Gaussian with np.linalg.inv, (b) the MAP as stacked least squares,
-    (c) the likelihood-only estimate by lstsq. Rows not in the mask are removed."""
+    (c) the likelihood-only estimate by lstsq. Rows not in the mask are removed. ``noise
+    (N, R)``: each segment's own standard deviations (else the model's)."""
     p_full = observation.matrix(layout)
     std_full = observation.noise_std(layout)
     lam = prior.variances_
     k = len(lam)
     out_a, out_b, out_ml = [], [], []
-    for y, seen in zip(values, mask):
+    for index, (y, seen) in enumerate(zip(values, mask)):
         p = p_full[seen]
-        std = std_full[seen]
+        std = (std_full if noise is None else noise[index])[seen]
         a = p @ prior.basis_
         r = y[seen] - p @ prior.mean_
         cross = np.diag(lam) @ a.T                                    # Cov(alpha, y)
@@ -231,6 +232,33 @@ def test_float32_is_within_its_rounding_of_float64():
 def linear_gaussian_gain(design, variances, noise_var):
     from framework.linear_gaussian import posterior
     return posterior(design, variances, noise_var).gain
+
+
+@pytest.mark.parametrize("form", ["covariance", "information"])
+@pytest.mark.parametrize("shared_masks", [True, False])
+def test_segments_that_share_a_mask_but_not_their_noise_get_their_own_gain(form,
+                                                                          shared_masks):
+    """Springs each carry their own std, so two segments with the same missing values may
+    still weigh them differently: the batched solve must group by mask and noise, and
+    agree with the dense per-segment posterior. Sensitivity: using the first segment's
+    noise for every segment of its mask moves the estimates by 10% of their scale or
+    more, far beyond RTOL."""
+    prior, x = fitted_prior()
+    obs = ortho(noise_std=0.05, missing_fraction=0.0 if shared_masks else 0.3)
+    simulated = obs.simulate(x[:40], LAYOUT, np.random.default_rng(21))
+    noise = np.random.default_rng(22).uniform(0.01, 0.3, size=simulated.values.shape)
+    batch = ObservationBatch(simulated.values, simulated.mask, noise)
+    solution = solver(form=GainForm(form)).solve(prior, obs, batch, LAYOUT)
+    dense, _, _ = dense_reference(prior, obs, LAYOUT, batch.values, batch.mask, noise)
+    scale = np.abs(dense).max()
+    np.testing.assert_allclose(solution.coeffs, dense, rtol=RTOL, atol=RTOL * scale)
+    first_of_mask = {}
+    for row, seen in enumerate(batch.mask):
+        first_of_mask.setdefault(seen.tobytes(), row)
+    shared = np.array([noise[first_of_mask[seen.tobytes()]] for seen in batch.mask])
+    wrong, _, _ = dense_reference(prior, obs, LAYOUT, batch.values, batch.mask, shared)
+    if shared_masks:
+        assert np.abs(wrong - dense).max() > 0.1 * scale
 
 
 def test_nan_in_a_late_chunk_is_refused_naming_the_segment():

@@ -8,16 +8,18 @@ is the BVH's own precision: it prints angles and offsets with four decimals.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
-
 from conftest import SHARED_DATA
+
 from plugins.asf_amc.cmu import BVH_TO_ASF
 from plugins.asf_amc.source import AsfAmcConfig, AsfAmcSource
 from plugins.bvh.source import BvhConfig, BvhSource
 
 CMU = SHARED_DATA / "cmu"
-pytestmark = pytest.mark.skipif(not (CMU / "01_01.amc").is_file(), reason="no CMU 01_01 files")
+pytestmark = pytest.mark.needs_cmu
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +55,7 @@ def test_the_two_loaders_agree_to_the_bvh_precision(both):
 def test_both_map_to_the_same_common_markers_in_the_legs(both):
     from framework.plugin_manager import discover
 
-    common = discover({}).marker_set("common")
+    common = discover(os.environ).marker_set("common")
     bvh, amc = (common.apply(clip) for clip in both)
     assert bvh.metadata["naming"] == "cmu_upleg" and amc.metadata["naming"] == "cmu_asf"
     legs = [i for i, name in enumerate(common.markers)

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from framework.camera import ImageCamera
-from framework.errors import PluginError
 from framework.interfaces import ObservationContext
 from framework.segments import cut_segments
 from plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer
@@ -17,6 +16,7 @@ from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from plugins.edge_sensors import EdgeSensorsConfig, EdgeSensorsObservation
 from plugins.pyrender_renderer import PyrenderRenderer
 
+pytestmark = pytest.mark.needs_opengl
 CLIPS = ["walk", "backflip", "punch", "crawl"]
 
 
@@ -33,10 +33,7 @@ def test_pyrender_responses_correlate_with_the_analytic_prediction(clips, azimut
     correlations = {}
     for clip in clips:
         camera = ImageCamera.framing(clip.markers, azimuth, 160, 128)
-        try:
-            frames = PyrenderRenderer().render(clip.markers, clip.sticks, camera)
-        except PluginError as error:        # no OpenGL on this machine
-            pytest.skip(str(error))
+        frames = PyrenderRenderer().render(clip.markers, clip.sticks, camera)
         observation.bind(ObservationContext(renderer=analytic, camera=camera,
                                             frames={clip.name: frames}))
         test = cut_segments([clip], 10, 5)
@@ -54,10 +51,7 @@ def test_a_wrong_pose_correlates_less(clips):
     walk, backflip = clips[0], clips[1]
     camera = ImageCamera.framing(walk.markers, 0.0, 160, 128)
     analytic = AnalyticBlurRenderer(AnalyticBlurConfig(plugin="analytic_blur", blur_px=8.0))
-    try:
-        frames = PyrenderRenderer().render(walk.markers[:10], walk.sticks, camera)
-    except PluginError as error:
-        pytest.skip(str(error))
+    frames = PyrenderRenderer().render(walk.markers[:10], walk.sticks, camera)
     observation = EdgeSensorsObservation(EdgeSensorsConfig(plugin="edge_sensors"))
     observation.bind(ObservationContext(renderer=analytic, camera=camera))
     observed = observation.frame_responses(frames).ravel()

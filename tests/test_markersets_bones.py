@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -47,14 +49,14 @@ def test_invalid_marker_sets_are_refused():
 
 
 def test_builtin_sets_are_discovered():
-    registry = discover({})
+    registry = discover(os.environ)
     assert {"deepmimic", "cmu31", "common"} <= set(registry.marker_sets)
     with pytest.raises(ConfigError, match="unknown marker set 'nope'.*common"):
         registry.marker_set("nope")
 
 
 def test_deepmimic_maps_to_common_with_its_own_positions():
-    registry = discover({})
+    registry = discover(os.environ)
     (clip,) = DeepMimicSource(DeepMimicConfig(plugin="deepmimic", clips=["walk"])).load(20.0)
     common = registry.marker_set("common").apply(clip)
     assert common.marker_names == COMMON_MARKERS and len(COMMON_MARKERS) == 17
@@ -66,7 +68,7 @@ def test_deepmimic_maps_to_common_with_its_own_positions():
 
 
 def test_cmu31_namings_cover_both_cmu_skeletons():
-    registry = discover({})
+    registry = discover(os.environ)
     cmu31 = registry.marker_set("cmu31")
     assert len(CMU_UPLEG) == len(CMU_HIP) == 31
     assert cmu31.naming_for(CMU_UPLEG) == "cmu_upleg"
@@ -106,7 +108,7 @@ def test_a_run_trained_and_tested_on_common_markers_with_bone_normalisation(cli)
     assert results["data"]["marker_set"] == "common"
     truth = np.load(result.run_dir / "estimates.npz")["truth"]
     frames = truth.reshape(len(truth), -1, 17, 3)
-    common = discover({}).marker_set("common")
+    common = discover(os.environ).marker_set("common")
     lengths = np.linalg.norm(frames[:, :, [b for _, b in common.stick_indices]]
                              - frames[:, :, [a for a, _ in common.stick_indices]], axis=-1)
     # Every test figure of a fold has the same bones (the fold's training means).

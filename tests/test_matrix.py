@@ -4,6 +4,8 @@ missing. None of them may fail any other way."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from hydra import compose, initialize_config_module
@@ -15,7 +17,7 @@ from framework.plugin_manager import discover
 from framework.runner import estimator_metrics, run_folds
 from framework.schema import store_schema
 
-REGISTRY = discover({})
+REGISTRY = discover(os.environ)
 BUILTIN = [row for row in compatibility_matrix(REGISTRY)
            if all(REGISTRY.info(kind, name).distribution.startswith("bayesmotion ")
                   for kind, name in zip(("prior", "observation", "solver"), row[:3]))]
@@ -56,8 +58,15 @@ def test_the_matrix_covers_every_builtin_combination():
         names["solver"])
 
 
-@pytest.mark.parametrize("prior, observation, solver, problems", BUILTIN,
-                         ids=["-".join(row[:3]) for row in BUILTIN])
+def _with_marks(row: tuple) -> object:
+    """An image observation's combination draws its video with OpenGL."""
+    images = "images" in REGISTRY.get("observation", row[1]).capabilities
+    return pytest.param(*row, id="-".join(row[:3]),
+                        marks=[pytest.mark.needs_opengl] if images and not row[3] else [])
+
+
+@pytest.mark.parametrize("prior, observation, solver, problems",
+                         [_with_marks(row) for row in BUILTIN])
 def test_every_combination_runs_or_is_refused(prior, observation, solver, problems):
     cfg = composed(prior, observation, solver)
     if problems:

@@ -12,7 +12,7 @@ import pytest
 from conftest import SHARED_DATA
 
 CMU = SHARED_DATA / "cmu"
-pytestmark = pytest.mark.skipif(not CMU.is_dir(), reason=f"CMU files not found in {CMU}")
+pytestmark = pytest.mark.needs_cmu
 BVH_GLOB = f"source.paths=[{CMU}/*.bvh]"
 
 

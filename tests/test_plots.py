@@ -255,3 +255,64 @@ def test_overwrite_is_clean(seq: np.ndarray, tmp_path: Path) -> None:
     plots.plot_prior_draws(seq[None, 5:10], STICKS, target)
     assert_png(target)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["twice.png"]
+
+
+# ------------------------------------------------------- what the run's figures draw
+
+
+def test_the_least_reduced_modes_figure_draws_those_modes_at_both_extremes(monkeypatch,
+                                                                          tmp_path):
+    """The figure is checked through the lines it draws, not just that a PNG appears: its
+    rows are the modes whose variance the view reduces least (the largest posterior over
+    prior variance, computed here from the analysis), each drawn as mean - s * mode in blue
+    and mean + s * mode in red with s = 2 prior standard deviations, so that every red
+    stick minus its blue twin is 2 s times the mode's projected displacement."""
+    from matplotlib.collections import LineCollection
+    from hydra import compose, initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+
+    from framework import figures, run_outputs
+    from framework.plugin_manager import discover
+    from framework.runner import estimator_metrics, run_folds
+    from framework.schema import store_schema
+
+    registry = discover({"BAYESMOTION_DISABLE_PLUGIN_AUTOLOAD": "1"})
+    store_schema()
+    registry.store_configs()
+    GlobalHydra.instance().clear()
+    with initialize_config_module("framework.configs", version_base="1.3"):
+        cfg = compose("config", overrides=["experiment=quick", "outputs.sequences=false"])
+    state = run_folds(cfg, registry)
+    results = run_outputs.build_results(state, estimator_metrics(state))
+    drawn = {}
+    save = plots._save
+    monkeypatch.setattr(plots, "_save", lambda fig, path: drawn.setdefault(
+        Path(path).name, fig) and save(fig, path))
+    figures.write_figures(state, results, tmp_path)
+    fig = drawn["least_reduced_modes.png"]
+
+    fold = state.folds[0]
+    analysis, prior, layout = fold.analysis, fold.prior, state.layout
+    ratio = analysis.posterior_variances / analysis.prior_variances
+    expected = np.argsort(-ratio)[:int(cfg.analysis.n_least_reduced)]
+    assert ratio[expected].min() >= np.delete(ratio, expected).max()
+    view = float(cfg.analysis.view_offset_deg)          # the camera looks along +y
+    rows = [ax for ax in fig.axes if ax.get_title(loc="left")]
+    assert len(rows) == len(expected)
+    for ax, k in zip(rows, expected):
+        assert ax.get_title(loc="left").startswith(f"mode {k + 1}: keeps "
+                                                   f"{ratio[k]:.0%} of its variance")
+        blue, red = [c for c in ax.collections if isinstance(c, LineCollection)]
+        assert tuple(blue.get_colors()[0][:3]) != tuple(red.get_colors()[0][:3])
+        low, high = np.array(blue.get_segments()), np.array(red.get_segments())
+        mode = plots.view_project(layout.unflatten(prior.basis_[:, k]), view)
+        scale = 2.0 * np.sqrt(analysis.prior_variances[k])
+        pairs = np.array(layout.sticks)
+        frames = np.arange(layout.n_frames)
+        every = layout.n_frames // (len(low) // len(pairs))
+        displacement = mode[frames[::every]][:, pairs].reshape(-1, 2, 2)
+        np.testing.assert_allclose(high - low, 2.0 * scale * displacement, rtol=1e-9,
+                                   atol=1e-12)
+        centre = plots.view_project(layout.unflatten(prior.mean_), view)[frames[::every]]
+        offsets = (high + low) / 2.0 - centre[:, pairs].reshape(-1, 2, 2)
+        np.testing.assert_allclose(offsets[..., 1], 0.0, atol=1e-9)   # shifted only along x

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import os
 import sys
 
 import pytest
+from conftest import HELPER_PLUGINS
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 
-from conftest import HELPER_PLUGINS
 from framework.capabilities import check_combination, combination_problems
 from framework.errors import CapabilityError, PluginError
 from framework.plugin_manager import discover
@@ -28,7 +29,7 @@ def helper_path(monkeypatch):
 
 
 def test_builtins_come_through_this_projects_entry_points():
-    registry = discover({})
+    registry = discover(os.environ)
     found = {(info.kind, info.name): info for info in registry}
     assert BUILTINS <= set(found)
     for key in BUILTINS:
@@ -37,13 +38,13 @@ def test_builtins_come_through_this_projects_entry_points():
 
 
 def test_unknown_name_lists_the_available():
-    registry = discover({})
+    registry = discover(os.environ)
     with pytest.raises(PluginError, match="available prior plugins: gmm, pca_gaussian"):
         registry.get("prior", "pca")
 
 
 def test_broken_plugins_are_reported_and_the_rest_still_load(helper_path):
-    registry = discover({"BAYESMOTION_PLUGINS": "broken_import_plugin, invalid_class_plugin,"
+    registry = discover({**os.environ, "BAYESMOTION_PLUGINS": "broken_import_plugin, invalid_class_plugin,"
                                                 "duplicate_prior_plugin,misspelt_hook_plugin,"
                                                 "perspective_observation,no_such_module"})
     reasons = {b.name: b.reason for b in registry.broken}
@@ -57,8 +58,44 @@ def test_broken_plugins_are_reported_and_the_rest_still_load(helper_path):
     assert BUILTINS <= {(i.kind, i.name) for i in registry}
 
 
+BROKEN_EVERY_WAY = {
+    "unstorable": "UnstorableSolver.Config cannot be used as a config: ValidationError",
+    "bad_capabilities": "BadCapabilitiesSolver.capabilities must be a set of strings, got "
+                        "'linear'",
+    "exit_at_import_plugin": "called sys.exit(3) at import",
+    "interrupt_at_import_plugin": "raised KeyboardInterrupt at import",
+}
+
+
+def test_a_plugin_broken_in_any_phase_is_listed_and_the_rest_still_work(cli):
+    """A config OmegaConf cannot store, capabilities that are not a set of strings,
+    sys.exit or KeyboardInterrupt at import: each is listed with its reason, and both the
+    listing and a run go on with every other plugin."""
+    plugins = ",".join(["unstorable_config_plugin", "bad_capabilities_plugin",
+                        "exit_at_import_plugin", "interrupt_at_import_plugin",
+                        "perspective_observation"])
+    listing = cli(["plugins"], plugins=plugins)
+    assert listing.returncode == 0, listing.output
+    broken = listing.stdout.split("broken plugins (4):\n", 1)[1].splitlines()
+    for name, reason in BROKEN_EVERY_WAY.items():
+        line = next(line for line in broken if line.strip().startswith(name))
+        assert reason in line, line
+    assert any(line.split()[:2] == ["observation", "perspective"]
+               for line in listing.stdout.splitlines())
+    matrix = cli(["plugins", "--matrix"], plugins=plugins)
+    assert matrix.returncode == 0 and "perspective" in matrix.stdout, matrix.output
+    run = cli(["experiment=quick", "analysis.figures=false"], plugins=plugins)
+    assert run.returncode == 0, run.output
+    assert (run.run_dir / "results.json").is_file()
+    refused = cli(["experiment=quick", "solver=unstorable"], plugins=plugins)
+    assert refused.returncode == 2 and "Traceback" not in refused.output
+    assert refused.stderr.strip() == (
+        "bayesmotion: error: config key 'solver': 'unstorable' is installed but broken: "
+        + BROKEN_EVERY_WAY["unstorable"] + ": Unexpected type annotation: Tolerances")
+
+
 def test_capability_refusal_names_both_plugins_and_the_missing_capability(helper_path):
-    registry = discover({"BAYESMOTION_PLUGINS": "perspective_observation"})
+    registry = discover({**os.environ, "BAYESMOTION_PLUGINS": "perspective_observation"})
     selected = {"prior": registry.get("prior", "pca_gaussian"),
                 "observation": registry.get("observation", "perspective"),
                 "solver": registry.get("solver", "closed_form")}
@@ -72,7 +109,7 @@ def test_capability_refusal_names_both_plugins_and_the_missing_capability(helper
 
 
 def test_configs_are_stored_and_type_checked_by_hydra():
-    registry = discover({})
+    registry = discover(os.environ)
     store_schema()
     registry.store_configs()
     GlobalHydra.instance().clear()

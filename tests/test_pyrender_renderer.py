@@ -16,11 +16,10 @@ import importlib.util
 import numpy as np
 import pytest
 
-from conftest import REPO
+from conftest import REPO, opengl_problem, require
 from framework.camera import ImageCamera
-from framework.errors import ConfigError, DataError, PluginError
+from framework.errors import ConfigError, DataError
 from plugins.pyrender_renderer import PyrenderConfig, PyrenderRenderer, bayesmotion_plugins
-from plugins.pyrender_renderer import gl
 from plugins.pyrender_renderer.renderer import stick_matrices
 
 # Found, not imported: importing pyrender loads OpenGL, which must come after the plugin
@@ -33,10 +32,8 @@ WIDTH, HEIGHT, SCALE = 160, 128, 50.0
 
 @pytest.fixture(scope="module")
 def opengl():
-    try:
-        gl.offscreen_renderer(WIDTH, HEIGHT)
-    except PluginError as error:
-        pytest.skip(str(error))
+    problem = opengl_problem()
+    require(problem is None, f"no OpenGL: {problem}")
 
 
 def renderer(**options) -> PyrenderRenderer:

@@ -49,7 +49,7 @@ def installed_example(tmp_path_factory) -> Path:
 
 
 def test_example_is_discovered_through_its_entry_point(cli, installed_example):
-    result = cli(["plugins"], extra_path=[installed_example])
+    result = cli(["plugins"], extra_path=[installed_example], third_party=True)
     assert result.returncode == 0, result.output
     line = next(l for l in result.stdout.splitlines()
                 if l.split()[:2] == ["prior", "independent_gaussian"])
@@ -60,7 +60,7 @@ def test_example_is_discovered_through_its_entry_point(cli, installed_example):
 
 def test_example_prior_is_used_in_a_run(cli, installed_example):
     result = cli(["source.clips=[walk,run,jump,kick]", "prior=independent_gaussian"],
-                 extra_path=[installed_example])
+                 extra_path=[installed_example], third_party=True)
     assert result.returncode == 0, result.output
     results = json.loads((result.run_dir / "results.json").read_text())
     assert results["plugins"]["prior"] == "independent_gaussian"

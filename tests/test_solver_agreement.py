@@ -3,6 +3,8 @@ closed form (they minimise the same convex energy for a Gaussian prior)."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from hydra import compose, initialize_config_module
@@ -12,7 +14,7 @@ from framework.plugin_manager import discover
 from framework.runner import run_folds
 from framework.schema import store_schema
 
-REGISTRY = discover({})
+REGISTRY = discover(os.environ)
 ITERATIVE = [n for n in ("scipy", "casadi_ipopt") if n in REGISTRY.names("solver")]
 UNCONSTRAINED = {"casadi_ipopt": ["solver.constraints=[]"]}
 

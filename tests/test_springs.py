@@ -7,8 +7,10 @@ import json
 import numpy as np
 import pytest
 
+from framework.camera import ImageCamera
 from framework.composite import CompositeObservation
 from framework.errors import DataError
+from framework.interfaces import ObservationContext
 from framework.metrics import per_segment_mpjpe, remove_depth_offset
 from framework.segments import augment_by_rotation, cut_segments
 from plugins.closed_form import ClosedFormConfig, ClosedFormSolver
@@ -100,6 +102,29 @@ def test_springs_from_csv_and_json_land_on_their_segments(tmp_path, data):
         assert batch.noise_std[1, column] == 0.02
         hand = 2 * ((7 - 0) * layout.n_markers + layout.marker_names.index("right_hand"))
         assert batch.noise_std[0, hand] == 0.05              # the default std
+
+
+@pytest.mark.parametrize("azimuth", [0.0, 35.0])
+def test_clicks_in_pixels_become_the_points_the_camera_draws_there(tmp_path, data, azimuth):
+    """A click at the pixel where the video's camera draws a marker is the marker's own
+    image-plane point: rows count down from the top of the image, metres up."""
+    _, test = data
+    camera = ImageCamera(azimuth, 160, 128, 80.0, (0.2, 0.9))
+    knee = test.layout.marker_names.index("left_knee")
+    truth = test.layout.unflatten(test.segments)[1, 2, knee]         # frame 7 (5 + 2)
+    u, v = camera.to_pixels(truth)
+    clicks = tmp_path / "clicks.csv"
+    clicks.write_text(f"sequence,frame,marker,x,z,std\nwalk,7,left_knee,{float(u)!r},"
+                      f"{float(v)!r},3.0\n")
+    observation = springs(path=str(clicks), units="pixels", azimuth_deg=azimuth)
+    observation.bind(ObservationContext(camera=camera))
+    batch = observation.observe(test, np.random.default_rng(0), {"walk": 26})
+    column = 2 * (2 * test.layout.n_markers + knee)
+    np.testing.assert_allclose(batch.values[1, column:column + 2], camera.image_plane(truth),
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(camera.pixels_to_plane(camera.to_pixels(truth)),
+                               camera.image_plane(truth), rtol=0, atol=1e-12)
+    assert batch.noise_std[1, column] == pytest.approx(3.0 / 80.0)
 
 
 @pytest.mark.parametrize("content, message", [

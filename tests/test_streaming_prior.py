@@ -6,6 +6,7 @@ stream are refused clearly."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -20,15 +21,19 @@ from framework.interfaces import Solver
 from framework.plugin_manager import discover
 from framework.runner import fit_prior, run_experiment, run_folds
 from framework.schema import store_schema
-from framework.segments import (augment_by_rotation, concatenate_segment_sets, cut_segments,
-                                iter_segment_chunks)
+from framework.segments import (
+    augment_by_rotation,
+    concatenate_segment_sets,
+    cut_segments,
+    iter_segment_chunks,
+)
 from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from plugins.gmm import GmmPrior
 from plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 
 K = 50
 ANGLES = [0.0, 90.0]
-REGISTRY = discover({})
+REGISTRY = discover(os.environ)
 
 
 def prior(**options) -> PcaGaussianPrior:

@@ -15,9 +15,9 @@ from itertools import product
 from pathlib import Path
 
 import pytest
+from conftest import HELPER_PLUGINS
 from omegaconf import OmegaConf
 
-from conftest import HELPER_PLUGINS
 from framework import sweeps
 from framework.cli import main
 from framework.outputs import write_json
@@ -196,6 +196,33 @@ def test_a_bug_in_one_job_is_recorded_with_its_traceback(tmp_path):
     assert (sweep / "1" / "results.json").is_file()
 
 
+def test_a_job_whose_process_is_killed_is_recorded_and_the_others_finish(tmp_path, monkeypatch,
+                                                                         capsys):
+    """The middle job's process dies by SIGKILL (as the kernel's out-of-memory killer ends
+    a process) in the joblib launcher's workers: the other two finish, the killed one
+    leaves a failure record saying so, and the command exits 1 naming it."""
+    sweep = tmp_path / "sweep"
+    done = run_sweep(JOBLIB + FAST + ["solver=closed_form,killed,scipy"], sweep,
+                     plugins="killed_solver")
+    output = done.stdout + done.stderr
+    assert done.returncode == 1, output
+    assert "Traceback" not in output, output
+    for num in (0, 2):
+        assert (sweep / str(num) / "results.json").is_file(), output
+    killed = sweep / "1"
+    assert [p.name for p in killed.iterdir()] == [sweeps.FAILURE_FILE]
+    record = json.loads((killed / sweeps.FAILURE_FILE).read_text())
+    assert record["status"] == "killed" and "SIGKILL" in record["error"]
+    assert "solver=killed" in record["overrides"] and record["job"] == 1
+    # The job's own log up to its death is kept in the record.
+    assert any("deepmimic: 4 clips" in line for line in record["log_tail"]), record["log_tail"]
+    assert re.search(r"\n  1 \(.*solver=killed\): the job's process was killed by SIGKILL",
+                     done.stderr), done.stderr
+    code, out, _ = collect_cli(monkeypatch, capsys, str(sweep))
+    assert code == 0
+    assert "| 1 | killed | failed (killed): the job's process was killed by SIGKILL" in out
+
+
 def test_failures_of_an_earlier_sweep_into_the_same_folder_are_not_reported(tmp_path):
     old, new = tmp_path / "5", tmp_path / "1"
     for job in (old, new):
@@ -221,7 +248,7 @@ def _compose(overrides: list[str]):
     from framework.schema import store_schema
 
     store_schema()
-    discover({}).store_configs()
+    discover(os.environ).store_configs()
     GlobalHydra.instance().clear()
     with initialize_config_module("framework.configs", version_base="1.3"):
         return compose("config", overrides=overrides, return_hydra_config=True)

@@ -23,6 +23,7 @@ def walk():
 
 
 @pytest.mark.slow
+@pytest.mark.needs_opengl
 def test_synthetic_video_reports_both_estimates_and_leaves_fig7_and_the_video(cli):
     result = cli(["experiment=synthetic_video", *FAST])
     assert result.returncode == 0, result.output
@@ -63,6 +64,7 @@ def user_video(tmp_path, walk):
 
 
 @pytest.mark.slow
+@pytest.mark.needs_opengl
 def test_a_users_video_gives_the_same_outputs_without_metrics(cli, tmp_path, walk):
     video, clicks = user_video(tmp_path, walk)
     result = cli(["experiment=video", f"video.path={video}",
@@ -79,9 +81,18 @@ def test_a_users_video_gives_the_same_outputs_without_metrics(cli, tmp_path, wal
     # 26 frames, segments of 10 every 5: frames 0-24 are estimated, the last one is not.
     assert track.shape == (26, 18, 3) and np.isfinite(track[:25]).all()
     assert np.isnan(track[25]).all()
-    # The clicks pin the first frame: its image-plane coordinates land near the truth's
-    # shape (scale estimated from the clicks, so compare stick lengths in the image).
     assert (result.run_dir / "sequences" / "my_walk.bvh").is_file()
+    # The clicks pin the first frame: the recovered figure, projected through the camera
+    # the run fitted to the video, lands on them. The clicks are within 1 px of the truth
+    # and weigh as 2 px of noise (springs.std); the edge sensors pull too. Measured: 2.2 px
+    # RMS (4.4 px at most); with the pixel rows flipped in the clicks' conversion (the
+    # figure upside down) 62 px.
+    (camera,) = results["cameras"]
+    projected = ImageCamera(camera["azimuth_deg"], camera["width"], camera["height"],
+                            camera["pixels_per_metre"], tuple(camera["centre_m"]))
+    clicked = np.loadtxt(clicks, delimiter=",", skiprows=1, usecols=(3, 4))
+    miss = np.linalg.norm(projected.to_pixels(track[0]) - clicked, axis=1)
+    assert np.sqrt(np.mean(miss ** 2)) < 5.0, miss
 
 
 @pytest.mark.parametrize("content, message", [
@@ -109,6 +120,7 @@ def test_an_empty_image_folder_is_one_clear_error(cli, tmp_path):
     assert "frames" in result.stderr and "Traceback" not in result.stderr
 
 
+@pytest.mark.needs_opengl
 def test_springs_beyond_the_videos_length_name_the_line(cli, tmp_path, walk):
     video, clicks = user_video(tmp_path, walk)
     clicks.write_text(clicks.read_text() + "my_walk,400,pelvis,80,60\n")

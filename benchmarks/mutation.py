@@ -1,0 +1,212 @@
+"""Mutation testing: how many planted bugs the test suite catches, and which it misses.
+
+Two parts, each in a copy of the repository's tracked files (``git ls-files``) with
+``PYTHONPATH`` pointing at the copy, so the working tree is never touched and the tests'
+own subprocesses (``python -m framework.cli ...``) import the mutated code too:
+
+1. The named mutants: bugs that once passed the whole suite (issue 11), planted one at a
+   time, each against the tests that must now catch it; with the same tests run on the
+   unmutated copy first, which must pass.
+2. cosmic-ray over the core modules: every mutation its operators make (an arithmetic or
+   comparison operator swapped, a constant changed, a ``not`` removed, a ``break`` turned
+   into ``continue``, ...), each run against the module's tests. Prints per module the
+   mutants, how many the tests killed, the survivors (file, line, operator), and the kill
+   rate; then the rate over all modules.
+
+Run from the repository root with the mutation extra installed::
+
+    pip install -e ".[test,mutation]"
+    python benchmarks/mutation.py                      # both parts, the core modules
+    python benchmarks/mutation.py --named-only         # part 1 only, about a minute
+    python benchmarks/mutation.py --module framework/finite.py
+
+A surviving mutant is either a missing test or an equivalent mutant (one that changes
+nothing observable, such as ``<`` for ``<=`` where the two sides are never equal): the
+listing says where to look.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_DATA = REPO.parent / "shared" / "data"
+PYTEST = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider"]
+
+
+@dataclass(frozen=True)
+class NamedMutant:
+    """A bug once missed by the whole suite: ``old`` replaced by ``new`` in ``path``."""
+
+    name: str
+    path: str
+    old: str
+    new: str
+    tests: tuple[str, ...]
+
+
+NAMED = (
+    NamedMutant("pixel rows flipped in the conversion of a video's clicks (the figure "
+                "comes out upside down)", "framework/camera.py",
+                "z = self.centre[1] - (pixels[..., 1]", "z = self.centre[1] + (pixels[..., 1]",
+                ("tests/test_springs.py", "tests/test_video_experiments.py")),
+    NamedMutant("the closed form's grouping ignores per-segment noise",
+                "framework/linear_gaussian.py",
+                "blob = key.tobytes() if same_noise else key.tobytes() + np.where(\n"
+                "            mask[index], noise[index], 0.0).tobytes()",
+                "blob = key.tobytes()", ("tests/test_closed_form.py",)),
+    NamedMutant("a wrong extreme in the least-reduced-modes plot", "framework/plots.py",
+                '(mean - s * mode, "tab:blue"', '(mean - s * mean, "tab:blue"',
+                ("tests/test_plots.py",)),
+    NamedMutant("the most reduced modes drawn as the least reduced", "framework/analysis.py",
+                "np.argsort(-self.reduction", "np.argsort(self.reduction",
+                ("tests/test_plots.py", "tests/test_analysis.py")),
+)
+
+#: The core modules and the tests that exercise them.
+CORE = {
+    "framework/finite.py": ("tests/test_finite.py",),
+    "framework/run_directory.py": ("tests/test_run_directory.py",),
+    "framework/config_checks.py": ("tests/test_config_checks.py",),
+    "framework/input_files.py": ("tests/test_input_files.py",),
+    "framework/linear_gaussian.py": ("tests/test_linear_gaussian.py",
+                                     "tests/test_closed_form.py"),
+    "framework/analysis.py": ("tests/test_analysis.py",),
+    "framework/metrics.py": ("tests/test_metrics.py",),
+    "framework/camera.py": ("tests/test_springs.py", "tests/test_analytic_blur.py"),
+}
+
+
+def copy_of_repository(into: Path) -> Path:
+    """The tracked files of the repository under ``into/repo``, laid out as installed
+    (``configs/`` is the package ``framework.configs``)."""
+    files = subprocess.run(["git", "ls-files"], cwd=REPO, check=True, capture_output=True,
+                           text=True).stdout.splitlines()
+    root = into / "repo"
+    for name in files:
+        target = root / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(REPO / name, target)
+    (root / "framework" / "configs").symlink_to(root / "configs", target_is_directory=True)
+    return root
+
+
+def environment(root: Path) -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")]).rstrip(
+        os.pathsep)
+    env["BAYESMOTION_TEST_DATA"] = str(SHARED_DATA)
+    env.pop("CI", None)
+    return env
+
+
+def run_tests(root: Path, tests: tuple[str, ...], timeout: float = 900) -> bool:
+    """Whether ``tests`` pass in the copy at ``root``."""
+    done = subprocess.run([*PYTEST, *tests], cwd=root, env=environment(root),
+                          capture_output=True, text=True, timeout=timeout)
+    return done.returncode == 0
+
+
+def named_mutants(root: Path) -> list[tuple[str, bool]]:
+    """Plant each named mutant and report whether its tests catch it."""
+    outcomes = []
+    for mutant in NAMED:
+        path = root / mutant.path
+        original = path.read_text()
+        if mutant.old not in original:
+            raise SystemExit(f"mutation.py: '{mutant.old}' is no longer in {mutant.path}; "
+                             f"update the named mutant '{mutant.name}'")
+        if not run_tests(root, mutant.tests):
+            raise SystemExit(f"mutation.py: {' '.join(mutant.tests)} fail without a mutant")
+        path.write_text(original.replace(mutant.old, mutant.new, 1))
+        try:
+            killed = not run_tests(root, mutant.tests)
+        finally:
+            path.write_text(original)
+        outcomes.append((mutant.name, killed))
+        print(f"  {'killed  ' if killed else 'SURVIVED'}  {mutant.name}  "
+              f"({mutant.path}; {', '.join(mutant.tests)})", flush=True)
+    return outcomes
+
+
+def cosmic_ray(root: Path, module: str, tests: tuple[str, ...], work: Path
+               ) -> tuple[int, int, list[str]]:
+    """cosmic-ray over ``module`` against ``tests``: (mutants, killed, survivors)."""
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import TestOutcome, WorkerOutcome
+
+    name = module.replace("/", "_").removesuffix(".py")
+    config, session = work / f"{name}.toml", work / f"{name}.sqlite"
+    command = " ".join([*PYTEST, *tests])
+    config.write_text(f'[cosmic-ray]\nmodule-path = "{module}"\ntimeout = 300.0\n'
+                      f'excluded-modules = []\ntest-command = "{command}"\n\n'
+                      f'[cosmic-ray.distributor]\nname = "local"\n')
+    env = environment(root)
+    for step in (["init", str(config), str(session)], ["exec", str(config), str(session)]):
+        subprocess.run([sys.executable, "-m", "cosmic_ray.cli", *step], cwd=root, env=env,
+                       check=True, capture_output=True, text=True)
+    mutants = killed = 0
+    survivors = []
+    with use_db(str(session), WorkDB.Mode.open) as db:
+        for item, result in db.completed_work_items:
+            if (result.test_outcome == TestOutcome.INCOMPETENT
+                    or result.worker_outcome == WorkerOutcome.SKIPPED):
+                continue            # a mutant that does not even import: not a test's job
+            mutants += 1
+            if result.is_killed:    # the tests failed, or timed out
+                killed += 1
+            else:
+                for mutation in item.mutations:
+                    survivors.append(f"{module}:{mutation.start_pos[0]} "
+                                     f"{mutation.operator_name.split('/')[-1]} "
+                                     f"#{mutation.occurrence}")
+    return mutants, killed, survivors
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--named-only", action="store_true",
+                        help="plant the named mutants only (no cosmic-ray)")
+    parser.add_argument("--module", action="append", default=None, metavar="PATH",
+                        help=f"a core module to mutate (repeatable; default all: "
+                             f"{', '.join(CORE)})")
+    args = parser.parse_args(argv)
+    modules = args.module or list(CORE)
+    unknown = [m for m in modules if m not in CORE]
+    if unknown:
+        parser.error(f"not a core module with known tests: {', '.join(unknown)}")
+    with tempfile.TemporaryDirectory(prefix="bayesmotion-mutation-") as folder:
+        root = copy_of_repository(Path(folder))
+        print("named mutants (issue 11):", flush=True)
+        named = named_mutants(root)
+        print(f"  {sum(k for _, k in named)} of {len(named)} killed", flush=True)
+        if args.named_only:
+            return 0 if all(k for _, k in named) else 1
+        print("\ncosmic-ray over the core modules:", flush=True)
+        total = total_killed = 0
+        for module in modules:
+            started = time.perf_counter()
+            mutants, killed, survivors = cosmic_ray(root, module, CORE[module], Path(folder))
+            total, total_killed = total + mutants, total_killed + killed
+            rate = killed / mutants if mutants else 1.0
+            print(f"  {module}: {mutants} mutants, {killed} killed, {len(survivors)} "
+                  f"survived: kill rate {rate:.1%} ({time.perf_counter() - started:.0f} s)",
+                  flush=True)
+            for survivor in survivors:
+                print(f"      survived: {survivor}", flush=True)
+        rate = total_killed / total if total else 1.0
+        print(f"\nall core modules: {total} mutants, {total_killed} killed: kill rate "
+              f"{rate:.1%}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
