@@ -28,6 +28,7 @@ listing says where to look.
 from __future__ import annotations
 
 import argparse
+import ast
 import os
 import shutil
 import subprocess
@@ -137,11 +138,42 @@ def named_mutants(root: Path) -> list[tuple[str, bool]]:
     return outcomes
 
 
+def annotation_spans(path: Path) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    """Where ``path``'s type annotations are, as ((line, column), (end line, end column)):
+    under ``from __future__ import annotations`` they are never evaluated, so a mutant
+    there cannot change what the code does (an equivalent mutant), and is not run."""
+    spans = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        found = []
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            found.append(node.returns)
+            arguments = node.args
+            found += [a.annotation for a in (*arguments.posonlyargs, *arguments.args,
+                                             *arguments.kwonlyargs, arguments.vararg,
+                                             arguments.kwarg) if a is not None]
+        elif isinstance(node, ast.AnnAssign):
+            found.append(node.annotation)
+        spans += [((n.lineno, n.col_offset), (n.end_lineno, n.end_col_offset))
+                  for n in found if n is not None]
+    return spans
+
+
+def _changed_line(diff: str | None) -> str:
+    """The mutated line of a unified diff, as ``old -> new``."""
+    lines = (diff or "").splitlines()
+    old = [line[1:].strip() for line in lines if line.startswith("-")
+           and not line.startswith("---")]
+    new = [line[1:].strip() for line in lines if line.startswith("+")
+           and not line.startswith("+++")]
+    return f"{old[0] if old else '?'}  ->  {new[0] if new else '?'}"
+
+
 def cosmic_ray(root: Path, module: str, tests: tuple[str, ...], work: Path
-               ) -> tuple[int, int, list[str]]:
-    """cosmic-ray over ``module`` against ``tests``: (mutants, killed, survivors)."""
+               ) -> tuple[int, int, int, list[str]]:
+    """cosmic-ray over ``module`` against ``tests``: (mutants run, killed, mutants in
+    annotations not run, the survivors as ``file:line: old -> new``)."""
     from cosmic_ray.work_db import WorkDB, use_db
-    from cosmic_ray.work_item import TestOutcome, WorkerOutcome
+    from cosmic_ray.work_item import TestOutcome, WorkerOutcome, WorkResult
 
     name = module.replace("/", "_").removesuffix(".py")
     config, session = work / f"{name}.toml", work / f"{name}.sqlite"
@@ -150,25 +182,36 @@ def cosmic_ray(root: Path, module: str, tests: tuple[str, ...], work: Path
                       f'excluded-modules = []\ntest-command = "{command}"\n\n'
                       f'[cosmic-ray.distributor]\nname = "local"\n')
     env = environment(root)
-    for step in (["init", str(config), str(session)], ["exec", str(config), str(session)]):
+
+    def cosmic(*step: str) -> None:
         subprocess.run([sys.executable, "-m", "cosmic_ray.cli", *step], cwd=root, env=env,
                        check=True, capture_output=True, text=True)
+
+    cosmic("init", str(config), str(session))
+    spans = annotation_spans(root / module)
+    annotated = 0
+    with use_db(str(session), WorkDB.Mode.open) as db:
+        for item in list(db.pending_work_items):
+            if all(any(start <= tuple(m.start_pos) < end for start, end in spans)
+                   for m in item.mutations):
+                db.set_result(item.job_id, WorkResult(worker_outcome=WorkerOutcome.SKIPPED,
+                                                      output="in a type annotation"))
+                annotated += 1
+    cosmic("exec", str(config), str(session))
     mutants = killed = 0
     survivors = []
     with use_db(str(session), WorkDB.Mode.open) as db:
         for item, result in db.completed_work_items:
             if (result.test_outcome == TestOutcome.INCOMPETENT
                     or result.worker_outcome == WorkerOutcome.SKIPPED):
-                continue            # a mutant that does not even import: not a test's job
+                continue            # annotated, or a mutant that does not even import
             mutants += 1
             if result.is_killed:    # the tests failed, or timed out
                 killed += 1
             else:
-                for mutation in item.mutations:
-                    survivors.append(f"{module}:{mutation.start_pos[0]} "
-                                     f"{mutation.operator_name.split('/')[-1]} "
-                                     f"#{mutation.occurrence}")
-    return mutants, killed, survivors
+                line = item.mutations[0].start_pos[0]
+                survivors.append(f"{module}:{line}: {_changed_line(result.diff)}")
+    return mutants, killed, annotated, survivors
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -194,12 +237,13 @@ def main(argv: list[str] | None = None) -> int:
         total = total_killed = 0
         for module in modules:
             started = time.perf_counter()
-            mutants, killed, survivors = cosmic_ray(root, module, CORE[module], Path(folder))
+            mutants, killed, annotated, survivors = cosmic_ray(root, module, CORE[module],
+                                                               Path(folder))
             total, total_killed = total + mutants, total_killed + killed
             rate = killed / mutants if mutants else 1.0
-            print(f"  {module}: {mutants} mutants, {killed} killed, {len(survivors)} "
-                  f"survived: kill rate {rate:.1%} ({time.perf_counter() - started:.0f} s)",
-                  flush=True)
+            print(f"  {module}: {mutants} mutants run ({annotated} more in type annotations "
+                  f"not run), {killed} killed, {len(survivors)} survived: kill rate "
+                  f"{rate:.1%} ({time.perf_counter() - started:.0f} s)", flush=True)
             for survivor in survivors:
                 print(f"      survived: {survivor}", flush=True)
         rate = total_killed / total if total else 1.0

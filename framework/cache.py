@@ -13,6 +13,7 @@ import hashlib
 import json
 import logging
 import os
+import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -49,6 +50,24 @@ def cache_key(path: Path | str, loader: str, options: dict[str, Any]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
+#: A temporary file older than this in the cache is a write that was killed.
+STALE_SECONDS = 3600.0
+
+
+def _remove_stale_temporaries(folder: Path) -> None:
+    """Remove the temporary files of killed writes (``.NAME.XXXX.tmp``, see
+    :func:`framework.outputs.atomic_write`) so that the cache does not keep them."""
+    if not folder.is_dir():
+        return
+    now = time.time()
+    for leftover in folder.glob(".*.tmp*"):
+        try:
+            if now - leftover.stat().st_mtime > STALE_SECONDS:
+                leftover.unlink()
+        except OSError:
+            pass                      # another process's, or already gone
+
+
 def cached_arrays(path: Path | str, loader: str, options: dict[str, Any],
                   compute: Callable[[], dict[str, np.ndarray]], *,
                   enabled: bool = True,
@@ -73,6 +92,7 @@ def cached_arrays(path: Path | str, loader: str, options: dict[str, Any],
             # A damaged entry is not the user's problem: parse again, and replace it.
             log.warning("cache entry %s is unusable (%s); parsing %s again", entry, exc, path)
     arrays = compute()
+    _remove_stale_temporaries(entry.parent)
     try:
         write_npz(entry, arrays)
     except OSError as exc:  # a read-only or full disk must not stop the run

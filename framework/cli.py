@@ -18,7 +18,6 @@ then lists the failed jobs and exits with status 1.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import logging
 import os
@@ -64,7 +63,7 @@ def _print_plugins(registry: PluginRegistry, stream=None) -> None:
 
 
 def plugins_command(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(
+    parser = console.OneLineParser(
         prog="bayesmotion plugins",
         description="List the discovered plugins, their distribution and capabilities, and "
                     "the plugins that failed to load.")
@@ -98,7 +97,7 @@ def _print_matrix(registry: PluginRegistry, stream=None) -> None:
 def collect_command(argv: list[str]) -> int:
     from framework.collect import collect, markdown_table, write_csv
 
-    parser = argparse.ArgumentParser(
+    parser = console.OneLineParser(
         prog="bayesmotion collect",
         description="Gather the results of every job of a sweep (bayesmotion -m ...) into "
                     "one table: the swept overrides, the status, the metrics and timings. "
@@ -121,7 +120,15 @@ def _report_sweep() -> int:
     from framework import sweeps
 
     outcome, sweeps.last_outcome = sweeps.last_outcome, None
-    if outcome is None or not outcome.failed:
+    if outcome is None:
+        return 0
+    if outcome.busy:                       # a second writer: one line, nothing touched
+        folders = ", ".join(str(p.relative_to(outcome.sweep_dir)) for p in outcome.busy)
+        console.error_line(PROGRAM, f"job folder(s) {folders} of {outcome.sweep_dir} are in "
+                                    f"use by another run; this sweep left them alone (wait "
+                                    f"for that run, or choose another hydra.sweep.dir)")
+        return EXIT_USAGE
+    if not outcome.failed:
         return 0
     print(printable(f"bayesmotion: {len(outcome.failed)} job(s) of the sweep in "
                     f"{outcome.sweep_dir} failed (each left a {sweeps.FAILURE_FILE}):"),
@@ -239,7 +246,7 @@ def _group_options(registry: PluginRegistry) -> dict[str, list[str]]:
 
 
 def plugin_modules(registry: PluginRegistry | None) -> dict[str, str]:
-    """Module name -> "plugin 'NAME' (DISTRIBUTION)" of every third-party plugin, to say
+    """Module name -> "'NAME' from DISTRIBUTION" of every third-party plugin, to say
     whose bug an unforeseen exception is."""
     import framework
 

@@ -16,10 +16,11 @@ the terminal, or split an error into several lines.
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import traceback
-from typing import TextIO
+from typing import NoReturn, TextIO
 
 from framework.errors import BayesmotionError
 
@@ -46,6 +47,15 @@ def printable(text: object, *, keep_newlines: bool = False) -> str:
         else:
             out.append(char)
     return "".join(out)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, with its usage errors as one line (argparse prints the usage, then the
+    error) and the same exit status as every other foreseen failure."""
+
+    def error(self, message: str) -> NoReturn:
+        error_line(self.prog, f"{message} (see {self.prog} --help)")
+        sys.exit(EXIT_USAGE)
 
 
 def error_line(program: str, message: object, stream: TextIO | None = None) -> None:

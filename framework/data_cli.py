@@ -93,7 +93,8 @@ def write_clip(clip: Clip, path: Path) -> Path:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="bayesmotion-data", description=__doc__.split("\n\n")[0])
+    parser = console.OneLineParser(prog="bayesmotion-data",
+                                   description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
     info = commands.add_parser("info", help="frames, rate, points, duration and units of a file")
     info.add_argument("file", type=Path)

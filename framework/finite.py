@@ -42,8 +42,6 @@ def check_array(array: Any, what: str) -> None:
 def first_nonfinite(value: Any, path: str = "") -> str | None:
     """The key path (``metrics.bayes.mpjpe_mm``, ``posterior[2].ratio[4]``) of the first NaN
     or infinity in a JSON-like structure of dicts, lists, numbers and arrays, or None."""
-    if isinstance(value, bool) or value is None or isinstance(value, str):
-        return None
     if isinstance(value, (float, np.floating)):
         return None if math.isfinite(float(value)) else (path or "(the value)")
     if isinstance(value, (int, np.integer)):

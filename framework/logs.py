@@ -56,15 +56,20 @@ class TailHandler(logging.Handler):
 
 
 @contextlib.contextmanager
-def log_tail(size: int = 40) -> Iterator[TailHandler]:
-    """Collect the last ``size`` log records of the block (root logger, INFO and up)."""
-    handler = TailHandler(size)
+def _on_root(handler: logging.Handler) -> Iterator[logging.Handler]:
+    """``handler`` on the root logger for the duration of the block, then closed."""
     root = logging.getLogger()
     root.addHandler(handler)
     try:
         yield handler
     finally:
         root.removeHandler(handler)
+        handler.close()
+
+
+def log_tail(size: int = 40) -> contextlib.AbstractContextManager[TailHandler]:
+    """Collect the last ``size`` log records of the block (root logger, INFO and up)."""
+    return _on_root(TailHandler(size))  # type: ignore[return-value]
 
 
 @contextlib.contextmanager
@@ -74,13 +79,8 @@ def run_log(folder: Path) -> Iterator[Path]:
     handler = logging.FileHandler(path, encoding="utf-8")
     handler.setLevel(logging.INFO)
     handler.setFormatter(EscapingFormatter())
-    root = logging.getLogger()
-    root.addHandler(handler)
-    try:
+    with _on_root(handler):
         yield path
-    finally:
-        root.removeHandler(handler)
-        handler.close()
 
 
 def configure_console(level: int = logging.INFO) -> None:

@@ -170,12 +170,14 @@ def _is_string_set(value: Any) -> bool:
 
 
 def _config_problem(cls: Any) -> str | None:
-    """Why OmegaConf cannot store ``cls.Config`` (Hydra's ConfigStore needs it) or its
-    defaults cannot be built, or None."""
+    """Why OmegaConf cannot store ``cls.Config`` (Hydra's ConfigStore needs it), or its
+    defaults cannot be built or lie outside their own declared bounds, or None."""
     from omegaconf import OmegaConf
 
+    from framework.config_checks import check_values
+
     try:
-        cls.Config(plugin=cls.name)
+        check_values(cls.Config(plugin=cls.name), cls.kind)
         OmegaConf.structured(cls.Config)
     except Exception as exc:    # noqa: BLE001 - any reason makes the plugin unusable
         first = " ".join(str(exc).split("\n")[0].split())

@@ -265,8 +265,8 @@ class RunDirectory:
         if any(p.name.startswith(WORK_PREFIX) for p in self.path.iterdir()
                if p.name != LOCK_NAME):
             return                            # a run of ours was killed here
-        if all(p.suffix == ".log" for p in entries):
-            return                            # Hydra's job log of an earlier, failed run
+        if (self.path / ".hydra").is_dir() and all(p.suffix == ".log" for p in entries):
+            return                            # Hydra's record and log of an earlier failed run
         listed = ", ".join(sorted(names)[:5]) + (", ..." if len(names) > 5 else "")
         raise RunDirectoryError(
             f"run directory {self.path} holds files that are not a bayesmotion run "
@@ -326,6 +326,23 @@ def _message(exc: BaseException) -> str:
     if isinstance(exc, OSError):
         return os_error_message(exc)
     return str(exc) or type(exc).__name__
+
+
+def is_locked(path: Path | str) -> bool:
+    """Whether a run holds the folder ``path`` now (its lock file is locked)."""
+    if fcntl is None:
+        return (Path(path) / LOCK_NAME).exists()
+    try:
+        descriptor = os.open(Path(path) / LOCK_NAME, os.O_RDWR)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(descriptor)             # closing also releases a lock just taken
+    return False
 
 
 def failure_status(exc: BaseException) -> str:

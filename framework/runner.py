@@ -1,9 +1,12 @@
 """The experiment runner: config -> plugins -> data -> folds -> estimates -> outputs.
 
-One run (DESIGN section 2): check the plugin combination, load the source's clips, split
-them by sequence into folds, and for each fold fit the prior on the (augmented) training
-segments, observe the test segments, solve, and score. Outputs are written only when
-everything has been computed, each file atomically, results.json last.
+One run (DESIGN section 2): check the config (every key known, every number in its declared
+range) and the plugin combination, load the source's clips, split them by sequence into
+folds, and for each fold fit the prior on the (augmented) training segments, observe the
+test segments, solve, and score. A NaN or an infinity is caught at the step that made it
+(the clips, the fitted prior, the solution, the estimates, the metrics) and named there.
+Outputs are written only when everything has been computed and checked, into the run
+directory's staging folder, which is then committed (:mod:`framework.run_directory`).
 """
 
 from __future__ import annotations

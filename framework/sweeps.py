@@ -45,8 +45,9 @@ from typing import Any
 from hydra.experimental.callback import Callback
 
 from framework.logs import RUN_LOG, log_tail
-from framework.run_directory import (FAILURE_FILE, RESULTS_FILE, WORK_PREFIX, Terminated,
-                                     failure_record, transaction)
+from framework.run_directory import (FAILURE_FILE, RESULTS_FILE, WORK_PREFIX,
+                                     RunDirectoryError, Terminated, failure_record,
+                                     is_locked, transaction)
 
 log = logging.getLogger(__name__)
 
@@ -121,8 +122,8 @@ def run_job(cfg: Any, registry: Any, run_dir: Path, hydra_cfg: Any,
             setup: Callable[[contextlib.ExitStack], Callable[[Path], None]]) -> dict | None:
     """One job of a sweep: lock and stage its run directory here, compute in a process of
     its own, commit. A failure, or the death of that process, leaves ``failure.json`` and
-    returns None, so that the launcher goes on with the other jobs; Ctrl-C and SIGTERM
-    still stop the sweep."""
+    returns None, so that the launcher goes on with the other jobs; a job folder another
+    run holds is left alone (and reported at the end); Ctrl-C and SIGTERM stop the sweep."""
     from framework.runner import run_complete
 
     job = hydra_cfg.job.get("num")
@@ -147,6 +148,12 @@ def run_job(cfg: Any, registry: Any, run_dir: Path, hydra_cfg: Any,
                 results = _run_in_own_process(cfg, staging, job)
     except (KeyboardInterrupt, Terminated):
         raise
+    except RunDirectoryError as exc:
+        # Another run holds the job's folder (or it is somebody else's): this sweep must
+        # not touch it and has no record to leave there; SweepFailures finds the folder
+        # still locked when the sweep ends, and the command says so.
+        log.error("job %s did not run: %s", job, exc)
+        return None
     except BaseException as exc:  # noqa: BLE001 - recorded; the sweep goes on
         error = exc.record.get("error") if isinstance(exc, JobFailed) else exc
         log.error("job %s failed (%s): %s; see %s", job,
@@ -214,6 +221,8 @@ class FailedJob:
 class SweepOutcome:
     sweep_dir: Path
     failed: list[FailedJob] = field(default_factory=list)
+    #: Job folders another run held when the sweep ended: this sweep left them alone.
+    busy: list[Path] = field(default_factory=list)
 
 
 #: Set by :class:`SweepFailures` when a sweep ends, read by the CLI (same process).
@@ -256,4 +265,6 @@ class SweepFailures(Callback):
     def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
         global last_outcome
         sweep_dir = Path(str(config.hydra.sweep.dir)).absolute()
-        last_outcome = SweepOutcome(sweep_dir, find_failures(sweep_dir, self.started))
+        busy = sorted(folder for folder in sweep_dir.iterdir()
+                      if folder.is_dir() and is_locked(folder)) if sweep_dir.is_dir() else []
+        last_outcome = SweepOutcome(sweep_dir, find_failures(sweep_dir, self.started), busy)

@@ -323,6 +323,21 @@ def test_a_fault_is_one_line_and_leaves_only_its_record(fault, finished_run, tmp
         assert record["user_error"] is True and "traceback" not in record
 
 
+def start_a_slow_run(run: Path, tmp_path: Path, output: int) -> subprocess.Popen:
+    """A run into ``run`` whose solver takes a minute, once it is inside that solver."""
+    started = tmp_path / "started"
+    env = environment("slow_solver")
+    env["BAYESMOTION_TEST_STARTED"] = str(started)
+    process = subprocess.Popen([sys.executable, "-m", "framework.cli", *FAST, "solver=slow",
+                                f"hydra.run.dir={run}"], env=env, cwd=tmp_path,
+                               stdout=output, stderr=output, text=True)
+    deadline = time.monotonic() + 120
+    while not started.exists():
+        assert process.poll() is None and time.monotonic() < deadline, process.communicate()
+        time.sleep(0.05)
+    return process
+
+
 @pytest.mark.parametrize("stop, returncode, status, line", [
     (signal.SIGINT, 130, "interrupted", "bayesmotion: error: interrupted"),
     (signal.SIGTERM, 143, "terminated", "bayesmotion: error: terminated"),
@@ -333,16 +348,7 @@ def test_a_stopped_run_leaves_its_record_alone(stop, returncode, status, line,
     goes, the record says how the run ended."""
     run = tmp_path / "run"
     shutil.copytree(finished_run, run)
-    started = tmp_path / "started"
-    env = environment("slow_solver")
-    env["BAYESMOTION_TEST_STARTED"] = str(started)
-    process = subprocess.Popen([sys.executable, "-m", "framework.cli", *FAST, "solver=slow",
-                                f"hydra.run.dir={run}"], env=env, cwd=tmp_path,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while not started.exists():
-        assert process.poll() is None and time.monotonic() < deadline, process.communicate()
-        time.sleep(0.05)
+    process = start_a_slow_run(run, tmp_path, subprocess.PIPE)
     assert any(p.name.startswith(".bayesmotion-staging-") for p in run.iterdir())
     process.send_signal(stop)
     stdout, stderr = process.communicate(timeout=60)
@@ -357,16 +363,7 @@ def test_a_killed_run_leaves_nothing_a_later_run_keeps(finished_run, tmp_path):
     into the folder removes them and holds only its own files."""
     run = tmp_path / "run"
     shutil.copytree(finished_run, run)
-    started = tmp_path / "started"
-    env = environment("slow_solver")
-    env["BAYESMOTION_TEST_STARTED"] = str(started)
-    process = subprocess.Popen([sys.executable, "-m", "framework.cli", *FAST, "solver=slow",
-                                f"hydra.run.dir={run}"], env=env, cwd=tmp_path,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 120
-    while not started.exists():
-        assert process.poll() is None and time.monotonic() < deadline
-        time.sleep(0.05)
+    process = start_a_slow_run(run, tmp_path, subprocess.DEVNULL)
     process.kill()
     process.wait(timeout=60)
     left = sorted(p.name for p in run.iterdir() if p.name.startswith(".bayesmotion-"))
@@ -543,3 +540,37 @@ def test_control_characters_from_files_are_escaped(tmp_path):
     assert "\x1b" not in done.stdout + done.stderr and "\u2028" not in done.stderr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "he\\x1bad\\u2028x" in lines[0], done.stderr
+
+
+def test_a_damaged_cache_entry_is_parsed_again_not_trusted(tmp_path):
+    """A cache entry that reads as an npz but holds something else (a valid header, bad
+    content: positions of the wrong shape, names of another file) is not the user's input:
+    the run parses the file again, replaces the entry, and says so in its log."""
+    bvh = bvh_file(tmp_path)
+    cache = tmp_path / "cache"
+    env_args = ["source=bvh", f"source.paths=[{bvh}]", "test_source=bvh",
+                f"test_source.paths=[{bvh}]", "segments.length=2", "segments.stride=1",
+                "prior.n_components=1", "analysis.figures=false"]
+
+    def run(folder: str) -> subprocess.CompletedProcess:
+        env = environment()
+        env["BAYESMOTION_CACHE_DIR"] = str(cache)
+        return subprocess.run([sys.executable, "-m", "framework.cli", *env_args,
+                               f"hydra.run.dir={tmp_path / folder}"], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=300)
+
+    first = run("first")
+    assert first.returncode == 0, first.stdout + first.stderr
+    (entry,) = cache.rglob("*.npz")
+    with np.load(entry) as good:
+        arrays = {name: good[name] for name in good.files}
+    np.savez(entry, **{**arrays, "positions": np.zeros((2, 7))})     # wrong shape
+    again = run("again")
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert "cache entry" in again.stdout and "is unusable" in again.stdout
+    assert "Traceback" not in again.stdout + again.stderr and again.stderr == ""
+    with np.load(entry) as repaired:
+        np.testing.assert_array_equal(repaired["positions"], arrays["positions"])
+    first_results = json.loads((tmp_path / "first" / "results.json").read_text())
+    again_results = json.loads((tmp_path / "again" / "results.json").read_text())
+    assert again_results["metrics"] == first_results["metrics"]

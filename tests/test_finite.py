@@ -20,6 +20,9 @@ def test_an_array_with_nan_names_its_owner_the_count_and_the_first_index():
         check_array(values, "prior 'x': mean_")
     with pytest.raises(NumericalError, match=r"first at index 3\)"):
         check_array([0.0, 1.0, 2.0, -np.inf], "v")
+    with pytest.raises(NumericalError, match=r"v: 1 of 1 values are NaN or infinite \(first "
+                                             r"at index \(\)\)"):
+        check_array(np.float64("nan"), "v")             # a 0-d array has the empty index
     check_array(np.ones((2, 2)), "fine")
     check_array(np.zeros(0), "empty")
 
@@ -37,6 +40,7 @@ def test_rows_with_any_bad_value_are_found():
     ({"metrics": {"bayes": {"mpjpe_mm": float("nan")}}}, "metrics.bayes.mpjpe_mm"),
     ({"a": [1.0, {"b": [0.0, float("inf")]}]}, "a[1].b[1]"),
     ({"a": np.array([[1.0, 2.0], [3.0, np.nan]])}, "a[1, 1]"),
+    ({"a": np.array([[1.0, np.inf], [3.0, np.nan]])}, "a[0, 1]"),      # the first of two
     ({"a": np.float32("inf")}, "a"),
     ({"a": 1, "b": "nan", "c": None, "d": True, "e": np.array(["x"])}, None),
 ])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
@@ -143,3 +145,20 @@ def test_same_stem_in_two_folders_is_refused(tmp_path, cache_dir):
     source = TextSource(TextConfig(plugin="toy_text", paths=[str(tmp_path / "*" / "*.toy")]))
     with pytest.raises(ConfigError, match="both called 'walk'"):
         source.load(10.0)
+
+
+def test_a_killed_writes_temporary_file_is_not_kept_by_the_cache(tmp_path, cache_dir):
+    """A write killed between creating its temporary file and the rename leaves
+    ``.NAME.XXXX.tmp`` behind; the next entry written in that folder removes it once it
+    is older than any write can take (an hour), and leaves a younger one alone."""
+    path = write_toy(tmp_path / "a.toy")
+    source = TextSource(TextConfig(plugin="toy_text", paths=[str(path)]))
+    source.load(10.0)
+    (folder,) = {p.parent for p in cache_dir.rglob("*.npz")}
+    stale, fresh = folder / ".old.npz.1234.tmp", folder / ".new.npz.5678.tmp"
+    stale.write_bytes(b"partial")
+    fresh.write_bytes(b"partial")
+    os.utime(stale, (time.time() - 7200, time.time() - 7200))
+    other = write_toy(tmp_path / "b.toy", value=2.0)
+    TextSource(TextConfig(plugin="toy_text", paths=[str(other)])).load(10.0)
+    assert not stale.exists() and fresh.exists()

@@ -113,6 +113,13 @@ def test_somebody_elses_folder_is_refused_untouched(tmp_path):
         with transaction(folder, failure_record):
             pass
     assert names(folder) == ["results.json", "thesis.tex"]
+    logs = tmp_path / "logs"                  # a log alone is not Hydra's record of a run
+    logs.mkdir()
+    (logs / "notes.log").write_text("mine")
+    with pytest.raises(RunDirectoryError, match=r"\(notes.log\)"):
+        with transaction(logs, failure_record):
+            pass
+    assert names(logs) == ["notes.log"]
 
 
 def test_an_earlier_versions_run_folder_is_taken_over(tmp_path):

@@ -223,6 +223,28 @@ def test_a_job_whose_process_is_killed_is_recorded_and_the_others_finish(tmp_pat
     assert "| 1 | killed | failed (killed): the job's process was killed by SIGKILL" in out
 
 
+def test_a_sweep_into_a_job_folder_another_run_holds_stops_in_one_line(tmp_path):
+    """A second sweep into the folder of one still running must not touch that run's job
+    folders: the jobs whose folder is free run, the command names the others in one line
+    and exits 2."""
+    from framework.run_directory import RunDirectory
+
+    sweep = tmp_path / "sweep"
+    holder = RunDirectory(sweep / "0")
+    holder.acquire()
+    try:
+        done = run_sweep(FAST + ["seed=0,1"], sweep)
+        assert sorted(p.name for p in (sweep / "0").iterdir()) == [".bayesmotion-lock"]
+    finally:
+        holder.release()
+    assert done.returncode == 2, done.stdout + done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert lines == [f"bayesmotion: error: job folder(s) 0 of {sweep} are in use by another "
+                     f"run; this sweep left them alone (wait for that run, or choose another "
+                     f"hydra.sweep.dir)"], done.stderr
+    assert (sweep / "1" / "results.json").is_file()
+
+
 def test_failures_of_an_earlier_sweep_into_the_same_folder_are_not_reported(tmp_path):
     old, new = tmp_path / "5", tmp_path / "1"
     for job in (old, new):
