@@ -41,6 +41,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / "shared" / "data"
 PYTEST = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider"]
+#: The longest a module's tests may take on one mutant (they take seconds unmutated).
+TIMEOUT_S = 120.0
 
 
 @dataclass(frozen=True)
@@ -177,8 +179,10 @@ def cosmic_ray(root: Path, module: str, tests: tuple[str, ...], work: Path
 
     name = module.replace("/", "_").removesuffix(".py")
     config, session = work / f"{name}.toml", work / f"{name}.sqlite"
-    command = " ".join([*PYTEST, *tests])
-    config.write_text(f'[cosmic-ray]\nmodule-path = "{module}"\ntimeout = 300.0\n'
+    # A mutant can make the tests hang (a lock that blocks, a loop that never ends): the
+    # coreutils timeout ends them, and a test run that did not pass has killed its mutant.
+    command = " ".join(["timeout", str(int(TIMEOUT_S)), *PYTEST, *tests])
+    config.write_text(f'[cosmic-ray]\nmodule-path = "{module}"\ntimeout = {2 * TIMEOUT_S}\n'
                       f'excluded-modules = []\ntest-command = "{command}"\n\n'
                       f'[cosmic-ray.distributor]\nname = "local"\n')
     env = environment(root)

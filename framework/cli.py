@@ -27,6 +27,7 @@ from typing import Any
 
 from framework import console
 from framework.console import printable
+from framework.errors import ConfigError
 from framework.plugin_manager import PluginRegistry, discover
 
 CONFIG_PATH = "pkg://framework.configs"
@@ -213,6 +214,9 @@ def _run_hydra(registry: PluginRegistry) -> int:
     except (HydraException, OmegaConfBaseException) as exc:
         raise hydra_error(exc, _group_options(registry),
                           {b.name: b.reason for b in registry.broken}) from None
+    except RecursionError:          # Hydra's override parser on lists nested thousands deep
+        raise ConfigError("overrides", "nested too deeply to parse (lists or dicts inside "
+                                       "one another thousands of times)") from None
     finally:
         if previous is None:
             os.environ.pop("HYDRA_FULL_ERROR", None)

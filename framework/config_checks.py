@@ -41,12 +41,15 @@ _NO_DEFAULT = dataclasses.MISSING
 
 @dataclass(frozen=True)
 class Bounds:
-    """The admissible range of a number: ``ge``/``gt`` below, ``le``/``lt`` above."""
+    """The admissible range of a number: ``ge``/``gt`` below, ``le``/``lt`` above; and of
+    a list, ``max_items`` (each item is work: an angle is a copy of the training data, a
+    start a whole solve)."""
 
     ge: float | None = None
     gt: float | None = None
     le: float | None = None
     lt: float | None = None
+    max_items: int | None = None
 
     def describe(self) -> str:
         def text(value: float) -> str:
@@ -66,13 +69,18 @@ class Bounds:
 
 def number(default: Any = _NO_DEFAULT, *, default_factory: Any = _NO_DEFAULT,
            ge: float | None = None, gt: float | None = None, le: float | None = None,
-           lt: float | None = None) -> Any:
+           lt: float | None = None, max_items: int | None = None) -> Any:
     """A dataclass field holding a number, or a list or dict of numbers, with its bounds
     (see the module docstring). ``None`` is always admitted where the type is Optional."""
-    bounds = Bounds(ge, gt, le, lt)
+    bounds = Bounds(ge, gt, le, lt, max_items)
     if default_factory is not _NO_DEFAULT:
         return field(default_factory=default_factory, metadata={BOUNDS: bounds})
     return field(default=default, metadata={BOUNDS: bounds})
+
+
+def items(default_factory: Any, *, max_items: int) -> Any:
+    """A dataclass field holding a list (of names, choices) of at most ``max_items``."""
+    return field(default_factory=default_factory, metadata={BOUNDS: Bounds(max_items=max_items)})
 
 
 def _number_problem(value: float | int, bounds: Bounds | None) -> str | None:
@@ -98,6 +106,9 @@ def _check_value(value: Any, key: str, bounds: Bounds | None) -> None:
         for name, item in value.items():
             _check_value(item, f"{key}.{name}", bounds)
     elif isinstance(value, (list, tuple)):
+        if bounds is not None and bounds.max_items is not None and len(value) > bounds.max_items:
+            raise ConfigError(key, f"holds {len(value)} items, more than the "
+                                   f"{bounds.max_items} it may hold")
         for index, item in enumerate(value):
             _check_value(item, f"{key}[{index}]", bounds)
 

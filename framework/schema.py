@@ -14,7 +14,7 @@ from typing import Any, Optional
 
 from omegaconf import MISSING
 
-from framework.config_checks import number
+from framework.config_checks import items, number
 
 
 class Normalization(str, Enum):
@@ -46,7 +46,7 @@ class SegmentsConfig:
     normalize: Normalization = Normalization.none
     # Training copies turned about the vertical axis; the paper added one turned by 90.
     augment_angles_deg: list[float] = number(default_factory=lambda: [0.0, 90.0], ge=-360,
-                                             le=360)
+                                             le=360, max_items=360)
     # null: the prior is fitted on the fold's training segments stacked. N: they are cut
     # and streamed to the prior's partial_fit N at a time, never all held (a prior that
     # declares 'partial_fit', such as pca_gaussian); N must exceed the prior's K.
@@ -111,7 +111,7 @@ class OutputsConfig:
     # Blend every test sequence into one track and write it (sequences/NAME.EXT).
     sequences: bool = True
     # The formats of the blended tracks: any of npz, csv, c3d.
-    formats: list[str] = field(default_factory=lambda: ["npz", "csv", "c3d"])
+    formats: list[str] = items(lambda: ["npz", "csv", "c3d"], max_items=8)
     # Fit the cylinder figure (constant limb lengths) to each track (on in the video
     # experiments; about 1 s a clip on marker estimates, whose limbs stretch) ...
     figure_fit: bool = False
@@ -154,7 +154,7 @@ class ExperimentConfig:
     video: VideoConfig = field(default_factory=VideoConfig)
     # Observations (by their name under `observations`) left out in a second solve whose
     # estimate is reported as `without_NAME`, e.g. [springs]: what the springs bring.
-    compare_without: list[str] = field(default_factory=list)
+    compare_without: list[str] = items(list, max_items=16)
 
 
 def store_schema() -> None:

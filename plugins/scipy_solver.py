@@ -60,7 +60,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from framework.config_checks import number
+from framework.config_checks import items, number
 from framework.errors import ConfigError
 from framework.hookspecs import hookimpl
 from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
@@ -120,7 +120,7 @@ class ScipyConfig(PluginConfig):
     max_iterations: int = number(2000, ge=1, le=10_000_000)
     # Which starts to run, in this order. The lowest final energy wins; a later start must
     # beat an earlier one by more than tolerance * max(1, |E|), else the earlier one wins.
-    starts: list[StartName] = field(default_factory=lambda: list(StartName))
+    starts: list[StartName] = items(lambda: list(StartName), max_items=16)
     # At most this many starts per segment, taken in order (each mirrored copy counts).
     max_starts: Optional[int] = number(None, ge=1, le=1000)
     # The change of variables the optimiser works in (module docstring).

@@ -15,7 +15,7 @@ from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig
 
 from framework.config_checks import (BOUNDS, Bounds, check_known_keys, check_values, hydra_error,
-                                     number)
+                                     items, number)
 from framework.errors import ConfigError
 from framework.plugin_manager import discover
 from framework.schema import ExperimentConfig, store_schema
@@ -32,7 +32,9 @@ class Inner:
 class Sample:
     rate: float = number(20.0, gt=0, le=1000)
     count: int = number(3, ge=1, le=5)
-    angles: list[float] = number(default_factory=lambda: [0.0, 90.0], ge=-360, le=360)
+    angles: list[float] = number(default_factory=lambda: [0.0, 90.0], ge=-360, le=360,
+                                 max_items=3)
+    starts: list[str] = items(lambda: ["a"], max_items=2)
     noise: dict[str, float] = number(default_factory=dict, ge=1e-9, le=1)
     limit: Optional[float] = number(None, gt=0)
     free: float = 1.5
@@ -50,6 +52,8 @@ class Sample:
     ({"count": 6}, "s.count", "must be in [1, 5], got 6"),
     ({"angles": [0.0, float("nan")]}, "s.angles[1]", "must be a finite number"),
     ({"angles": [400.0]}, "s.angles[0]", "must be in [-360, 360]"),
+    ({"angles": [0.0] * 4}, "s.angles", "holds 4 items, more than the 3 it may hold"),
+    ({"starts": ["a", "b", "c"]}, "s.starts", "holds 3 items, more than the 2 it may hold"),
     ({"noise": {"knee": 1e-300}}, "s.noise.knee", "must be in [1e-09, 1], got 1e-300"),
     ({"limit": -1.0}, "s.limit", "must be in (0, inf), got -1.0"),
     ({"free": float("-inf")}, "s.free", "must be a finite number"),     # undeclared: finite
@@ -177,3 +181,63 @@ def test_hydras_composition_errors_become_one_line_naming_the_key(override, text
     assert isinstance(error, ConfigError)
     assert str(error).startswith(text), str(error)
     assert "\n" not in str(error)
+
+
+def test_integers_must_fit_in_64_bits_at_both_ends():
+    @dataclass
+    class Wide:
+        value: int = 0
+
+    for fits in (2 ** 63 - 1, -(2 ** 63)):
+        check_values(Wide(fits), "w")
+    for beyond in (2 ** 63, -(2 ** 63) - 1):
+        with pytest.raises(ConfigError, match="w.value': must fit in 64 bits"):
+            check_values(Wide(beyond), "w")
+
+
+def test_open_upper_bounds_exclude_everything_above():
+    bounds = Bounds(ge=0, lt=0.5)
+    assert bounds.admits(0.49) and not bounds.admits(0.5) and not bounds.admits(0.7)
+    assert not Bounds(gt=0, le=1).admits(1.5) and not Bounds(gt=0).admits(-1.0)
+
+
+def test_the_closest_key_is_the_most_alike():
+    from framework.config_checks import closest
+
+    assert closest("n_componets", ["max_iter", "n_components", "n_init"]) == "n_components"
+    assert closest("n_inits", ["n_iter", "n_init", "max_iter"]) == "n_init"
+    assert closest("zzz", ["n_init"]) is None
+
+
+def test_dict_fields_are_told_from_config_fields():
+    from framework.config_checks import _is_dict_field
+
+    @dataclass
+    class Fields:
+        plain: dict[str, float] = field(default_factory=dict)
+        optional: Optional[dict[str, float]] = None
+        bare: dict = field(default_factory=dict)
+        nested: Inner = field(default_factory=Inner)
+        maybe: Optional[Inner] = None
+        number: float = 1.0
+
+    found = {name: _is_dict_field(Fields, name) for name in
+             ("plain", "optional", "bare", "nested", "maybe", "number")}
+    assert found == {"plain": True, "optional": True, "bare": True, "nested": False,
+                     "maybe": False, "number": False}
+
+
+def test_a_key_error_without_hydras_override_text_still_names_the_closest_key():
+    """OmegaConf's own ConfigKeyError (from a merge, not an override) carries the key and
+    the dataclass it is not in."""
+    from omegaconf.errors import ConfigKeyError
+
+    from plugins.pca_gaussian import PcaGaussianConfig
+
+    error = ConfigKeyError("Key 'n_componets' not in 'PcaGaussianConfig'")
+    error.full_key, error.object_type = "prior.n_componets", PcaGaussianConfig
+    wrapped = RuntimeError("Error merging 'experiment/x'")
+    wrapped.__cause__ = error
+    message = str(hydra_error(wrapped))
+    assert message == ("config key 'prior.n_componets': no such key in 'prior'; did you "
+                       "mean prior.n_components?")

@@ -207,6 +207,9 @@ FAULTS = [
     Fault("springs_std_tiny", SPRINGS + ["observations.springs.every_n_frames=5",
                                          "observations.springs.std=1e-300"],
           "config key 'observations.springs.std': must be in [1e-09, 1e+06], got 1e-300"),
+    Fault("a_thousand_starts", ["solver=scipy", "solver.starts=[" + ",".join(["closed_form"] * 1000)
+                                + "]"],
+          "config key 'solver.starts': holds 1000 items, more than the 16 it may hold"),
     Fault("video_width_huge", ["video.width=1000000"],
           "config key 'video.width': must be in [16, 4096], got 1000000"),
     # Hydra refuses these while composing the config: no run starts, nothing is touched.
@@ -220,6 +223,8 @@ FAULTS = [
           after="untouched"),
     Fault("bad_override_syntax", ["prior.n_components=[1,"], "cannot be parsed as an override",
           after="untouched"),
+    Fault("override_nested_deep", ["split.test=" + "[" * 3000 + "]" * 3000],
+          "config key 'overrides': nested too deeply to parse", after="untouched"),
     # Input files.
     Fault("npy_renamed_npz", ["observations_file={tmp}/observations.npz"],
           "observations.npz: is a single .npy array, not an .npz archive", make=_npy_as_npz),

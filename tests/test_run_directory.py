@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import stat
+import time
 from pathlib import Path
 
 import pytest
@@ -180,3 +181,202 @@ def test_a_record_that_cannot_be_written_does_not_hide_the_failure(tmp_path, mon
         with transaction(run, failure_record):
             raise ValueError("the real problem")
     assert names(run) == []                  # the old run is gone, and no half record
+
+
+def test_results_json_is_renamed_into_place_last(tmp_path, monkeypatch):
+    """A reader that sees results.json sees every other output of the run too."""
+    import framework.run_directory as module
+
+    run = finished(tmp_path / "run")
+    renamed = []
+    replace = os.replace
+
+    def recording(source, target):
+        if Path(source).parent.name.startswith(".bayesmotion-staging-"):   # staged -> run
+            renamed.append(Path(target).name)
+        replace(source, target)
+
+    with transaction(run, failure_record) as staging:
+        for name in ("a.npz", "results.json", "z.md"):
+            write_text(staging / name, name)
+        monkeypatch.setattr(module.os, "replace", recording)
+    assert renamed[-1] == RESULTS_FILE and sorted(renamed) == ["a.npz", RESULTS_FILE, "z.md"]
+
+
+def test_a_lock_file_replaced_while_it_is_taken_is_taken_again(tmp_path, monkeypatch):
+    """Between opening the lock file and locking it, the run that held it may remove it
+    and another may create a new one: the lock must end up on the file at the path."""
+    import framework.run_directory as module
+
+    run = tmp_path / "run"
+    run.mkdir()
+    opened = []
+    real_open = os.open
+
+    def racing_open(path, flags, *mode):
+        descriptor = real_open(path, flags, *mode)
+        if Path(path).name == LOCK_NAME and not opened:
+            opened.append(descriptor)
+            os.unlink(path)                       # the previous holder lets go ...
+            keep = real_open(path, os.O_RDWR | os.O_CREAT, 0o666)   # ... a newcomer makes one
+            opened.append(keep)
+        return descriptor
+
+    monkeypatch.setattr(module.os, "open", racing_open)
+    directory = RunDirectory(run)
+    directory.acquire()
+    try:
+        assert os.fstat(directory._lock).st_ino == os.stat(run / LOCK_NAME).st_ino
+    finally:
+        directory.release()
+        for descriptor in opened[1:]:
+            os.close(descriptor)
+
+
+def test_a_lock_file_removed_while_it_is_taken_is_made_again(tmp_path, monkeypatch):
+    import framework.run_directory as module
+
+    run = tmp_path / "run"
+    run.mkdir()
+    calls = []
+    real_open = os.open
+
+    def vanishing_open(path, flags, *mode):
+        descriptor = real_open(path, flags, *mode)
+        if Path(path).name == LOCK_NAME and not calls:
+            calls.append(path)
+            os.unlink(path)
+        return descriptor
+
+    monkeypatch.setattr(module.os, "open", vanishing_open)
+    directory = RunDirectory(run)
+    directory.acquire()
+    try:
+        assert (run / LOCK_NAME).is_file()
+        assert os.fstat(directory._lock).st_ino == os.stat(run / LOCK_NAME).st_ino
+    finally:
+        directory.release()
+
+
+def test_the_busy_message_names_the_holder_even_after_a_longer_stale_lock(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / LOCK_NAME).write_text('{"pid": 1, "host": "' + "x" * 500 + '", "since": "then"}')
+    first = RunDirectory(run)
+    first.acquire()
+    try:
+        with pytest.raises(RunDirectoryError, match=rf"\(process {os.getpid()} on "):
+            RunDirectory(run).acquire()
+        (run / LOCK_NAME).write_text("garbage")          # unreadable while held
+        with pytest.raises(RunDirectoryError, match=r"\(a process that is starting\)"):
+            RunDirectory(run).acquire()
+    finally:
+        first.release()
+
+
+def test_missing_parents_of_the_folder_are_made(tmp_path):
+    folder = tmp_path / "a" / "b" / "run"
+    with transaction(folder, failure_record) as staging:
+        write_json(staging / RESULTS_FILE, {"bayesmotion_version": "test"})
+    assert names(folder) == [RESULTS_FILE]
+
+
+def test_a_symlinked_leftover_is_removed_without_touching_what_it_points_to(tmp_path):
+    run = finished(tmp_path / "run")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "precious.txt").write_text("keep")
+    (run / ".bayesmotion-staging-1-link").symlink_to(elsewhere, target_is_directory=True)
+    with transaction(run, failure_record) as staging:
+        write_json(staging / RESULTS_FILE, {"bayesmotion_version": "test"})
+    assert not (run / ".bayesmotion-staging-1-link").exists()
+    assert (elsewhere / "precious.txt").read_text() == "keep"
+
+
+@pytest.mark.parametrize("name, content", [
+    ("failure.json", '{"status": "ok"}'),                     # no "error": not a record
+    ("results.json", b'\xff\xfe{"bayesmotion_version": 1}'),   # not text
+    ("results.json", '{"schema": 1}'),
+])
+def test_a_results_or_failure_file_that_is_not_ours_is_not_taken_for_a_run(tmp_path, name,
+                                                                          content):
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    path = folder / name
+    path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    with pytest.raises(RunDirectoryError, match=f"not a bayesmotion run \\({name}\\)"):
+        with transaction(folder, failure_record):
+            pass
+    assert path.read_bytes() == (content if isinstance(content, bytes) else content.encode())
+
+
+def test_a_description_that_fails_still_leaves_a_record(tmp_path):
+    run = finished(tmp_path / "run")
+
+    def broken(exc):
+        raise RuntimeError("the describer has a bug")
+
+    with pytest.raises(ValueError, match="the real problem"):
+        with transaction(run, broken):
+            raise ValueError("the real problem")
+    record = json.loads((run / FAILURE_FILE).read_text())
+    assert record["error"] == "the real problem" and record["status"] == "failed"
+
+
+def test_a_record_without_an_exception_and_with_a_log():
+    record = failure_record(None, status="killed", error="killed by SIGKILL",
+                            log_tail=["line 1", "line 2"])
+    assert (record["status"], record["error"], record["error_type"]) == (
+        "killed", "killed by SIGKILL", None)
+    assert record["user_error"] is False and record["log_tail"] == ["line 1", "line 2"]
+    assert "log_tail" not in failure_record(ValueError("x"))
+
+
+def test_sigterm_unwinds_the_main_thread_only(tmp_path):
+    import signal
+    import threading
+
+    from framework.run_directory import terminate_on_sigterm
+
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(Terminated, match="stopped by signal SIGTERM"):
+        with terminate_on_sigterm():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)
+    assert signal.getsignal(signal.SIGTERM) is before
+    seen = []
+
+    def elsewhere():
+        with terminate_on_sigterm():          # not the main thread: nothing is installed
+            seen.append(signal.getsignal(signal.SIGTERM))
+
+    thread = threading.Thread(target=elsewhere)
+    thread.start()
+    thread.join()
+    assert seen == [before]
+
+
+def test_unused_default_folders_are_removed_and_used_ones_kept(tmp_path):
+    from framework.run_directory import _remove_unused_claims
+
+    unused = Path(claim_new_directory(str(tmp_path / "out" / "day" / "time")))
+    used = Path(claim_new_directory(str(tmp_path / "out" / "day" / "time")))
+    (used / "results.json").write_text("{}")
+    _remove_unused_claims()
+    assert not unused.exists() and used.is_dir()
+    lonely = Path(claim_new_directory(str(tmp_path / "new" / "day" / "time")))
+    _remove_unused_claims()
+    assert not lonely.exists() and not (tmp_path / "new").exists()
+
+
+def test_the_folder_resolver_gives_one_folder_per_config(tmp_path):
+    from omegaconf import OmegaConf
+
+    from framework.run_directory import register_resolvers
+
+    register_resolvers()
+    register_resolvers()                                   # twice is harmless
+    cfg = OmegaConf.create({"dir": "${bayesmotion.new_dir:" + str(tmp_path / "r") + "}"})
+    assert cfg.dir == cfg.dir == str(tmp_path / "r")       # read twice, claimed once
+    other = OmegaConf.create({"dir": "${bayesmotion.new_dir:" + str(tmp_path / "r") + "}"})
+    assert other.dir == str(tmp_path / "r-2")

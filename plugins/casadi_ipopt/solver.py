@@ -57,7 +57,7 @@ from typing import ClassVar, Optional
 
 import numpy as np
 
-from framework.config_checks import number
+from framework.config_checks import items, number
 from framework.errors import ConfigError
 from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
@@ -98,7 +98,7 @@ class BoneLengthSource(str, Enum):
 @dataclass
 class CasadiIpoptConfig(PluginConfig):
     # Constraints, any of bone_lengths, hinges, floor; [] gives the unconstrained Eq. 7.
-    constraints: list[str] = field(default_factory=lambda: list(CONSTRAINT_KINDS))
+    constraints: list[str] = items(lambda: list(CONSTRAINT_KINDS), max_items=8)
     # Where bone lengths come from: training (median per stick) or estimated per segment.
     bone_lengths: BoneLengthSource = BoneLengthSource.training
     # Decision variables: coefficients, segment, or auto (segment with bone lengths).
@@ -109,7 +109,7 @@ class CasadiIpoptConfig(PluginConfig):
     floor_percentile: float = number(0.5, ge=0, le=100)
     floor_margin: float = number(0.0, ge=-10, le=10)
     # Starting points: prior_mean, closed_form, mirror_figure, mirror_limbs.
-    starts: list[str] = field(default_factory=lambda: list(START_KINDS))
+    starts: list[str] = items(lambda: list(START_KINDS), max_items=16)
     # IPOPT's tol; 1e-10 makes the unconstrained solve agree with closed_form to ~1e-9.
     tolerance: float = number(1e-10, gt=0, le=1)
     max_iterations: int = number(3000, ge=1, le=10_000_000)
