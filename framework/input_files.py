@@ -39,6 +39,11 @@ MAX_INTEGER_DIGITS = 30
 NPY_MAGIC = b"\x93NUMPY"
 
 
+def _size(count: int) -> str:
+    """A size as people read it: bytes below a mebibyte, MiB above."""
+    return f"{count} bytes" if count < 2 ** 20 else f"{count / 2 ** 20:.1f} MiB"
+
+
 def regular_file(path: Path | str, what: str = "file") -> Path:
     """``path`` if it names a regular file; else a DataError saying what it is instead."""
     path = Path(path)
@@ -71,14 +76,14 @@ def read_bytes(path: Path | str, what: str = "file", max_bytes: int = MAX_TEXT_B
         if not stat.S_ISREG(info.st_mode):     # swapped for something else since the stat
             raise DataError(path, f"is not a regular {what}")
         if info.st_size > max_bytes:
-            raise DataError(path, f"is {info.st_size / 2**20:.0f} MiB, more than the "
-                                  f"{max_bytes / 2**20:.0f} MiB a {what} may have")
+            raise DataError(path, f"is {_size(info.st_size)}, more than the "
+                                  f"{_size(max_bytes)} a {what} may have")
         try:
             data = stream.read(max_bytes + 1)
         except OSError as exc:
             raise DataError(path, f"cannot be read ({exc.strerror or exc})") from None
     if len(data) > max_bytes:                      # it grew while being read
-        raise DataError(path, f"is more than the {max_bytes / 2**20:.0f} MiB a {what} may have")
+        raise DataError(path, f"is more than the {_size(max_bytes)} a {what} may have")
     return data
 
 

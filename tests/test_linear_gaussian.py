@@ -155,3 +155,23 @@ def test_information_form_accepts_a_list_of_prior_variances():
     info = posterior(design, [1.0, 2.0], 0.1, "information")
     cov = posterior(design, [1.0, 2.0], 0.1, "covariance")
     np.testing.assert_allclose(info.gain, cov.gain, rtol=RTOL)
+
+
+@pytest.mark.parametrize("diagonal", [True, False])
+def test_log_evidence_is_the_gaussian_log_density_of_the_innovations(diagonal):
+    """Against scipy's multivariate normal: the normalising constant counts too, since
+    components with different numbers of observed values are compared by it."""
+    from scipy.stats import multivariate_normal
+
+    from framework.linear_gaussian import log_evidence
+
+    rng = np.random.default_rng(31)
+    design = rng.normal(size=(7, 3))
+    prior = (rng.uniform(0.5, 2.0, size=3) if diagonal
+             else np.cov(rng.normal(size=(3, 20))) + 0.1 * np.eye(3))
+    noise = rng.uniform(0.1, 0.4, size=7)
+    innovations = rng.normal(size=(5, 7))
+    covariance = design @ (np.diag(prior) if diagonal else prior) @ design.T + np.diag(noise)
+    expected = multivariate_normal(np.zeros(7), covariance).logpdf(innovations)
+    np.testing.assert_allclose(log_evidence(design, prior, noise, innovations), expected,
+                               rtol=1e-12, atol=1e-12)

@@ -279,3 +279,24 @@ def test_a_failed_gif_or_png_write_keeps_the_existing_file(tmp_path, monkeypatch
     assert (gif.read_bytes(), frames[0].read_bytes()) == before
     assert folder_files(tmp_path) == ["frames", "keep.gif"]
     assert folder_files(tmp_path / "frames") == ["frame_00000.png", "frame_00001.png"]
+
+
+def test_frame_delays_are_expanded_within_the_frame_cap(tmp_path):
+    """A GIF's frames at a constant rate: the shortest delay is the period and a frame shown
+    k periods is repeated k times, but never past max_frames: a frame shown for 655 s next
+    to one shown 10 ms would otherwise be 65,535 copies."""
+    from PIL import Image
+
+    path = tmp_path / "delays.gif"
+    images = [Image.new("L", (8, 6), level) for level in (0, 128, 255)]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=[10, 30, 655350],
+                   loop=0)
+    frames, fps = read_frames(path, max_frames=6)
+    assert fps == pytest.approx(100.0) and len(frames) == 6
+    levels = np.rint(frames[:, 0, 0] * 255).astype(int).tolist()
+    assert levels == [0, 128, 128, 128, 255, 255]
+    frames, _ = read_frames(path, max_frames=2)
+    assert np.rint(frames[:, 0, 0] * 255).astype(int).tolist() == [0, 128]
+    with pytest.raises(DataError, match=r"delays.gif: 6 frames of 8x6 pixels would need "
+                                        r"0.0 GiB as float64, more than the 0.0 GiB allowed"):
+        read_frames(path, max_frames=6, max_bytes=6 * 8 * 6 * 8 - 1)
