@@ -117,3 +117,31 @@ def test_the_rigid_depth_mode_is_reduced_least_and_reported_as_such():
     np.testing.assert_allclose([a["posterior_variance"] for a in axes], eig[:2], rtol=1e-10)
     assert axes[0]["rigid_depth_share"] == pytest.approx(1.0, abs=1e-10)
     assert axes[0]["posterior_variance"] == pytest.approx(prior.variances_[0], rel=1e-10)
+
+
+def test_the_summary_states_the_findings_from_the_variances():
+    """Fractions reduced below a half and a tenth, modes numbered from 1, and the axes
+    the view leaves most uncertain, from variances and a covariance chosen by hand."""
+    from framework.analysis import PosteriorAnalysis
+
+    layout = SegmentLayout(2, ("a", "b"))
+    prior = np.array([1.0, 1.0, 1.0, 1.0])
+    posterior = np.array([0.05, 0.1, 0.3, 0.9])        # reductions, in order
+    basis = np.zeros((layout.dim, 4))
+    basis[1::3, 0] = 0.5                                # all markers along y: rigid depth
+    basis[0, 1] = basis[2, 2] = basis[5, 3] = 1.0
+    covariance = np.diag(posterior)
+    analysis = PosteriorAnalysis(prior, posterior, covariance, -1.0,
+                                 np.array([1.0, 0.0, 0.0, 0.0]))
+    summary = analysis.summary(2, basis, layout, np.array([0.0, 1.0, 0.0]))
+    assert summary["fraction_reduced_below_half"] == 0.75      # 0.05, 0.1, 0.3
+    assert summary["fraction_reduced_below_tenth"] == 0.25     # 0.05 only: 0.1 is not below
+    assert [m["mode"] for m in summary["least_reduced_modes"]] == [4, 3]
+    axes = summary["posterior_principal_axes"]
+    assert [a["posterior_variance"] for a in axes] == [0.9, 0.3]
+    assert [a["rigid_depth_share"] for a in axes] == [0.0, 0.0]
+    # With the depth mode the most uncertain, the first axis is all rigid depth.
+    flipped = PosteriorAnalysis(prior, posterior, np.diag([0.95, 0.1, 0.3, 0.9]), -1.0,
+                                np.array([1.0, 0.0, 0.0, 0.0]))
+    axis = flipped.summary(1, basis, layout, np.array([0.0, 1.0, 0.0]))
+    assert axis["posterior_principal_axes"][0]["rigid_depth_share"] == pytest.approx(1.0)
