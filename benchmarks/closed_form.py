@@ -19,12 +19,12 @@ import tracemalloc
 
 import numpy as np
 
-from framework.interfaces import ObservationBatch
-from framework.segments import augment_by_rotation, cut_segments
-from plugins.closed_form import ClosedFormConfig, ClosedFormSolver
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from plugins.orthographic import OrthographicConfig, OrthographicObservation
-from plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.interfaces import ObservationBatch
+from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
+from bayesmotion.plugins.closed_form import ClosedFormConfig, ClosedFormSolver
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
+from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 
 DRAW_CHUNK = 50_000
 
@@ -81,8 +81,9 @@ def main() -> None:
         tracemalloc.stop()
         working = peak - solution.coeffs.nbytes
         n, r = batch.values.shape
-        print(f"{precision}: {n:,} segments, R = {r} values each ({batch.values.nbytes / 2**30:.2f}"
-              f" GiB), K = {args.k}, chunks of {args.chunk}")
+        gib = batch.values.nbytes / 2**30
+        print(f"{precision}: {n:,} segments, R = {r} values each ({gib:.2f} GiB), "
+              f"K = {args.k}, chunks of {args.chunk}")
         print(f"  closed_form: {seconds:.3f} s, {n / seconds:,.0f} segments/s; working memory "
               f"beyond input and output {working / 2**20:.0f} MiB")
         print(f"  bare matmul ({n}, {r}) @ ({r}, {args.k}): {bare:.3f} s, "

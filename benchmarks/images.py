@@ -16,17 +16,17 @@ import time
 
 import numpy as np
 
-from framework.camera import ImageCamera
-from framework.interfaces import ObservationContext
-from framework.segments import augment_by_rotation, cut_segments
-from plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from plugins.edge_sensors import EdgeSensorsConfig, EdgeSensorsObservation
-from plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
-from plugins.pyrender_renderer import PyrenderRenderer
-from plugins.scipy_solver import ScipyConfig, ScipySolver
-from plugins.springs import SpringsConfig, SpringsObservation
-from framework.composite import CompositeObservation
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.interfaces import ObservationContext
+from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
+from bayesmotion.plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.edge_sensors import EdgeSensorsConfig, EdgeSensorsObservation
+from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.plugins.pyrender_renderer import PyrenderRenderer
+from bayesmotion.plugins.scipy_solver import ScipyConfig, ScipySolver
+from bayesmotion.plugins.springs import SpringsConfig, SpringsObservation
+from bayesmotion.inference.composite_observation import CompositeObservation
 
 
 def timed(function, repeat: int = 3) -> tuple[float, object]:

@@ -14,11 +14,11 @@ import time
 
 import numpy as np
 
-from framework.plugin_manager import discover
-from framework.segments import augment_by_rotation, cut_segments
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from plugins.orthographic import OrthographicConfig, OrthographicObservation
-from plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.plugin_manager import discover
+from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
+from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 
 
 def main() -> None:

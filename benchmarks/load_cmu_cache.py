@@ -15,9 +15,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from framework import cache
-from plugins.asf_amc.source import AsfAmcConfig, AsfAmcSource
-from plugins.bvh.source import BvhConfig, BvhSource
+from bayesmotion.data import parse_cache as cache
+from bayesmotion.plugins.asf_amc.source import AsfAmcConfig, AsfAmcSource
+from bayesmotion.plugins.bvh.source import BvhConfig, BvhSource
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "cmu"
 

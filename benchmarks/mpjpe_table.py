@@ -17,9 +17,9 @@ from pathlib import Path
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 
-from framework.plugin_manager import discover
-from framework.runner import run_experiment
-from framework.schema import store_schema
+from bayesmotion.plugin_manager import discover
+from bayesmotion.pipeline.runner import run_experiment
+from bayesmotion.config.schema import store_schema
 
 COMBINATIONS = {
     "pca + closed form": ["prior=pca_gaussian", "solver=closed_form"],
@@ -54,9 +54,10 @@ def main() -> None:
         if args.only and label not in args.only:
             continue
         GlobalHydra.instance().clear()
-        with initialize_config_module("framework.configs", version_base="1.3"):
-            cfg = compose("config", overrides=overrides + ["analysis.figures=false", "outputs.sequences=false"] + (
-                ["source.clips=[walk,run,jump,kick,punch,roll]"] if args.quick else []))
+        with initialize_config_module("bayesmotion.configs", version_base="1.3"):
+            fast = ["analysis.figures=false", "outputs.sequences=false"]
+            few = ["source.clips=[walk,run,jump,kick,punch,roll]"] if args.quick else []
+            cfg = compose("config", overrides=overrides + fast + few)
         started = time.perf_counter()
         with tempfile.TemporaryDirectory() as folder:
             results = run_experiment(cfg, registry, Path(folder))

@@ -2,7 +2,7 @@
 
 Two parts, each in a copy of the repository's tracked files (``git ls-files``) with
 ``PYTHONPATH`` pointing at the copy, so the working tree is never touched and the tests'
-own subprocesses (``python -m framework.cli ...``) import the mutated code too:
+own subprocesses (``python -m bayesmotion ...``) import the mutated code too:
 
 1. The named mutants: bugs that once passed the whole suite (issue 11), planted one at a
    time, each against the tests that must now catch it; with the same tests run on the
@@ -58,18 +58,20 @@ class NamedMutant:
 
 NAMED = (
     NamedMutant("pixel rows flipped in the conversion of a video's clicks (the figure "
-                "comes out upside down)", "framework/camera.py",
+                "comes out upside down)", "framework/imaging/camera.py",
                 "z = self.centre[1] - (pixels[..., 1]", "z = self.centre[1] + (pixels[..., 1]",
                 ("tests/test_springs.py", "tests/test_video_experiments.py")),
     NamedMutant("the closed form's grouping ignores per-segment noise",
-                "framework/linear_gaussian.py",
+                "framework/inference/linear_gaussian.py",
                 "blob = key.tobytes() if same_noise else key.tobytes() + np.where(\n"
                 "            mask[index], noise[index], 0.0).tobytes()",
                 "blob = key.tobytes()", ("tests/test_closed_form.py",)),
-    NamedMutant("a wrong extreme in the least-reduced-modes plot", "framework/plots.py",
+    NamedMutant("a wrong extreme in the least-reduced-modes plot",
+                "framework/outputs/plotting.py",
                 '(mean - s * mode, "tab:blue"', '(mean - s * mean, "tab:blue"',
                 ("tests/test_plots.py",)),
-    NamedMutant("the most reduced modes drawn as the least reduced", "framework/analysis.py",
+    NamedMutant("the most reduced modes drawn as the least reduced",
+                "framework/pipeline/posterior_analysis.py",
                 "np.argsort(-self.reduction", "np.argsort(self.reduction",
                 ("tests/test_plots.py", "tests/test_analysis.py")),
 )
@@ -77,20 +79,22 @@ NAMED = (
 #: The core modules and the tests that exercise them.
 CORE = {
     "framework/finite.py": ("tests/test_finite.py",),
-    "framework/run_directory.py": ("tests/test_run_directory.py",),
-    "framework/config_checks.py": ("tests/test_config_checks.py",),
-    "framework/input_files.py": ("tests/test_input_files.py",),
-    "framework/linear_gaussian.py": ("tests/test_linear_gaussian.py",
-                                     "tests/test_closed_form.py"),
-    "framework/analysis.py": ("tests/test_analysis.py",),
-    "framework/metrics.py": ("tests/test_metrics.py",),
-    "framework/camera.py": ("tests/test_springs.py", "tests/test_analytic_blur.py"),
+    "framework/outputs/run_directory.py": ("tests/test_run_directory.py",),
+    "framework/config/checks.py": ("tests/test_config_checks.py",),
+    "framework/data/input_files.py": ("tests/test_input_files.py",),
+    "framework/inference/linear_gaussian.py": ("tests/test_linear_gaussian.py",
+                                               "tests/test_closed_form.py"),
+    "framework/pipeline/posterior_analysis.py": ("tests/test_analysis.py",),
+    "framework/pipeline/metrics.py": ("tests/test_metrics.py",),
+    "framework/imaging/camera.py": ("tests/test_springs.py", "tests/test_analytic_blur.py"),
 }
 
 
 def copy_of_repository(into: Path) -> Path:
-    """The tracked files of the repository under ``into/repo``, laid out as installed
-    (``configs/`` is the package ``framework.configs``)."""
+    """The tracked files of the repository under ``into/repo``, importable as installed:
+    ``into/repo/site/bayesmotion`` is ``framework/``, holding ``plugins/`` and ``configs/``
+    as ``bayesmotion.plugins`` and ``bayesmotion.configs`` (links, so that a mutant planted
+    in ``framework/...`` is what is imported)."""
     files = subprocess.run(["git", "ls-files"], cwd=REPO, check=True, capture_output=True,
                            text=True).stdout.splitlines()
     root = into / "repo"
@@ -99,12 +103,15 @@ def copy_of_repository(into: Path) -> Path:
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(REPO / name, target)
     (root / "framework" / "configs").symlink_to(root / "configs", target_is_directory=True)
+    (root / "framework" / "plugins").symlink_to(root / "plugins", target_is_directory=True)
+    (root / "site").mkdir()
+    (root / "site" / "bayesmotion").symlink_to(root / "framework", target_is_directory=True)
     return root
 
 
 def environment(root: Path) -> dict[str, str]:
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")]).rstrip(
+    env["PYTHONPATH"] = os.pathsep.join([str(root / "site"), env.get("PYTHONPATH", "")]).rstrip(
         os.pathsep)
     env["BAYESMOTION_TEST_DATA"] = str(SHARED_DATA)
     env.pop("CI", None)

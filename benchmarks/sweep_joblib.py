@@ -32,7 +32,7 @@ BLAS_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 def command(args: list[str], env: dict[str, str]) -> float:
     start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", "framework.cli", *args], env=env,
+    done = subprocess.run([sys.executable, "-m", "bayesmotion", *args], env=env,
                           capture_output=True, text=True)
     elapsed = time.perf_counter() - start
     if done.returncode != 0:

@@ -1,1 +1,1 @@
-"""The Hydra configs of bayesmotion, installed as the package ``framework.configs``."""
+"""The Hydra configs of bayesmotion, installed as the package ``bayesmotion.configs``."""

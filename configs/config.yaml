@@ -26,7 +26,7 @@ hydra:
     chdir: false
   # Each run gets a folder no other run has (TIME, or TIME-2 for a second command started
   # in the same second); a folder given with hydra.run.dir is locked while a run uses it,
-  # and holds only the last run that ended in it (framework/run_directory.py).
+  # and holds only the last run that ended in it (framework/outputs/run_directory.py).
   run:
     dir: ${bayesmotion.new_dir:outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}}
   sweep:
@@ -38,7 +38,7 @@ hydra:
   # on; this callback lists the failed jobs afterwards and makes the command exit 1.
   callbacks:
     sweep_failures:
-      _target_: framework.sweeps.SweepFailures
+      _target_: bayesmotion.pipeline.sweeps.SweepFailures
   help:
     app_name: bayesmotion
     header: |

@@ -1,10 +1,79 @@
 """bayesmotion: 3-D human motion from a single camera's 2-D view, by Bayesian inference with
 a motion prior learned from motion capture (Leventon and Freeman, 1998), as a plugin
-framework. This package is the core; the built-in plugins live in ``plugins``."""
+framework.
 
+The public API, for plugin authors and scripts, is what this module exports: the
+interfaces of the plugin kinds, the hook marker, config helpers, the data types plugins
+exchange, and the errors. Everything else (``bayesmotion.pipeline``, ``bayesmotion.outputs``,
+...) is the framework's own and may change between versions::
+
+    from bayesmotion import PluginConfig, Prior, hookimpl, number
+
+The names are resolved on first use (PEP 562), so ``import bayesmotion`` stays cheap and the
+framework's modules can import one another without cycles.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
 from importlib.metadata import PackageNotFoundError, version
+from typing import Any
 
 try:
     __version__ = version("bayesmotion")
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0+unknown"
+
+#: Public name -> the module that defines it.
+_PUBLIC = {
+    # Extension points.
+    "hookimpl": "bayesmotion.hookspecs",
+    "hookspec": "bayesmotion.hookspecs",
+    # The interfaces of the plugin kinds, and what they exchange.
+    "Plugin": "bayesmotion.interfaces",
+    "PluginConfig": "bayesmotion.interfaces",
+    "Source": "bayesmotion.interfaces",
+    "Prior": "bayesmotion.interfaces",
+    "Observation": "bayesmotion.interfaces",
+    "Renderer": "bayesmotion.interfaces",
+    "Solver": "bayesmotion.interfaces",
+    "GaussianMixture": "bayesmotion.interfaces",
+    "ObservationBatch": "bayesmotion.interfaces",
+    "ObservationContext": "bayesmotion.interfaces",
+    "SensorGrid": "bayesmotion.interfaces",
+    "Solution": "bayesmotion.interfaces",
+    # Config fields with declared bounds.
+    "number": "bayesmotion.config.checks",
+    "items": "bayesmotion.config.checks",
+    # Data.
+    "Clip": "bayesmotion.data.clip",
+    "MarkerSet": "bayesmotion.data.marker_selection",
+    "FileSource": "bayesmotion.data.file_source",
+    "FileSourceConfig": "bayesmotion.data.file_source",
+    "ParsedMotion": "bayesmotion.data.file_source",
+    "SegmentLayout": "bayesmotion.segments.cutting",
+    "ImageCamera": "bayesmotion.imaging.camera",
+    # Errors a plugin raises for what a user got wrong.
+    "BayesmotionError": "bayesmotion.errors",
+    "ConfigError": "bayesmotion.errors",
+    "DataError": "bayesmotion.errors",
+    "ObservationError": "bayesmotion.errors",
+    "NumericalError": "bayesmotion.errors",
+    "PluginError": "bayesmotion.errors",
+    "CapabilityError": "bayesmotion.errors",
+}
+
+__all__ = ["__version__", *_PUBLIC]
+
+
+def __getattr__(name: str) -> Any:
+    module = _PUBLIC.get(name)
+    if module is None:
+        raise AttributeError(f"module 'bayesmotion' has no attribute '{name}'")
+    value = getattr(import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_PUBLIC))

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Mapping
 
-from framework.errors import CapabilityError
-from framework.interfaces import Plugin
+from bayesmotion.errors import CapabilityError
+from bayesmotion.interfaces import Plugin
 
 
 def combination_problems(selected: Mapping[str, type[Plugin]]) -> list[str]:

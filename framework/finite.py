@@ -4,7 +4,7 @@ A NaN or an infinity in a computed result (a prior fitted on bad data, a solver 
 diverged, observations whose squares overflow) is caught at the step that produced it and
 named there: :func:`check_array` for arrays between steps, :func:`check_results` for the
 content of ``results.json`` before anything is written (which must be strict JSON). Both
-raise :class:`~framework.errors.NumericalError`, so the command line prints one line.
+raise :class:`~bayesmotion.errors.NumericalError`, so the command line prints one line.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from framework.errors import NumericalError
+from bayesmotion.errors import NumericalError
 
 
 def nonfinite_rows(array: Any) -> np.ndarray:

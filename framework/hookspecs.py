@@ -6,7 +6,7 @@ marked with :data:`hookimpl`. bayesmotion finds plugin modules through the entry
 environment variable ``BAYESMOTION_PLUGINS`` (comma-separated module names, for plugins that
 are not packaged yet). A minimal plugin module::
 
-    from framework.hookspecs import hookimpl
+    from bayesmotion.hookspecs import hookimpl
 
     @hookimpl
     def bayesmotion_plugins():
@@ -39,7 +39,7 @@ hookimpl = pluggy.HookimplMarker(PROJECT_NAME)
 def bayesmotion_plugins() -> list[type]:
     """Return the plugin classes this module provides.
 
-    Each class subclasses one of the interfaces in :mod:`framework.interfaces` (``Source``,
+    Each class subclasses one of the interfaces in :mod:`bayesmotion.interfaces` (``Source``,
     ``Prior``, ``Observation``, ``Renderer``, ``Solver``), sets a ``name`` unique within its
     kind, a ``Config`` dataclass derived from ``PluginConfig``, and its ``capabilities`` and
     ``requires``. The framework stores each ``Config`` in Hydra's ConfigStore under the
@@ -52,7 +52,8 @@ def bayesmotion_plugins() -> list[type]:
 
 @hookspec
 def bayesmotion_marker_sets() -> list:
-    """Return the marker sets (:class:`framework.markersets.MarkerSet`) this module provides.
+    """Return the marker sets (:class:`bayesmotion.data.marker_selection.MarkerSet`) this
+    module provides.
 
     A marker set names the markers an experiment uses and where each comes from in the
     points of a source, under one or more namings; ``markers.set=NAME`` selects one. Names

@@ -23,10 +23,10 @@ from typing import Any
 
 import pluggy
 
-from framework import hookspecs
-from framework.errors import ConfigError, PluginError
-from framework.interfaces import KINDS, Plugin, PluginConfig
-from framework.markersets import MarkerSet
+from bayesmotion import hookspecs
+from bayesmotion.errors import ConfigError, PluginError
+from bayesmotion.interfaces import KINDS, Plugin, PluginConfig
+from bayesmotion.data.marker_selection import MarkerSet
 
 log = logging.getLogger(__name__)
 
@@ -36,7 +36,7 @@ ENV_VAR = "BAYESMOTION_PLUGINS"
 #: the project's tests use it so that their verdict does not depend on what is installed).
 AUTOLOAD_VAR = "BAYESMOTION_DISABLE_PLUGIN_AUTOLOAD"
 OWN_DISTRIBUTION = "bayesmotion"
-LOCAL_DISTRIBUTION = "(BAYESMOTION_PLUGINS)"
+LOCAL_DISTRIBUTION = "$BAYESMOTION_PLUGINS"
 
 
 @dataclass(frozen=True)
@@ -76,7 +76,7 @@ class PluginRegistry:
         """Register one marker set; an invalid or duplicate one is recorded as broken."""
         label = str(getattr(marker_set, "name", marker_set))
         if not isinstance(marker_set, MarkerSet):
-            problem = f"{marker_set!r} is not a framework.markersets.MarkerSet"
+            problem = f"{marker_set!r} is not a bayesmotion.data.marker_selection.MarkerSet"
         elif marker_set.name in self.marker_sets:
             problem = (f"marker set '{marker_set.name}' is already provided by "
                        f"{self.marker_sets[marker_set.name][1]}")
@@ -174,7 +174,7 @@ def _config_problem(cls: Any) -> str | None:
     defaults cannot be built or lie outside their own declared bounds, or None."""
     from omegaconf import OmegaConf
 
-    from framework.config_checks import check_values
+    from bayesmotion.config.checks import check_values
 
     try:
         check_values(cls.Config(plugin=cls.name), cls.kind)
@@ -188,7 +188,7 @@ def _config_problem(cls: Any) -> str | None:
 def _class_problem(cls: Any) -> str | None:
     """Why ``cls`` is not a usable plugin class, or None."""
     if not isinstance(cls, type) or not issubclass(cls, Plugin):
-        return f"{cls!r} is not a subclass of framework.interfaces.Plugin"
+        return f"{cls!r} is not a subclass of bayesmotion.interfaces.Plugin"
     kind = getattr(cls, "kind", None)
     if kind not in KINDS or not issubclass(cls, KINDS[kind]):
         return (f"{cls.__name__} does not derive from one of the interfaces "

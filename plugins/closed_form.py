@@ -24,15 +24,15 @@ from typing import ClassVar
 import numpy as np
 from scipy.special import logsumexp
 
-from framework.config_checks import number
-from framework import linear_gaussian
-from framework.hookspecs import hookimpl
-from framework.interfaces import (GaussianMixture, Observation, ObservationBatch,
+from bayesmotion.config.checks import number
+from bayesmotion.inference import linear_gaussian
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.interfaces import (GaussianMixture, Observation, ObservationBatch,
                                   PluginConfig, Prior, Solution, Solver)
-from framework.linear_gaussian import mask_patterns
-from framework.mixture_components import mixture_estimate
-from framework.progress import progress_bar
-from framework.segments import SegmentLayout
+from bayesmotion.inference.linear_gaussian import mask_patterns
+from bayesmotion.inference.mixture_components import mixture_estimate
+from bayesmotion.progress import progress_bar
+from bayesmotion.segments.cutting import SegmentLayout
 
 
 class GainForm(str, Enum):

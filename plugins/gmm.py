@@ -41,11 +41,11 @@ import numpy as np
 from scipy.linalg import solve_triangular
 from scipy.special import logsumexp
 
-from framework.config_checks import number
-from framework.errors import ConfigError
-from framework.hookspecs import hookimpl
-from framework.interfaces import GaussianMixture, PluginConfig, Prior
-from plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.config.checks import number
+from bayesmotion.errors import ConfigError
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.interfaces import GaussianMixture, PluginConfig, Prior
+from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 
 log = logging.getLogger(__name__)
 

@@ -9,9 +9,9 @@ centres are estimated as means of nearby markers.
 
 from __future__ import annotations
 
-from framework.hookspecs import hookimpl
-from framework.markersets import MarkerSet
-from plugins.asf_amc.cmu import BVH_ANATOMICAL_OVERRIDES, BVH_TO_ASF
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.data.marker_selection import MarkerSet
+from bayesmotion.plugins.asf_amc.cmu import BVH_ANATOMICAL_OVERRIDES, BVH_TO_ASF
 
 SIDES = ("left", "right")
 
@@ -98,7 +98,8 @@ COMMON_NAMINGS = {
          "shoulder": "LeftShoulder", "elbow": "LeftElbow", "hand": "LeftWrist"},
         {"hip": "RightHip", "knee": "RightKnee", "ankle": "RightAnkle", "toe": "RightToe_end",
          "shoulder": "RightShoulder", "elbow": "RightElbow", "hand": "RightWrist"})},
-    # CMU's ASF/AMC originals: the point at the end of each bone (see plugins.asf_amc.cmu).
+    # CMU's ASF/AMC originals: the point at the end of each bone (see
+    # bayesmotion.plugins.asf_amc.cmu).
     "cmu_asf": {"pelvis": "root", "neck": "lowerneck", "head_top": "head", **_sided(
         {"hip": "lhipjoint", "knee": "lfemur", "ankle": "ltibia", "toe": "ltoes",
          "shoulder": "lclavicle", "elbow": "lhumerus", "hand": "lradius"},

@@ -14,12 +14,12 @@ from typing import ClassVar
 
 import numpy as np
 
-from framework.config_checks import number
-from framework.camera import camera_axes
-from framework.errors import ConfigError
-from framework.hookspecs import hookimpl
-from framework.interfaces import Observation, ObservationBatch, PluginConfig
-from framework.segments import SegmentLayout
+from bayesmotion.config.checks import number
+from bayesmotion.imaging.camera import camera_axes
+from bayesmotion.errors import ConfigError
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.interfaces import Observation, ObservationBatch, PluginConfig
+from bayesmotion.segments.cutting import SegmentLayout
 
 
 @dataclass

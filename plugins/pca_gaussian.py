@@ -4,7 +4,7 @@ Stack the N training segments, subtract their mean, take the thin SVD
 ``X - m = U S V^T`` and keep K columns of U (the basis motions); the coefficients are
 Gaussian with variances ``s_k^2 / (N - 1)`` (DESIGN section 1). ``partial_fit`` gets the same
 prior from a stream of chunks, through the running mean and scatter
-(framework.streaming_pca), for training sets too large to stack.
+(bayesmotion.inference.streaming_pca), for training sets too large to stack.
 """
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ from typing import ClassVar, Optional
 
 import numpy as np
 
-from framework.config_checks import number
-from framework.errors import ConfigError
-from framework.hookspecs import hookimpl
-from framework.interfaces import GaussianMixture, PluginConfig, Prior
+from bayesmotion.config.checks import number
+from bayesmotion.errors import ConfigError
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.interfaces import GaussianMixture, PluginConfig, Prior
 
 log = logging.getLogger(__name__)
 
@@ -69,7 +69,7 @@ class PcaGaussianPrior(Prior):
     def partial_fit(self, segments: np.ndarray, rng: np.random.Generator | None = None
                     ) -> "PcaGaussianPrior":
         """Add a chunk of training segments ``(n, D)`` to the running mean and scatter
-        (:class:`~framework.streaming_pca.ScatterAccumulator`: centred chunk statistics
+        (:class:`~bayesmotion.inference.streaming_pca.ScatterAccumulator`: centred chunk statistics
         merged by Chan, Golub and LeVeque's pairwise update, never raw sums of squares) and
         refit from them; returns ``self``.
 
@@ -94,7 +94,7 @@ class PcaGaussianPrior(Prior):
         by both. On the embedded clips (K = 50 modes over 3.3 decades of variance) the
         two agree to about 1e-13 (tests/test_streaming_prior.py checks 1e-8).
         """
-        from framework.streaming_pca import ScatterAccumulator
+        from bayesmotion.inference.streaming_pca import ScatterAccumulator
 
         chunk = np.asarray(segments, dtype=np.float64)
         accumulator = getattr(self, "accumulator_", None)

@@ -21,16 +21,17 @@ keeps the lowest final energy:
 ``closed_form``
     Where the prior has ``"gaussian_mixture"`` and the observation is ``"linear"`` with
     ``"gaussian_noise"``: the exact posterior mean under the moment-matched single Gaussian
-    (:mod:`framework.linear_gaussian`), one gain per mask and noise pattern.
+    (:mod:`bayesmotion.inference.linear_gaussian`), one gain per mask and noise pattern.
 ``warm``
     The previous segment's solution. Segments arrive ordered by sequence, then start frame,
     so the previous row is the overlapping neighbour: its coefficients describe nearly the
     same motion (at a sequence boundary it is merely one more start).
 ``mirrored``
     Copies of an estimate with depth mirrored for the whole figure and for each limb
-    (:func:`framework.starts.depth_mirrored_starts`), encoded back with ``prior.encode``.
-    The estimate mirrored is the closed-form one where there is one, else the best result of
-    the starts before it in that segment (so a nonlinear observation gets mirrored starts).
+    (:func:`bayesmotion.inference.solver_starts.depth_mirrored_starts`), encoded back with
+    ``prior.encode``. The estimate mirrored is the closed-form one where there is one, else the
+    best result of the starts before it in that segment (so a nonlinear observation gets mirrored
+    starts).
 
 Why a change of variables ``alpha = T z`` (the preconditioner): the prior's variances span
 orders of magnitude and the image term is much stiffer than the prior, so in ``alpha`` the
@@ -60,15 +61,16 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from framework.config_checks import items, number
-from framework.errors import ConfigError
-from framework.hookspecs import hookimpl
-from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
+from bayesmotion.config.checks import items, number
+from bayesmotion.errors import ConfigError
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
-from framework.mixture_components import MixtureStrategy, solve_with_mixture, strategy
-from framework.progress import progress
-from framework.segments import SegmentLayout
-from framework.starts import closed_form_estimates, depth_mirrored_starts, moment_matched
+from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
+from bayesmotion.progress import progress
+from bayesmotion.segments.cutting import SegmentLayout
+from bayesmotion.inference.solver_starts import (closed_form_estimates, depth_mirrored_starts,
+                                                 moment_matched)
 
 log = logging.getLogger(__name__)
 
@@ -127,7 +129,7 @@ class ScipyConfig(PluginConfig):
     preconditioner: Preconditioner = Preconditioner.gauss_newton
     # A prior with several Gaussian components: components (one problem per component,
     # Laplace-weighted; the closed form's estimator) or energy (the mixture's own energy,
-    # whose minimum is the posterior mode). See framework.mixture_components.
+    # whose minimum is the posterior mode). See bayesmotion.inference.mixture_components.
     mixture: MixtureStrategy = MixtureStrategy.components
 
 
@@ -283,8 +285,8 @@ class _SegmentEnergy:
         return float(energy), gradient @ self.transform.forward     # chain rule
 
     def _numerical_gradient(self, z: np.ndarray) -> np.ndarray:
-        # Central differences with framework.numerics' step rule (h ~ eps^(1/3) scale: the
-        # truncation and rounding errors balance), all 2K points in one batched call.
+        # Central differences with bayesmotion.inference.numerics' step rule (h ~ eps^(1/3)
+        # scale: the truncation and rounding errors balance), all 2K points in one batched call.
         steps = np.cbrt(np.finfo(np.float64).eps) * np.maximum(1.0, np.abs(z))
         offsets = np.diag(steps)
         values = self.batched(np.vstack([z + offsets, z - offsets]))

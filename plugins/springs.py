@@ -23,13 +23,13 @@ from typing import ClassVar, Mapping, Optional
 
 import numpy as np
 
-from framework import input_files
-from framework.config_checks import number
-from framework.errors import ConfigError, DataError
-from framework.hookspecs import hookimpl
-from framework.interfaces import Observation, ObservationBatch, PluginConfig
-from framework.segments import SegmentLayout, SegmentSet
-from plugins.orthographic import camera_axes, projection_matrix
+from bayesmotion.data import input_files
+from bayesmotion.config.checks import number
+from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.interfaces import Observation, ObservationBatch, PluginConfig
+from bayesmotion.segments.cutting import SegmentLayout, SegmentSet
+from bayesmotion.plugins.orthographic import camera_axes, projection_matrix
 
 log = logging.getLogger(__name__)
 
@@ -198,8 +198,9 @@ class SpringsObservation(Observation):
                               f"must be >= 0, got {cfg.every_n_frames}")
         unknown = [m for m in cfg.markers if m not in layout.marker_names]
         if unknown:
-            raise ConfigError("observations.springs.markers", f"unknown marker(s) {unknown}; "
-                                                              f"markers: {', '.join(layout.marker_names)}")
+            raise ConfigError("observations.springs.markers",
+                              f"unknown marker(s) {unknown}; "
+                              f"markers: {', '.join(layout.marker_names)}")
         n = len(segments)
         seen = np.zeros((n, layout.n_frames, layout.n_markers), dtype=bool)
         if cfg.every_n_frames > 0:

@@ -55,8 +55,8 @@ def opengl_problem() -> str | None:
     """Why OpenGL cannot render offscreen here (the pyrender renderer's own message), or
     None; asked once per session."""
     if not _opengl:
-        from framework.errors import PluginError
-        from plugins.pyrender_renderer import gl
+        from bayesmotion.errors import PluginError
+        from bayesmotion.plugins.pyrender_renderer import gl
 
         try:
             gl.offscreen_renderer(16, 16)
@@ -95,7 +95,7 @@ class CliResult:
 def run_cli(args: list[str], run_dir: Path, *, plugins: str = "",
             extra_path: list[Path] = (), timeout: float = 300,
             third_party: bool = False) -> CliResult:
-    """Run ``python -m framework.cli ARGS`` with its Hydra run directory at ``run_dir``;
+    """Run ``python -m bayesmotion ARGS`` with its Hydra run directory at ``run_dir``;
     ``third_party`` loads installed distributions' plugins too."""
     env = dict(os.environ)
     env.pop("HYDRA_FULL_ERROR", None)
@@ -107,7 +107,7 @@ def run_cli(args: list[str], run_dir: Path, *, plugins: str = "",
             os.pathsep)
     if plugins:
         env["BAYESMOTION_PLUGINS"] = plugins
-    command = [sys.executable, "-m", "framework.cli", *args]
+    command = [sys.executable, "-m", "bayesmotion", *args]
     if args[:1] != ["plugins"]:
         command.append(f"hydra.run.dir={run_dir}")
     done = subprocess.run(command, capture_output=True, text=True, env=env, timeout=timeout,

@@ -8,11 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from framework import linear_gaussian
-from framework.analysis import analyse_posterior, rigid_depth_share
-from framework.segments import SegmentLayout
-from plugins.orthographic import OrthographicConfig, OrthographicObservation
-from plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.inference import linear_gaussian
+from bayesmotion.pipeline.posterior_analysis import analyse_posterior, rigid_depth_share
+from bayesmotion.segments.cutting import SegmentLayout
+from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
+from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 
 LAYOUT = SegmentLayout(3, ("a", "b"))
 
@@ -122,7 +122,7 @@ def test_the_rigid_depth_mode_is_reduced_least_and_reported_as_such():
 def test_the_summary_states_the_findings_from_the_variances():
     """Fractions reduced below a half and a tenth, modes numbered from 1, and the axes
     the view leaves most uncertain, from variances and a covariance chosen by hand."""
-    from framework.analysis import PosteriorAnalysis
+    from bayesmotion.pipeline.posterior_analysis import PosteriorAnalysis
 
     layout = SegmentLayout(2, ("a", "b"))
     prior = np.array([1.0, 1.0, 1.0, 1.0])

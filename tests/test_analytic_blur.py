@@ -14,11 +14,11 @@ import casadi
 import numpy as np
 import pytest
 
-from framework.camera import ImageCamera
-from framework.errors import ConfigError
-from framework.interfaces import SensorGrid
-from framework.plugin_manager import _class_problem
-from plugins.analytic_blur import (
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.errors import ConfigError
+from bayesmotion.interfaces import SensorGrid
+from bayesmotion.plugin_manager import _class_problem
+from bayesmotion.plugins.analytic_blur import (
     AnalyticBlurConfig,
     AnalyticBlurRenderer,
     bayesmotion_plugins,
@@ -72,7 +72,7 @@ def central_differences(fun, x: np.ndarray, step: float) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def clip():
-    from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+    from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
     clips = DeepMimicSource(DeepMimicConfig(plugin="deepmimic")).load(20.0)
     return next(c for c in clips if c.name == "walk")
 
@@ -443,9 +443,9 @@ def test_plugin_manager_loads_it_and_hydra_types_its_config() -> None:
     from omegaconf import OmegaConf
     from omegaconf.errors import ValidationError
 
-    from framework.plugin_manager import discover
+    from bayesmotion.plugin_manager import discover
 
-    registry = discover({**os.environ, "BAYESMOTION_PLUGINS": "plugins.analytic_blur"})
+    registry = discover({**os.environ, "BAYESMOTION_PLUGINS": "bayesmotion.plugins.analytic_blur"})
     assert registry.broken == []
     assert registry.get("renderer", "analytic_blur") is AnalyticBlurRenderer
     node = OmegaConf.structured(AnalyticBlurConfig)

@@ -14,14 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from framework.axes import y_up_to_z_up
-from framework.errors import ConfigError, DataError
-from plugins.asf_amc import AsfAmcConfig, AsfAmcSource, bayesmotion_plugins
+from bayesmotion.data.axes import y_up_to_z_up
+from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.plugins.asf_amc import AsfAmcConfig, AsfAmcSource, bayesmotion_plugins
 from conftest import CMU
-from plugins.asf_amc.amc import parse_amc, parse_amc_bytes
-from plugins.asf_amc.asf import parse_asf, parse_asf_bytes
-from plugins.asf_amc.cmu import BVH_TO_ASF
-from plugins.asf_amc.kinematics import euler_matrix
+from bayesmotion.plugins.asf_amc.amc import parse_amc, parse_amc_bytes
+from bayesmotion.plugins.asf_amc.asf import parse_asf, parse_asf_bytes
+from bayesmotion.plugins.asf_amc.cmu import BVH_TO_ASF
+from bayesmotion.plugins.asf_amc.kinematics import euler_matrix
 
 DATA = CMU
 ASF = DATA / "01.asf"
@@ -207,7 +207,8 @@ def check_agreement(result: dict) -> None:
 
 @needs_data
 def test_bvh_and_asf_amc_give_the_same_joints(tmp_path):
-    """Every 8th frame: the BVH's joints by bvhio = the ASF bone ends (see plugins.asf_amc.cmu)."""
+    """Every 8th frame: the BVH's joints by bvhio = the ASF bone ends (see
+    bayesmotion.plugins.asf_amc.cmu)."""
     check_agreement(compare_with_bvh(tmp_path, step=8))
 
 

@@ -20,8 +20,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from conftest import CMU
-from framework.errors import DataError
-from plugins.asf_amc import AsfAmcConfig, AsfAmcSource
+from bayesmotion.errors import DataError
+from bayesmotion.plugins.asf_amc import AsfAmcConfig, AsfAmcSource
 
 DATA = CMU
 ASF = DATA / "01.asf"

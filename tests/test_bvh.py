@@ -12,10 +12,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from conftest import CMU, require
-from framework.errors import ConfigError, DataError
-from plugins.bvh import CMU_SCALE, BvhConfig, BvhSource, bayesmotion_plugins
-from plugins.bvh.kinematics import forward_kinematics, local_rotation
-from plugins.bvh.parser import parse_bvh, read_bvh
+from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.plugins.bvh import CMU_SCALE, BvhConfig, BvhSource, bayesmotion_plugins
+from bayesmotion.plugins.bvh.kinematics import forward_kinematics, local_rotation
+from bayesmotion.plugins.bvh.parser import parse_bvh, read_bvh
 
 CMU_FILES = ("01_01", "131_01", "131_02", "131_03")
 #: The bvhio comparison covers each whole file at this many frames at most (every k-th

@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from framework.axes import y_up_to_z_up
-from framework.bvh_export import bvh_text, file_rotations, write_bvh
-from framework.clip import Clip
-from framework.figure_fit import FigureModel, FittedFigure, fit_clip, fit_figure
-from plugins.bvh.parser import read_bvh
-from plugins.bvh.source import BvhConfig, BvhSource
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.data.axes import y_up_to_z_up
+from bayesmotion.outputs.bvh_writer import bvh_text, file_rotations, write_bvh
+from bayesmotion.data.clip import Clip
+from bayesmotion.outputs.body_fit import FigureModel, FittedFigure, fit_clip, fit_figure
+from bayesmotion.plugins.bvh.parser import read_bvh
+from bayesmotion.plugins.bvh.source import BvhConfig, BvhSource
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 
 #: The issue's requirement: "BVH export then import within 1 mm per joint".
 TOLERANCE_M = 1e-3

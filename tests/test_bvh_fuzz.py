@@ -17,9 +17,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from conftest import CMU
-from framework.errors import DataError
-from framework.file_source import ParsedMotion
-from plugins.bvh import BvhConfig, BvhSource
+from bayesmotion.errors import DataError
+from bayesmotion.data.file_source import ParsedMotion
+from bayesmotion.plugins.bvh import BvhConfig, BvhSource
 
 pytestmark = pytest.mark.slow
 

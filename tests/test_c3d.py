@@ -1,10 +1,11 @@
 """The ``c3d`` source: real motion written as C3D files, read back; corrupt files rejected.
 
 There is no C3D file among the shared data, so the files are made here from real motion
-capture: pybullet's DeepMimic "walk" clip, written with :func:`framework.export.write_markers`
-(mm), with ezc3d directly (other units, y-up, all-zero gaps) and with a small pure-Python
-C3D assembler (analog channels, DEC processor files, and corrupt files whose layout is
-otherwise consistent, so that each hits one ezc3d weakness the pre-check must catch).
+capture: pybullet's DeepMimic "walk" clip, written with
+:func:`bayesmotion.outputs.marker_export.write_markers` (mm), with ezc3d directly (other units,
+y-up, all-zero gaps) and with a small pure-Python C3D assembler (analog channels, DEC processor
+files, and corrupt files whose layout is otherwise consistent, so that each hits one ezc3d
+weakness the pre-check must catch).
 """
 
 from __future__ import annotations
@@ -20,14 +21,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from framework.axes import Y_UP_TO_Z_UP
-from framework.errors import ConfigError, DataError
-from framework.export import write_markers
+from bayesmotion.data.axes import Y_UP_TO_Z_UP
+from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.outputs.marker_export import write_markers
 
 ezc3d = pytest.importorskip("ezc3d")
 
-from plugins.c3d import C3dConfig, C3dSource, bayesmotion_plugins  # noqa: E402
-from plugins.c3d.structure import _dec_float, check_structure  # noqa: E402
+from bayesmotion.plugins.c3d import C3dConfig, C3dSource, bayesmotion_plugins  # noqa: E402
+from bayesmotion.plugins.c3d.structure import _dec_float, check_structure  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 FPS = 60.0
@@ -48,7 +49,7 @@ class Motion:
 
 @pytest.fixture(scope="module")
 def walk() -> Motion:
-    from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+    from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 
     clip = DeepMimicSource(DeepMimicConfig(plugin="deepmimic", clips=["walk"])).load(FPS)[0]
     markers = clip.markers.copy()
@@ -563,8 +564,8 @@ if sys.platform.startswith("linux"):
     import resource
     resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
 from pathlib import Path
-from plugins.c3d import C3dConfig, C3dSource
-from framework.errors import DataError
+from bayesmotion.plugins.c3d import C3dConfig, C3dSource
+from bayesmotion.errors import DataError
 reader = C3dSource(C3dConfig(plugin="c3d", cache=False))
 for line in sys.stdin:
     path = line.strip()

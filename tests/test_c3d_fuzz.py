@@ -35,7 +35,7 @@ ezc3d = pytest.importorskip("ezc3d")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from framework.export import write_markers  # noqa: E402
+from bayesmotion.outputs.marker_export import write_markers  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -53,8 +53,8 @@ if LINUX:
     resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
 from pathlib import Path
 import numpy as np
-from framework.errors import DataError
-from plugins.c3d import C3dConfig, C3dSource
+from bayesmotion.errors import DataError
+from bayesmotion.plugins.c3d import C3dConfig, C3dSource
 reader = C3dSource(C3dConfig(plugin="c3d", cache=False))
 for line in sys.stdin:
     path = line.rstrip("\n")
@@ -130,7 +130,7 @@ class Child:
 
 def real_motion_files(folder: Path) -> list[Path]:
     """C3D files of real motion: the DeepMimic walk, whole, short, and with analogs."""
-    from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+    from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 
     clip = DeepMimicSource(DeepMimicConfig(plugin="deepmimic", clips=["walk"])).load(60.0)[0]
     markers = clip.markers.copy()

@@ -13,18 +13,18 @@ import logging
 import numpy as np
 import pytest
 
-from framework.errors import ConfigError
-from framework.interfaces import ObservationBatch
-from framework.metrics import per_segment_mpjpe, remove_depth_offset
-from framework.segments import (SegmentLayout, augment_by_rotation, cut_segments,
+from bayesmotion.errors import ConfigError
+from bayesmotion.interfaces import ObservationBatch
+from bayesmotion.pipeline.metrics import per_segment_mpjpe, remove_depth_offset
+from bayesmotion.segments.cutting import (SegmentLayout, augment_by_rotation, cut_segments,
                                 normalize_segments)
-from plugins.casadi_ipopt import (CasadiIpoptConfig, CasadiIpoptSolver, ConstrainedSolution,
-                                  bayesmotion_plugins)
-from plugins.casadi_ipopt.constraints import hinge_values, learn_constraints
-from plugins.closed_form import ClosedFormSolver
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from plugins.orthographic import OrthographicConfig, OrthographicObservation
-from plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.plugins.casadi_ipopt import (CasadiIpoptConfig, CasadiIpoptSolver,
+                                              ConstrainedSolution, bayesmotion_plugins)
+from bayesmotion.plugins.casadi_ipopt.constraints import hinge_values, learn_constraints
+from bayesmotion.plugins.closed_form import ClosedFormSolver
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
+from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 
 log = logging.getLogger(__name__)
 

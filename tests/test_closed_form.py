@@ -7,12 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.errors import ConfigError, ObservationError
-from framework.interfaces import ObservationBatch
-from framework.segments import SegmentLayout, augment_by_rotation, cut_segments
-from plugins.closed_form import ClosedFormConfig, ClosedFormSolver, GainForm
-from plugins.orthographic import OrthographicConfig, OrthographicObservation
-from plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.errors import ConfigError, ObservationError
+from bayesmotion.interfaces import ObservationBatch
+from bayesmotion.segments.cutting import SegmentLayout, augment_by_rotation, cut_segments
+from bayesmotion.plugins.closed_form import ClosedFormConfig, ClosedFormSolver, GainForm
+from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
+from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 
 LAYOUT = SegmentLayout(4, ("pelvis", "knee", "ankle"))
 # Two exact formulas evaluated in float64 on problems of size <= 100 with condition numbers
@@ -170,7 +170,7 @@ def test_posterior_mean_beats_likelihood_only_when_k_exceeds_what_one_view_sees(
 
 
 def test_deepmimic_segments_match_dense():
-    from plugins.deepmimic import DeepMimicConfig, DeepMimicSource
+    from bayesmotion.plugins.deepmimic import DeepMimicConfig, DeepMimicSource
     clips = DeepMimicSource(DeepMimicConfig(plugin="deepmimic",
                                             clips=["walk", "run", "jump"])).load(20.0)
     cut = cut_segments(augment_by_rotation(clips, [0.0, 90.0]), 10, 5)
@@ -230,7 +230,7 @@ def test_float32_is_within_its_rounding_of_float64():
 
 
 def linear_gaussian_gain(design, variances, noise_var):
-    from framework.linear_gaussian import posterior
+    from bayesmotion.inference.linear_gaussian import posterior
     return posterior(design, variances, noise_var).gain
 
 
@@ -278,7 +278,7 @@ def test_chunk_size_must_be_positive(chunk):
 
 
 def mixture_problem():
-    from plugins.gmm import GmmConfig, GmmPrior
+    from bayesmotion.plugins.gmm import GmmConfig, GmmPrior
     rng = np.random.default_rng(14)
     base = rng.normal(size=(300, LAYOUT.dim)) * np.linspace(1.0, 0.1, LAYOUT.dim)
     x = np.concatenate([base[:150] + 1.5, base[150:] - 1.5])   # two clusters
@@ -341,7 +341,7 @@ def test_mixture_with_a_noise_free_value_uses_the_explicit_evidence():
 
 
 def test_likelihood_only_with_noise_free_values_is_the_limit_of_tiny_noise():
-    from framework.linear_gaussian import likelihood_only_matrix
+    from bayesmotion.inference.linear_gaussian import likelihood_only_matrix
     rng = np.random.default_rng(17)
     design = rng.normal(size=(9, 4))
     noise = np.array([0.0, 0.0, 0.1, 0.2, 0.1, 0.3, 0.1, 0.1, 0.2]) ** 2

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from conftest import SHARED_DATA
 
-from plugins.asf_amc.cmu import BVH_TO_ASF
-from plugins.asf_amc.source import AsfAmcConfig, AsfAmcSource
-from plugins.bvh.source import BvhConfig, BvhSource
+from bayesmotion.plugins.asf_amc.cmu import BVH_TO_ASF
+from bayesmotion.plugins.asf_amc.source import AsfAmcConfig, AsfAmcSource
+from bayesmotion.plugins.bvh.source import BvhConfig, BvhSource
 
 CMU = SHARED_DATA / "cmu"
 pytestmark = pytest.mark.needs_cmu
@@ -53,7 +53,7 @@ def test_the_two_loaders_agree_to_the_bvh_precision(both):
 
 
 def test_both_map_to_the_same_common_markers_in_the_legs(both):
-    from framework.plugin_manager import discover
+    from bayesmotion.plugin_manager import discover
 
     common = discover(os.environ).marker_set("common")
     bvh, amc = (common.apply(clip) for clip in both)

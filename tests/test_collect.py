@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from framework.collect import collect, markdown_table
-from framework.cli import main
-from framework.errors import DataError
+from bayesmotion.cli.collect import collect, markdown_table
+from bayesmotion.cli.main import main
+from bayesmotion.errors import DataError
 
 
 def results(bayes: float, total: float) -> dict:

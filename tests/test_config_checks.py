@@ -1,5 +1,5 @@
 """Config values checked where they are declared, unknown keys refused, Hydra's errors as
-one line (framework.config_checks), in process."""
+one line (bayesmotion.config.checks), in process."""
 
 from __future__ import annotations
 
@@ -14,11 +14,11 @@ from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig
 
-from framework.config_checks import (BOUNDS, Bounds, check_known_keys, check_values, hydra_error,
+from bayesmotion.config.checks import (BOUNDS, Bounds, check_known_keys, check_values, hydra_error,
                                      items, number)
-from framework.errors import ConfigError
-from framework.plugin_manager import discover
-from framework.schema import ExperimentConfig, store_schema
+from bayesmotion.errors import ConfigError
+from bayesmotion.plugin_manager import discover
+from bayesmotion.config.schema import ExperimentConfig, store_schema
 
 REGISTRY = discover(os.environ)
 
@@ -130,7 +130,7 @@ def composed(*overrides: str) -> DictConfig:
     store_schema()
     REGISTRY.store_configs()
     GlobalHydra.instance().clear()
-    with initialize_config_module("framework.configs", version_base="1.3"):
+    with initialize_config_module("bayesmotion.configs", version_base="1.3"):
         return compose("config", overrides=list(overrides))
 
 
@@ -202,7 +202,7 @@ def test_open_upper_bounds_exclude_everything_above():
 
 
 def test_the_closest_key_is_the_most_alike():
-    from framework.config_checks import closest
+    from bayesmotion.config.checks import closest
 
     assert closest("n_componets", ["max_iter", "n_components", "n_init"]) == "n_components"
     assert closest("n_inits", ["n_iter", "n_init", "max_iter"]) == "n_init"
@@ -210,7 +210,7 @@ def test_the_closest_key_is_the_most_alike():
 
 
 def test_dict_fields_are_told_from_config_fields():
-    from framework.config_checks import _is_dict_field
+    from bayesmotion.config.checks import _is_dict_field
 
     @dataclass
     class Fields:
@@ -232,7 +232,7 @@ def test_a_key_error_without_hydras_override_text_still_names_the_closest_key():
     the dataclass it is not in."""
     from omegaconf.errors import ConfigKeyError
 
-    from plugins.pca_gaussian import PcaGaussianConfig
+    from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig
 
     error = ConfigKeyError("Key 'n_componets' not in 'PcaGaussianConfig'")
     error.full_key, error.object_type = "prior.n_componets", PcaGaussianConfig

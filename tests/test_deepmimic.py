@@ -12,16 +12,16 @@ import pytest
 from omegaconf import OmegaConf
 from scipy.spatial.transform import Rotation
 
-from framework.clip import Clip
-from framework.errors import ConfigError, DataError
-from plugins.deepmimic import DeepMimicConfig, DeepMimicSource, bayesmotion_plugins
-from plugins.deepmimic.axes import DEEPMIMIC_TO_PROJECT, to_project_axes
-from plugins.deepmimic.kinematics import forward_kinematics
-from plugins.deepmimic.markers import MARKER_NAMES, STICKS, marker_positions
-from plugins.deepmimic.motion_file import FRAME_SIZE, read_motion_file
-from plugins.deepmimic.resample import resample_motion, sample_times
-from plugins.deepmimic.source import default_motions_dir, default_urdf
-from plugins.deepmimic.urdf import parse_urdf
+from bayesmotion.data.clip import Clip
+from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.plugins.deepmimic import DeepMimicConfig, DeepMimicSource, bayesmotion_plugins
+from bayesmotion.plugins.deepmimic.axes import DEEPMIMIC_TO_PROJECT, to_project_axes
+from bayesmotion.plugins.deepmimic.kinematics import forward_kinematics
+from bayesmotion.plugins.deepmimic.markers import MARKER_NAMES, STICKS, marker_positions
+from bayesmotion.plugins.deepmimic.motion_file import FRAME_SIZE, read_motion_file
+from bayesmotion.plugins.deepmimic.resample import resample_motion, sample_times
+from bayesmotion.plugins.deepmimic.source import default_motions_dir, default_urdf
+from bayesmotion.plugins.deepmimic.urdf import parse_urdf
 
 CLIP_NAMES = ("backflip", "cartwheel", "crawl", "dance_a", "dance_b", "getup_facedown",
               "getup_faceup", "jump", "kick", "punch", "roll", "run", "spin", "spinkick",

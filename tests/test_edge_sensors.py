@@ -8,15 +8,15 @@ import casadi
 import numpy as np
 import pytest
 
-from framework.camera import ImageCamera
-from framework.errors import ConfigError, ObservationError
-from framework.interfaces import ObservationContext, SensorGrid
-from framework.numerics import numerical_jacobian
-from framework.segments import cut_segments
-from plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from plugins.edge_sensors import EdgeSensorsConfig, EdgeSensorsObservation
-from plugins.edge_sensors.pipeline import PipelineOptions, sensor_responses
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.errors import ConfigError, ObservationError
+from bayesmotion.interfaces import ObservationContext, SensorGrid
+from bayesmotion.inference.numerics import numerical_jacobian
+from bayesmotion.segments.cutting import cut_segments
+from bayesmotion.plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.edge_sensors import EdgeSensorsConfig, EdgeSensorsObservation
+from bayesmotion.plugins.edge_sensors.pipeline import PipelineOptions, sensor_responses
 
 
 @pytest.fixture(scope="module")
@@ -152,7 +152,7 @@ def test_an_energy_and_gradient_step_renders_once(walk):
     render: responses and Jacobian together, nothing rendered twice."""
     from unittest import mock
 
-    from framework.interfaces import ObservationBatch
+    from bayesmotion.interfaces import ObservationBatch
 
     obs = bound(walk)
     segments = cut_segments([walk], 10, 5)

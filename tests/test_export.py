@@ -1,4 +1,5 @@
-"""framework.export: writing marker trajectories as npz, csv and c3d, atomically."""
+"""bayesmotion.outputs.marker_export: writing marker trajectories as npz, csv and c3d,
+atomically."""
 
 from __future__ import annotations
 
@@ -9,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from framework.errors import ConfigError
-from framework.export import EXPORT_FORMATS, write_markers
+from bayesmotion.errors import ConfigError
+from bayesmotion.outputs.marker_export import EXPORT_FORMATS, write_markers
 
 ezc3d = pytest.importorskip("ezc3d")
 
@@ -114,7 +115,7 @@ def test_c3d_raw_gap_convention(tmp_path, markers):
 
 
 def test_c3d_read_back_with_the_c3d_source(tmp_path, markers):
-    from plugins.c3d import C3dConfig, C3dSource
+    from bayesmotion.plugins.c3d import C3dConfig, C3dSource
 
     path = write_markers(tmp_path / "m.c3d", markers, NAMES, FPS)
     motion = C3dSource(C3dConfig(plugin="c3d")).read_file(path)

@@ -63,7 +63,7 @@ def environment(plugins: str = "") -> dict[str, str]:
 
 
 def bayesmotion(args: list[str], *, cwd: Path, plugins: str = "",
-                limits: dict[int, int] | None = None, module: str = "framework.cli",
+                limits: dict[int, int] | None = None, module: str = "bayesmotion",
                 timeout: float = 300) -> subprocess.CompletedProcess:
     def limit() -> None:
         for kind, value in (limits or {}).items():
@@ -129,7 +129,7 @@ def extreme_gif(tmp: Path) -> Path:
 
 
 def all_gaps_c3d(tmp: Path) -> Path:
-    from framework.export import write_markers
+    from bayesmotion.outputs.marker_export import write_markers
 
     path = tmp / "gaps.c3d"
     write_markers(path, np.full((30, 3, 3), np.nan), ["a", "b", "c"], 20.0)
@@ -207,8 +207,8 @@ FAULTS = [
     Fault("springs_std_tiny", SPRINGS + ["observations.springs.every_n_frames=5",
                                          "observations.springs.std=1e-300"],
           "config key 'observations.springs.std': must be in [1e-09, 1e+06], got 1e-300"),
-    Fault("a_thousand_starts", ["solver=scipy", "solver.starts=[" + ",".join(["closed_form"] * 1000)
-                                + "]"],
+    Fault("a_thousand_starts",
+          ["solver=scipy", "solver.starts=[" + ",".join(["closed_form"] * 1000) + "]"],
           "config key 'solver.starts': holds 1000 items, more than the 16 it may hold"),
     Fault("video_width_huge", ["video.width=1000000"],
           "config key 'video.width': must be in [16, 4096], got 1000000"),
@@ -296,7 +296,7 @@ def test_a_fault_is_one_line_and_leaves_only_its_record(fault, finished_run, tmp
     before = snapshot(run)
     holder = None
     if fault.id == "second_writer":
-        from framework.run_directory import RunDirectory
+        from bayesmotion.outputs.run_directory import RunDirectory
 
         holder = RunDirectory(run)
         holder.acquire()
@@ -333,7 +333,7 @@ def start_a_slow_run(run: Path, tmp_path: Path, output: int) -> subprocess.Popen
     started = tmp_path / "started"
     env = environment("slow_solver")
     env["BAYESMOTION_TEST_STARTED"] = str(started)
-    process = subprocess.Popen([sys.executable, "-m", "framework.cli", *FAST, "solver=slow",
+    process = subprocess.Popen([sys.executable, "-m", "bayesmotion", *FAST, "solver=slow",
                                 f"hydra.run.dir={run}"], env=env, cwd=tmp_path,
                                stdout=output, stderr=output, text=True)
     deadline = time.monotonic() + 120
@@ -391,7 +391,7 @@ def test_a_bug_prints_its_traceback_and_where_to_report_it(finished_run, tmp_pat
     assert "RuntimeError: a deliberate bug in the crashing solver" in done.stderr
     assert done.stderr.strip().splitlines()[-1] == (
         "bayesmotion: internal error: the error was raised in plugin 'crashing' from "
-        "(BAYESMOTION_PLUGINS): please report it to that plugin's authors, with the "
+        "$BAYESMOTION_PLUGINS: please report it to that plugin's authors, with the "
         "command line and the traceback above")
     assert [p.name for p in run.iterdir()] == ["failure.json"]
     record = json.loads((run / "failure.json").read_text())
@@ -406,7 +406,7 @@ def test_two_commands_at_once_get_folders_of_their_own(run_dir, tmp_path):
     """The default folder is outputs/DATE/TIME; a second command started within the same
     second gets TIME-2 (the second case forces the same name), and neither sees the
     other's files."""
-    commands = [subprocess.Popen([sys.executable, "-m", "framework.cli", *FAST,
+    commands = [subprocess.Popen([sys.executable, "-m", "bayesmotion", *FAST,
                                   f"seed={seed}", *run_dir], cwd=tmp_path, env=environment(),
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
                 for seed in (1, 2)]
@@ -444,7 +444,7 @@ def _sweep_with_results(tmp: Path, text: str) -> None:
     (job / "results.json").write_text(text)
 
 
-DATA = "framework.data_cli"
+DATA = "bayesmotion.cli.data"
 COMMAND_FAULTS = [
     CommandFault("convert_into_a_file", DATA, ["convert", "{tmp}/two_frames.bvh",
                                                "{tmp}/a_file/out.npz"],
@@ -465,20 +465,20 @@ COMMAND_FAULTS = [
                                                      "{tmp}/out.npz", "--fps", "inf"],
                  "config key '--fps': must be in (0, 1000], got inf",
                  make=lambda tmp: bvh_file(tmp)),
-    CommandFault("collect_into_a_file", "framework.cli", ["collect", "{tmp}/sweep",
+    CommandFault("collect_into_a_file", "bayesmotion", ["collect", "{tmp}/sweep",
                                                           "--output", "{tmp}/a_file/t.csv"],
                  "a_file/t.csv: Not a directory",
                  make=lambda tmp: (_sweep_with_results(tmp, json.dumps(
                      {"schema_version": 1, "metrics": {}, "timings": {}})),
                      _a_file_in_the_way(tmp, tmp))),
-    CommandFault("collect_a_number_beyond_float", "framework.cli", ["collect", "{tmp}/sweep"],
+    CommandFault("collect_a_number_beyond_float", "bayesmotion", ["collect", "{tmp}/sweep"],
                  "results.json, line 1: the number 1e400 is beyond the range of floats",
                  make=lambda tmp: _sweep_with_results(
                      tmp, '{"schema_version": 1, "metrics": {"bayes": {"mpjpe_mm": 1e400}}}')),
-    CommandFault("collect_nested_deep", "framework.cli", ["collect", "{tmp}/sweep"],
+    CommandFault("collect_nested_deep", "bayesmotion", ["collect", "{tmp}/sweep"],
                  "results.json: nested too deeply to read",
                  make=lambda tmp: _sweep_with_results(tmp, "[" * 100_000 + "]" * 100_000)),
-    CommandFault("collect_nan", "framework.cli", ["collect", "{tmp}/sweep"],
+    CommandFault("collect_nan", "bayesmotion", ["collect", "{tmp}/sweep"],
                  "results.json, line 1: 'NaN' is not a JSON number",
                  make=lambda tmp: _sweep_with_results(
                      tmp, '{"schema_version": 1, "metrics": {"bayes": {"mpjpe_mm": NaN}}}')),
@@ -511,7 +511,7 @@ def test_outputs_follow_the_users_umask(umask, file_mode, folder_mode, tmp_path)
     bvh = bvh_file(tmp_path)
     env = environment()
     env["BAYESMOTION_CACHE_DIR"] = str(cache)
-    done = subprocess.run([sys.executable, "-m", "framework.cli", "source=bvh",
+    done = subprocess.run([sys.executable, "-m", "bayesmotion", "source=bvh",
                            f"source.paths=[{bvh}]", "test_source=bvh",
                            f"test_source.paths=[{bvh}]", "segments.length=2",
                            "segments.stride=1", "prior.n_components=1", "analysis.figures=false",
@@ -529,7 +529,7 @@ def test_control_characters_from_files_are_escaped(tmp_path):
     """A C3D marker labelled with an escape sequence (clear the screen) and a Unicode line
     separator: `bayesmotion-data info` prints it escaped, and an error naming one stays
     one line."""
-    from framework.export import write_markers
+    from bayesmotion.outputs.marker_export import write_markers
 
     c3d = tmp_path / "odd.c3d"
     write_markers(c3d, np.ones((5, 2, 3)), ["he\x1b[2Jad", "toe"], 20.0)
@@ -560,7 +560,7 @@ def test_a_damaged_cache_entry_is_parsed_again_not_trusted(tmp_path):
     def run(folder: str) -> subprocess.CompletedProcess:
         env = environment()
         env["BAYESMOTION_CACHE_DIR"] = str(cache)
-        return subprocess.run([sys.executable, "-m", "framework.cli", *env_args,
+        return subprocess.run([sys.executable, "-m", "bayesmotion", *env_args,
                                f"hydra.run.dir={tmp_path / folder}"], cwd=tmp_path, env=env,
                               capture_output=True, text=True, timeout=300)
 

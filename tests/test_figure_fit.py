@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.figure_fit import (FigureModel, choose_root, fill_gaps, fit_clip, fit_figure,
-                                  kabsch, swing)
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.outputs.body_fit import (FigureModel, choose_root, fill_gaps, fit_clip,
+                                          fit_figure, kabsch, swing)
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 
 
 @pytest.fixture(scope="module")

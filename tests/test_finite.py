@@ -1,4 +1,4 @@
-"""Not-a-number caught where it arises and named (framework.finite)."""
+"""Not-a-number caught where it arises and named (bayesmotion.finite)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from framework.errors import NumericalError
-from framework.finite import check_array, check_results, first_nonfinite, nonfinite_rows
+from bayesmotion.errors import NumericalError
+from bayesmotion.finite import check_array, check_results, first_nonfinite, nonfinite_rows
 
 
 def test_an_array_with_nan_names_its_owner_the_count_and_the_first_index():

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from framework.errors import ConfigError
-from framework.folds import Fold, make_folds
-from framework.outputs import atomic_write, write_json, write_npz, write_text
+from bayesmotion.errors import ConfigError
+from bayesmotion.segments.folds import Fold, make_folds
+from bayesmotion.outputs.atomic import atomic_write, write_json, write_npz, write_text
 
 SEQUENCES = ["jump", "run", "walk"]
 

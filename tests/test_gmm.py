@@ -14,10 +14,11 @@ from omegaconf.errors import ValidationError
 from scipy.special import logsumexp
 from sklearn.mixture import GaussianMixture as SkGaussianMixture
 
-from framework.errors import ConfigError
-from framework.interfaces import GaussianMixture
-from plugins.gmm import CovarianceType, GmmConfig, GmmPrior, MixtureEstimate, bayesmotion_plugins
-from plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.errors import ConfigError
+from bayesmotion.interfaces import GaussianMixture
+from bayesmotion.plugins.gmm import (CovarianceType, GmmConfig, GmmPrior, MixtureEstimate,
+                                     bayesmotion_plugins)
+from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 
 DIM = 6
 
@@ -83,8 +84,8 @@ def probe_points(p: GmmPrior, segments: np.ndarray, seed=3) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def deepmimic_segments():
-    from framework.segments import cut_segments
-    from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+    from bayesmotion.segments.cutting import cut_segments
+    from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 
     clips = DeepMimicSource(DeepMimicConfig(plugin="deepmimic")).load(20.0)
     return cut_segments(clips, 10, 5).segments

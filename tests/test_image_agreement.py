@@ -8,13 +8,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.camera import ImageCamera
-from framework.interfaces import ObservationContext
-from framework.segments import cut_segments
-from plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from plugins.edge_sensors import EdgeSensorsConfig, EdgeSensorsObservation
-from plugins.pyrender_renderer import PyrenderRenderer
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.interfaces import ObservationContext
+from bayesmotion.segments.cutting import cut_segments
+from bayesmotion.plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.edge_sensors import EdgeSensorsConfig, EdgeSensorsObservation
+from bayesmotion.plugins.pyrender_renderer import PyrenderRenderer
 
 pytestmark = pytest.mark.needs_opengl
 CLIPS = ["walk", "backflip", "punch", "crawl"]

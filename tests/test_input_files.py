@@ -1,4 +1,4 @@
-"""Input files that cannot hang, exhaust memory or crash a run (framework.input_files)."""
+"""Input files that cannot hang, exhaust memory or crash a run (bayesmotion.data.input_files)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import zipfile
 import numpy as np
 import pytest
 
-from framework.errors import DataError
-from framework.input_files import (load_json, load_npz, parse_json, read_bytes, read_text,
+from bayesmotion.errors import DataError
+from bayesmotion.data.input_files import (load_json, load_npz, parse_json, read_bytes, read_text,
                                    regular_file)
 
 

@@ -7,8 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework import linear_gaussian
-from framework.linear_gaussian import choose_form, likelihood_only, log10_volume_ratio, posterior
+from bayesmotion.inference import linear_gaussian
+from bayesmotion.inference.linear_gaussian import (choose_form, likelihood_only,
+                                                   log10_volume_ratio, posterior)
 
 # Relative tolerance between two exact formulas in float64 on well-conditioned problems of
 # size ~ 10-100: rounding is ~1e-16 times the condition number (< 1e4 here), so 1e-10 is far
@@ -163,7 +164,7 @@ def test_log_evidence_is_the_gaussian_log_density_of_the_innovations(diagonal):
     components with different numbers of observed values are compared by it."""
     from scipy.stats import multivariate_normal
 
-    from framework.linear_gaussian import log_evidence
+    from bayesmotion.inference.linear_gaussian import log_evidence
 
     rng = np.random.default_rng(31)
     design = rng.normal(size=(7, 3))

@@ -7,13 +7,13 @@ import os
 import numpy as np
 import pytest
 
-from framework.bones import bone_lengths, rescale_bones, stick_tree
-from framework.clip import Clip
-from framework.errors import ConfigError
-from framework.markersets import MarkerSet
-from framework.plugin_manager import discover
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from plugins.marker_sets import CMU_HIP, CMU_UPLEG, COMMON_MARKERS
+from bayesmotion.data.bones import bone_lengths, rescale_bones, stick_tree
+from bayesmotion.data.clip import Clip
+from bayesmotion.errors import ConfigError
+from bayesmotion.data.marker_selection import MarkerSet
+from bayesmotion.plugin_manager import discover
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.marker_sets import CMU_HIP, CMU_UPLEG, COMMON_MARKERS
 
 TOY = MarkerSet("toy", ("a", "b", "mid"), (("a", "b"), ("b", "mid")),
                 {"first": {"a": "A", "b": "B", "mid": ("A", "C")},

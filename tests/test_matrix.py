@@ -11,11 +11,11 @@ import pytest
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 
-from framework.capabilities import compatibility_matrix, fitting_renderer
-from framework.errors import CapabilityError
-from framework.plugin_manager import discover
-from framework.runner import estimator_metrics, run_folds
-from framework.schema import store_schema
+from bayesmotion.capabilities import compatibility_matrix, fitting_renderer
+from bayesmotion.errors import CapabilityError
+from bayesmotion.plugin_manager import discover
+from bayesmotion.pipeline.runner import estimator_metrics, run_folds
+from bayesmotion.config.schema import store_schema
 
 REGISTRY = discover(os.environ)
 BUILTIN = [row for row in compatibility_matrix(REGISTRY)
@@ -46,7 +46,7 @@ def composed(prior: str, observation: str, solver: str):
                  *([f"renderer={renderer}"] if renderer else []), *video,
                  *OPTIONS["prior"].get(prior, []),
                  *OPTIONS["observation"].get(observation, [])]
-    with initialize_config_module("framework.configs", version_base="1.3"):
+    with initialize_config_module("bayesmotion.configs", version_base="1.3"):
         return compose("config", overrides=overrides)
 
 

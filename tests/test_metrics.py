@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.metrics import mpjpe_summary, per_segment_mpjpe, remove_depth_offset
+from bayesmotion.pipeline.metrics import mpjpe_summary, per_segment_mpjpe, remove_depth_offset
 
 VIEW = np.array([0.0, 1.0, 0.0])
 

@@ -1,5 +1,5 @@
 """Iterative solvers on a mixture prior, component by component
-(:mod:`framework.mixture_components`).
+(:mod:`bayesmotion.inference.mixture_components`).
 
 The component priors must add up to the mixture's density; on a linear Gaussian problem the
 Laplace weights must be the exact posterior weights (computed here independently, from each
@@ -14,17 +14,17 @@ import numpy as np
 import pytest
 from scipy.special import logsumexp
 
-from framework import linear_gaussian
-from framework.errors import ConfigError
-from framework.mixture_components import (ComponentPrior, laplace_log_weights, mixture_of,
-                                          solve_by_component)
-from framework.numerics import numerical_gradient
-from framework.segments import augment_by_rotation, cut_segments
-from plugins.closed_form import ClosedFormSolver
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from plugins.gmm import GmmConfig, GmmPrior
-from plugins.orthographic import OrthographicConfig, OrthographicObservation
-from plugins.scipy_solver import ScipyConfig, ScipySolver
+from bayesmotion.inference import linear_gaussian
+from bayesmotion.errors import ConfigError
+from bayesmotion.inference.mixture_components import (ComponentPrior, laplace_log_weights,
+                                                      mixture_of, solve_by_component)
+from bayesmotion.inference.numerics import numerical_gradient
+from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
+from bayesmotion.plugins.closed_form import ClosedFormSolver
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.gmm import GmmConfig, GmmPrior
+from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
+from bayesmotion.plugins.scipy_solver import ScipyConfig, ScipySolver
 
 HELD_OUT = "jump"
 

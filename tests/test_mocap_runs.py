@@ -50,7 +50,7 @@ def test_trained_on_deepmimic_tested_on_cmu(cli):
 
 
 def data_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "framework.data_cli", *args],
+    return subprocess.run([sys.executable, "-m", "bayesmotion.cli.data", *args],
                           capture_output=True, text=True, timeout=120)
 
 

@@ -6,10 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.errors import ConfigError, ObservationError
-from framework.interfaces import ObservationBatch
-from framework.segments import SegmentLayout
-from plugins.orthographic import OrthographicConfig, OrthographicObservation, camera_axes
+from bayesmotion.errors import ConfigError, ObservationError
+from bayesmotion.interfaces import ObservationBatch
+from bayesmotion.segments.cutting import SegmentLayout
+from bayesmotion.plugins.orthographic import (OrthographicConfig, OrthographicObservation,
+                                              camera_axes)
 
 LAYOUT = SegmentLayout(4, ("pelvis", "knee", "ankle"))
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from framework.errors import ConfigError
-from framework.segments import augment_by_rotation, cut_segments
-from plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.errors import ConfigError
+from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
+from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 
 
 def prior(**options) -> PcaGaussianPrior:
@@ -28,7 +28,7 @@ def training(seed=0, n=60, dim=30, rank=None):
 
 @pytest.fixture(scope="module")
 def deepmimic_segments():
-    from plugins.deepmimic import DeepMimicConfig, DeepMimicSource
+    from bayesmotion.plugins.deepmimic import DeepMimicConfig, DeepMimicSource
     clips = DeepMimicSource(DeepMimicConfig(plugin="deepmimic",
                                             clips=["walk", "run", "jump"])).load(20.0)
     clips = augment_by_rotation(clips, [0.0, 90.0])

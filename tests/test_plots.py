@@ -1,4 +1,4 @@
-"""Tests of framework.plots: every figure writes a real, non-blank PNG, atomically."""
+"""Tests of bayesmotion.outputs.plotting: every figure writes a real, non-blank PNG, atomically."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.image import imread
 
-from framework import plots
+from bayesmotion.outputs import plotting as plots
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -271,16 +271,17 @@ def test_the_least_reduced_modes_figure_draws_those_modes_at_both_extremes(monke
     from hydra import compose, initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
 
-    from framework import figures, run_outputs
-    from framework.plugin_manager import discover
-    from framework.runner import estimator_metrics, run_folds
-    from framework.schema import store_schema
+    from bayesmotion.outputs import run_plots as figures
+    from bayesmotion.outputs import results as run_outputs
+    from bayesmotion.plugin_manager import discover
+    from bayesmotion.pipeline.runner import estimator_metrics, run_folds
+    from bayesmotion.config.schema import store_schema
 
     registry = discover({"BAYESMOTION_DISABLE_PLUGIN_AUTOLOAD": "1"})
     store_schema()
     registry.store_configs()
     GlobalHydra.instance().clear()
-    with initialize_config_module("framework.configs", version_base="1.3"):
+    with initialize_config_module("bayesmotion.configs", version_base="1.3"):
         cfg = compose("config", overrides=["experiment=quick", "outputs.sequences=false"])
     state = run_folds(cfg, registry)
     results = run_outputs.build_results(state, estimator_metrics(state))

@@ -10,10 +10,10 @@ from conftest import HELPER_PLUGINS
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 
-from framework.capabilities import check_combination, combination_problems
-from framework.errors import CapabilityError, PluginError
-from framework.plugin_manager import discover
-from framework.schema import store_schema
+from bayesmotion.capabilities import check_combination, combination_problems
+from bayesmotion.errors import CapabilityError, PluginError
+from bayesmotion.plugin_manager import discover
+from bayesmotion.config.schema import store_schema
 
 BUILTINS = {("source", "deepmimic"), ("prior", "pca_gaussian"),
             ("observation", "orthographic"), ("solver", "closed_form")}
@@ -44,7 +44,8 @@ def test_unknown_name_lists_the_available():
 
 
 def test_broken_plugins_are_reported_and_the_rest_still_load(helper_path):
-    registry = discover({**os.environ, "BAYESMOTION_PLUGINS": "broken_import_plugin, invalid_class_plugin,"
+    registry = discover({**os.environ,
+                         "BAYESMOTION_PLUGINS": "broken_import_plugin, invalid_class_plugin,"
                                                 "duplicate_prior_plugin,misspelt_hook_plugin,"
                                                 "perspective_observation,no_such_module"})
     reasons = {b.name: b.reason for b in registry.broken}
@@ -113,7 +114,7 @@ def test_configs_are_stored_and_type_checked_by_hydra():
     store_schema()
     registry.store_configs()
     GlobalHydra.instance().clear()
-    with initialize_config_module("framework.configs", version_base="1.3"):
+    with initialize_config_module("bayesmotion.configs", version_base="1.3"):
         cfg = compose("config", overrides=["prior.n_components=7",
                                            "observation.azimuth_deg=30"])
         assert cfg.prior.plugin == "pca_gaussian" and cfg.prior.n_components == 7

@@ -17,10 +17,11 @@ import numpy as np
 import pytest
 
 from conftest import REPO, opengl_problem, require
-from framework.camera import ImageCamera
-from framework.errors import ConfigError, DataError
-from plugins.pyrender_renderer import PyrenderConfig, PyrenderRenderer, bayesmotion_plugins
-from plugins.pyrender_renderer.renderer import stick_matrices
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.plugins.pyrender_renderer import (PyrenderConfig, PyrenderRenderer,
+                                                   bayesmotion_plugins)
+from bayesmotion.plugins.pyrender_renderer.renderer import stick_matrices
 
 # Found, not imported: importing pyrender loads OpenGL, which must come after the plugin
 # has chosen the headless platform.
@@ -219,7 +220,7 @@ def test_a_missing_or_unreadable_texture_is_a_clear_error(tmp_path):
 # -- a real clip ---------------------------------------------------------------------------
 
 def test_twenty_frames_of_a_deepmimic_clip(opengl):
-    from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+    from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 
     clip = DeepMimicSource(DeepMimicConfig(plugin="deepmimic", clips=["walk"])).load(20.0)[0]
     markers = clip.markers[:20]
@@ -277,7 +278,7 @@ def test_the_plugin_is_declared_and_its_config_is_a_hydra_schema():
 
 
 def test_discovering_the_plugin_loads_no_opengl():
-    code = ("import sys, plugins.pyrender_renderer; "
+    code = ("import sys, bayesmotion.plugins.pyrender_renderer; "
             "print(sorted(m for m in ('OpenGL', 'pyrender', 'trimesh') if m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           cwd=REPO, timeout=120)
@@ -302,9 +303,9 @@ def test_stick_matrices_turn_the_unit_cylinder_onto_each_stick():
 
 
 FAIL_SCRIPT = """
-from framework.camera import ImageCamera
-from framework.errors import PluginError
-from plugins.pyrender_renderer import PyrenderRenderer
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.errors import PluginError
+from bayesmotion.plugins.pyrender_renderer import PyrenderRenderer
 import numpy as np
 try:
     PyrenderRenderer().render(np.zeros((1, 2, 3)), ((0, 1),), ImageCamera())

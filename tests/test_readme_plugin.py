@@ -76,3 +76,16 @@ def test_example_prior_is_used_in_a_run(cli, installed_example):
         mean_depth = prior["mean"][fold].reshape(-1, 3)[:, 1]
         np.testing.assert_allclose(frames[rows][..., 1], np.broadcast_to(
             mean_depth, frames[rows][..., 1].shape), atol=1e-9)
+
+
+def test_the_example_imports_only_the_public_api():
+    """Plugin authors import from ``bayesmotion`` alone: the subpackages may change."""
+    import ast
+
+    _, python_text = readme_blocks()
+    modules = {node.module for node in ast.walk(ast.parse(python_text))
+               if isinstance(node, ast.ImportFrom)}
+    modules |= {alias.name for node in ast.walk(ast.parse(python_text))
+                if isinstance(node, ast.Import) for alias in node.names}
+    ours = {m for m in modules if m.split(".")[0] == "bayesmotion"}
+    assert ours == {"bayesmotion"}, ours

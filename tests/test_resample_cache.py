@@ -11,10 +11,10 @@ from typing import ClassVar
 import numpy as np
 import pytest
 
-from framework import cache
-from framework.errors import ConfigError, DataError
-from framework.file_source import FileSource, FileSourceConfig, ParsedMotion
-from framework.resample import resample_positions, sample_times, trim
+from bayesmotion.data import parse_cache as cache
+from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.data.file_source import FileSource, FileSourceConfig, ParsedMotion
+from bayesmotion.data.resample import resample_positions, sample_times, trim
 
 
 def test_integer_decimation_copies_frames_exactly():

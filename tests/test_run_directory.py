@@ -1,5 +1,5 @@
 """The run directory as a transaction, in process: lock, staging, commit, failure record,
-what killed runs leave, and the folders it refuses (framework.run_directory)."""
+what killed runs leave, and the folders it refuses (bayesmotion.outputs.run_directory)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from framework.errors import ConfigError
-from framework.outputs import write_json, write_text
-from framework.run_directory import (FAILURE_FILE, LOCK_NAME, RESULTS_FILE, RunDirectory,
+from bayesmotion.errors import ConfigError
+from bayesmotion.outputs.atomic import write_json, write_text
+from bayesmotion.outputs.run_directory import (FAILURE_FILE, LOCK_NAME, RESULTS_FILE, RunDirectory,
                                      RunDirectoryError, Terminated, claim_new_directory,
                                      failure_record, transaction)
 
@@ -171,7 +171,7 @@ def test_default_folders_get_a_number_when_the_name_is_taken(tmp_path):
 
 def test_a_record_that_cannot_be_written_does_not_hide_the_failure(tmp_path, monkeypatch):
     run = finished(tmp_path / "run")
-    import framework.run_directory as module
+    import bayesmotion.outputs.run_directory as module
 
     def full(path, data):
         raise OSError(28, "No space left on device", str(path))
@@ -185,7 +185,7 @@ def test_a_record_that_cannot_be_written_does_not_hide_the_failure(tmp_path, mon
 
 def test_results_json_is_renamed_into_place_last(tmp_path, monkeypatch):
     """A reader that sees results.json sees every other output of the run too."""
-    import framework.run_directory as module
+    import bayesmotion.outputs.run_directory as module
 
     run = finished(tmp_path / "run")
     renamed = []
@@ -206,7 +206,7 @@ def test_results_json_is_renamed_into_place_last(tmp_path, monkeypatch):
 def test_a_lock_file_replaced_while_it_is_taken_is_taken_again(tmp_path, monkeypatch):
     """Between opening the lock file and locking it, the run that held it may remove it
     and another may create a new one: the lock must end up on the file at the path."""
-    import framework.run_directory as module
+    import bayesmotion.outputs.run_directory as module
 
     run = tmp_path / "run"
     run.mkdir()
@@ -234,7 +234,7 @@ def test_a_lock_file_replaced_while_it_is_taken_is_taken_again(tmp_path, monkeyp
 
 
 def test_a_lock_file_removed_while_it_is_taken_is_made_again(tmp_path, monkeypatch):
-    import framework.run_directory as module
+    import bayesmotion.outputs.run_directory as module
 
     run = tmp_path / "run"
     run.mkdir()
@@ -336,7 +336,7 @@ def test_sigterm_unwinds_the_main_thread_only(tmp_path):
     import signal
     import threading
 
-    from framework.run_directory import terminate_on_sigterm
+    from bayesmotion.outputs.run_directory import terminate_on_sigterm
 
     before = signal.getsignal(signal.SIGTERM)
     with pytest.raises(Terminated, match="stopped by signal SIGTERM"):
@@ -357,7 +357,7 @@ def test_sigterm_unwinds_the_main_thread_only(tmp_path):
 
 
 def test_unused_default_folders_are_removed_and_used_ones_kept(tmp_path):
-    from framework.run_directory import _remove_unused_claims
+    from bayesmotion.outputs.run_directory import _remove_unused_claims
 
     unused = Path(claim_new_directory(str(tmp_path / "out" / "day" / "time")))
     used = Path(claim_new_directory(str(tmp_path / "out" / "day" / "time")))
@@ -372,7 +372,7 @@ def test_unused_default_folders_are_removed_and_used_ones_kept(tmp_path):
 def test_the_folder_resolver_gives_one_folder_per_config(tmp_path):
     from omegaconf import OmegaConf
 
-    from framework.run_directory import register_resolvers
+    from bayesmotion.outputs.run_directory import register_resolvers
 
     register_resolvers()
     register_resolvers()                                   # twice is harmless

@@ -15,14 +15,14 @@ import pytest
 from omegaconf import OmegaConf
 from omegaconf.errors import ValidationError
 
-from framework.errors import ConfigError
-from framework.interfaces import ObservationBatch
-from framework.segments import SegmentLayout, augment_by_rotation, cut_segments
-from plugins.closed_form import ClosedFormSolver
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from plugins.orthographic import OrthographicConfig, OrthographicObservation
-from plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
-from plugins.scipy_solver import (Method, ScipyConfig, ScipySolver, StartName,
+from bayesmotion.errors import ConfigError
+from bayesmotion.interfaces import ObservationBatch
+from bayesmotion.segments.cutting import SegmentLayout, augment_by_rotation, cut_segments
+from bayesmotion.plugins.closed_form import ClosedFormSolver
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
+from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.plugins.scipy_solver import (Method, ScipyConfig, ScipySolver, StartName,
                                   bayesmotion_plugins)
 
 # The closed form and the minimiser agree to ~1e-11 relative with analytic gradients and
@@ -225,7 +225,7 @@ def total_energy(prior, obs, batch, coeffs):
 
 
 def test_bone_length_jacobian_is_the_derivative_of_predict():
-    from framework.numerics import numerical_jacobian
+    from bayesmotion.inference.numerics import numerical_jacobian
     prior, obs, batch = toy_problem()
     x = prior.decode(prior.sample(2, np.random.default_rng(5)))
     numeric = numerical_jacobian(lambda s: obs.predict(s, TOY), x)

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.clip import Clip
-from framework.segments import (SegmentLayout, augment_by_rotation, blend_segments,
+from bayesmotion.data.clip import Clip
+from bayesmotion.segments.cutting import (SegmentLayout, augment_by_rotation, blend_segments,
                                 cut_segments, normalize_segments, rotate_clip,
                                 rotation_about_vertical, segment_starts)
 

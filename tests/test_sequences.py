@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.camera import camera_axes
-from framework.segments import SegmentLayout, blend_segments, cut_segments
-from framework.sequences import assemble_all, assemble_sequence, depth_offset
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.imaging.camera import camera_axes
+from bayesmotion.segments.cutting import SegmentLayout, blend_segments, cut_segments
+from bayesmotion.segments.sequences import assemble_all, assemble_sequence, depth_offset
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 
 LENGTH, STRIDE = 10, 5
 

@@ -10,9 +10,9 @@ import pytest
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 
-from framework.plugin_manager import discover
-from framework.runner import run_folds
-from framework.schema import store_schema
+from bayesmotion.plugin_manager import discover
+from bayesmotion.pipeline.runner import run_folds
+from bayesmotion.config.schema import store_schema
 
 REGISTRY = discover(os.environ)
 ITERATIVE = [n for n in ("scipy", "casadi_ipopt") if n in REGISTRY.names("solver")]
@@ -23,7 +23,7 @@ def coefficients(*overrides: str) -> list[np.ndarray]:
     store_schema()
     REGISTRY.store_configs()
     GlobalHydra.instance().clear()
-    with initialize_config_module("framework.configs", version_base="1.3"):
+    with initialize_config_module("bayesmotion.configs", version_base="1.3"):
         cfg = compose("config", overrides=["analysis.figures=false", *overrides])
     return [fold.solution.coeffs for fold in run_folds(cfg, REGISTRY).folds]
 
@@ -38,7 +38,7 @@ PRIORS = {"pca_gaussian": ["prior=pca_gaussian"],
           "gmm": ["prior=gmm"],
           "gmm_mmse": ["prior=gmm", "prior.estimate=mmse"]}
 # IPOPT runs the two priors; the one-component and mmse variants go through the same code
-# in both solvers (framework.mixture_components), checked on the faster scipy.
+# in both solvers (bayesmotion.inference.mixture_components), checked on the faster scipy.
 CASES = [(prior, solver) for solver in ITERATIVE for prior in PRIORS
          if solver == "scipy" or prior in ("pca_gaussian", "gmm")]
 
@@ -49,7 +49,7 @@ def test_iterative_solvers_agree_with_the_closed_form(prior_name, solver):
     """Every fold of the default experiment, to 1e-6 relative in the coefficients. For the
     mixture (3 components by default) the iterative solvers solve one Gaussian problem per
     component and weight them by the Laplace evidence, exact for this linear observation
-    (framework.mixture_components), so both the heaviest-component and the mixture-mean
+    (bayesmotion.inference.mixture_components), so both the heaviest-component and the mixture-mean
     estimate match the closed form's."""
     prior = PRIORS[prior_name]
     exact = coefficients(*prior, "solver=closed_form")

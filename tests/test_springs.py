@@ -7,17 +7,17 @@ import json
 import numpy as np
 import pytest
 
-from framework.camera import ImageCamera
-from framework.composite import CompositeObservation
-from framework.errors import DataError
-from framework.interfaces import ObservationContext
-from framework.metrics import per_segment_mpjpe, remove_depth_offset
-from framework.segments import augment_by_rotation, cut_segments
-from plugins.closed_form import ClosedFormConfig, ClosedFormSolver
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from plugins.orthographic import OrthographicConfig, OrthographicObservation
-from plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
-from plugins.springs import SpringsConfig, SpringsObservation, read_springs
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.inference.composite_observation import CompositeObservation
+from bayesmotion.errors import DataError
+from bayesmotion.interfaces import ObservationContext
+from bayesmotion.pipeline.metrics import per_segment_mpjpe, remove_depth_offset
+from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
+from bayesmotion.plugins.closed_form import ClosedFormConfig, ClosedFormSolver
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
+from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.plugins.springs import SpringsConfig, SpringsObservation, read_springs
 
 
 @pytest.fixture(scope="module")

@@ -15,21 +15,21 @@ from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
-from framework.clip import Clip
-from framework.errors import ConfigError
-from framework.interfaces import Solver
-from framework.plugin_manager import discover
-from framework.runner import fit_prior, run_experiment, run_folds
-from framework.schema import store_schema
-from framework.segments import (
+from bayesmotion.data.clip import Clip
+from bayesmotion.errors import ConfigError
+from bayesmotion.interfaces import Solver
+from bayesmotion.plugin_manager import discover
+from bayesmotion.pipeline.runner import fit_prior, run_experiment, run_folds
+from bayesmotion.config.schema import store_schema
+from bayesmotion.segments.cutting import (
     augment_by_rotation,
     concatenate_segment_sets,
     cut_segments,
     iter_segment_chunks,
 )
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from plugins.gmm import GmmPrior
-from plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.gmm import GmmPrior
+from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 
 K = 50
 ANGLES = [0.0, 90.0]
@@ -239,7 +239,7 @@ def composed(*overrides):
     store_schema()
     REGISTRY.store_configs()
     GlobalHydra.instance().clear()
-    with initialize_config_module("framework.configs", version_base="1.3"):
+    with initialize_config_module("bayesmotion.configs", version_base="1.3"):
         return compose("config", overrides=["experiment=quick", "analysis.figures=false",
                                             "outputs.sequences=false", *overrides])
 

@@ -18,10 +18,10 @@ import pytest
 from conftest import HELPER_PLUGINS
 from omegaconf import OmegaConf
 
-from framework import sweeps
-from framework.cli import main
-from framework.outputs import write_json
-from framework.run_directory import failure_record
+from bayesmotion.pipeline import sweeps
+from bayesmotion.cli.main import main
+from bayesmotion.outputs.atomic import write_json
+from bayesmotion.outputs.run_directory import failure_record
 
 # The fastest real experiment: four clips, K = 20, no figures, no per-sequence files.
 FAST = ["experiment=quick", "analysis.figures=false", "outputs.sequences=false"]
@@ -40,7 +40,7 @@ class SweepRun:
 
 def run_sweep(args: list[str], sweep_dir: Path, *, plugins: str = "",
               timeout: float = 300) -> SweepRun:
-    """``python -m framework.cli -m ARGS hydra.sweep.dir=SWEEP_DIR`` in a clean environment
+    """``python -m bayesmotion -m ARGS hydra.sweep.dir=SWEEP_DIR`` in a clean environment
     (no BLAS thread variables, so the launcher's own choice is what is seen)."""
     env = {key: value for key, value in os.environ.items()
            if key not in BLAS_VARS and key != "HYDRA_FULL_ERROR"}
@@ -48,7 +48,7 @@ def run_sweep(args: list[str], sweep_dir: Path, *, plugins: str = "",
         env["PYTHONPATH"] = os.pathsep.join(
             [str(HELPER_PLUGINS), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
         env["BAYESMOTION_PLUGINS"] = plugins
-    command = [sys.executable, "-m", "framework.cli", "-m", *args,
+    command = [sys.executable, "-m", "bayesmotion", "-m", *args,
                f"hydra.sweep.dir={sweep_dir}"]
     with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                           env=env, cwd=sweep_dir.parent) as process:
@@ -155,7 +155,7 @@ def test_a_failing_job_does_not_stop_the_sweep(tmp_path, monkeypatch, capsys):
     assert not (failed / "results.json").exists()
     record = json.loads((failed / sweeps.FAILURE_FILE).read_text())
     assert record["status"] == "failed"
-    assert record["error_type"] == "framework.errors.ConfigError"
+    assert record["error_type"] == "bayesmotion.errors.ConfigError"
     assert record["user_error"] is True and "traceback" not in record
     assert "prior.n_components=5000" in record["overrides"] and record["job"] == 1
     assert "K=5000 is more than the training data allows" in record["error"]
@@ -227,7 +227,7 @@ def test_a_sweep_into_a_job_folder_another_run_holds_stops_in_one_line(tmp_path)
     """A second sweep into the folder of one still running must not touch that run's job
     folders: the jobs whose folder is free run, the command names the others in one line
     and exits 2."""
-    from framework.run_directory import RunDirectory
+    from bayesmotion.outputs.run_directory import RunDirectory
 
     sweep = tmp_path / "sweep"
     holder = RunDirectory(sweep / "0")
@@ -266,13 +266,13 @@ def _compose(overrides: list[str]):
     from hydra import compose, initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
 
-    from framework.plugin_manager import discover
-    from framework.schema import store_schema
+    from bayesmotion.plugin_manager import discover
+    from bayesmotion.config.schema import store_schema
 
     store_schema()
     discover(os.environ).store_configs()
     GlobalHydra.instance().clear()
-    with initialize_config_module("framework.configs", version_base="1.3"):
+    with initialize_config_module("bayesmotion.configs", version_base="1.3"):
         return compose("config", overrides=overrides, return_hydra_config=True)
 
 
@@ -280,7 +280,8 @@ def test_the_joblib_launcher_and_the_failure_callback_compose():
     cfg = _compose(JOBLIB + ["hydra.launcher.n_jobs=3"] + FAST)
     assert cfg.hydra.launcher._target_.endswith("JoblibLauncher")
     assert cfg.hydra.launcher.n_jobs == 3
-    assert cfg.hydra.callbacks.sweep_failures._target_ == "framework.sweeps.SweepFailures"
+    assert cfg.hydra.callbacks.sweep_failures._target_ == \
+        "bayesmotion.pipeline.sweeps.SweepFailures"
 
 
 def test_the_ray_launcher_preset_composes_with_our_config():

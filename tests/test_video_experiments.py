@@ -9,10 +9,10 @@ import json
 import numpy as np
 import pytest
 
-from framework.camera import ImageCamera
-from framework.video import write_video
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from plugins.pyrender_renderer import PyrenderRenderer
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.imaging.video_files import write_video
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.pyrender_renderer import PyrenderRenderer
 
 FAST = ["solver.max_starts=2", "segments.augment_angles_deg=[0]"]
 

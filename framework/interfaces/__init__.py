@@ -1,11 +1,11 @@
 """The abstract interfaces of the five plugin kinds."""
 
-from framework.interfaces.base import Plugin, PluginConfig
-from framework.interfaces.observation import Observation, ObservationBatch, ObservationContext
-from framework.interfaces.prior import GaussianMixture, Prior
-from framework.interfaces.renderer import Renderer, SensorGrid
-from framework.interfaces.solver import Solution, Solver
-from framework.interfaces.source import Source
+from bayesmotion.interfaces.base import Plugin, PluginConfig
+from bayesmotion.interfaces.observation import Observation, ObservationBatch, ObservationContext
+from bayesmotion.interfaces.prior import GaussianMixture, Prior
+from bayesmotion.interfaces.renderer import Renderer, SensorGrid
+from bayesmotion.interfaces.solver import Solution, Solver
+from bayesmotion.interfaces.source import Source
 
 KINDS: dict[str, type[Plugin]] = {
     "source": Source,

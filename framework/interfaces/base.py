@@ -51,7 +51,7 @@ class Plugin(ABC):
         if dataclasses.is_dataclass(config):
             # Every number finite and within its field's declared bounds, whoever built
             # the config (a run checks the whole config first, under its own keys).
-            from framework.config_checks import check_values
+            from bayesmotion.config.checks import check_values
 
             check_values(config, self.kind)
         self.config = config

@@ -8,9 +8,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from framework.errors import ObservationError
-from framework.interfaces.base import Plugin
-from framework.segments import SegmentLayout, SegmentSet
+from bayesmotion.errors import ObservationError
+from bayesmotion.interfaces.base import Plugin
+from bayesmotion.segments.cutting import SegmentLayout, SegmentSet
 
 
 @dataclass(frozen=True)
@@ -71,8 +71,8 @@ class ObservationContext:
 
     ``renderer``: the experiment's renderer plugin (``renderer=NAME``), for models that
     predict through one (edge sensors). ``camera``: the image camera of the fold's video
-    (:class:`framework.camera.ImageCamera`). ``frames``: per test sequence, its video frames
-    ``(T, H, W)`` grey in [0, 1], rendered from the truth or read from the user's video.
+    (:class:`bayesmotion.imaging.camera.ImageCamera`). ``frames``: per test sequence, its video
+    frames ``(T, H, W)`` grey in [0, 1], rendered from the truth or read from the user's video.
     """
 
     renderer: Any = None
@@ -152,7 +152,7 @@ class Observation(Plugin):
         an analytic Jacobian declare ``"gradient"`` and override this."""
         if "linear" in self.capabilities:
             return self.matrix(layout)
-        from framework.numerics import numerical_jacobian
+        from bayesmotion.inference.numerics import numerical_jacobian
 
         return numerical_jacobian(lambda x: self.predict(x, layout), segments)
 

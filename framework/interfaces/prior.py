@@ -8,7 +8,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from framework.interfaces.base import Plugin
+from bayesmotion.interfaces.base import Plugin
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,7 @@ class Prior(Plugin):
     def energy_gradient(self, coeffs: np.ndarray) -> np.ndarray:
         """``dE/dcoeffs (N, K)``; priors that declare ``"gradient"`` give it analytically,
         the default differentiates :meth:`energy` numerically."""
-        from framework.numerics import numerical_gradient
+        from bayesmotion.inference.numerics import numerical_gradient
 
         return numerical_gradient(self.energy, np.atleast_2d(coeffs))
 

@@ -20,8 +20,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from framework.camera import ImageCamera
-from framework.interfaces.base import Plugin
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.interfaces.base import Plugin
 
 
 @dataclass(frozen=True)

@@ -8,10 +8,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from framework.interfaces.base import Plugin
-from framework.interfaces.observation import Observation, ObservationBatch
-from framework.interfaces.prior import Prior
-from framework.segments import SegmentLayout
+from bayesmotion.interfaces.base import Plugin
+from bayesmotion.interfaces.observation import Observation, ObservationBatch
+from bayesmotion.interfaces.prior import Prior
+from bayesmotion.segments.cutting import SegmentLayout
 
 
 @dataclass

@@ -6,8 +6,8 @@ from abc import abstractmethod
 from pathlib import Path
 from typing import ClassVar
 
-from framework.clip import Clip
-from framework.interfaces.base import Plugin
+from bayesmotion.data.clip import Clip
+from bayesmotion.interfaces.base import Plugin
 
 
 class Source(Plugin):
@@ -16,7 +16,7 @@ class Source(Plugin):
     ``load`` returns clips in the project's axes (x right, y depth, z up), in metres,
     resampled to ``fps`` frames per second. Every clip of one source has the same markers in
     the same order, so their segments can be stacked. Errors in the files are raised as
-    :class:`framework.errors.DataError`, naming the file and line or frame.
+    :class:`bayesmotion.errors.DataError`, naming the file and line or frame.
     """
 
     kind: ClassVar[str] = "source"

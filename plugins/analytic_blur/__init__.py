@@ -6,8 +6,8 @@ Modules: :mod:`.model` (the formulas in numpy and CasADi: responses, analytic Ja
 
 from __future__ import annotations
 
-from framework.hookspecs import hookimpl
-from plugins.analytic_blur.renderer import AnalyticBlurConfig, AnalyticBlurRenderer
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.plugins.analytic_blur.renderer import AnalyticBlurConfig, AnalyticBlurRenderer
 
 __all__ = ["AnalyticBlurConfig", "AnalyticBlurRenderer", "bayesmotion_plugins"]
 

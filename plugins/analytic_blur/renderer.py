@@ -5,7 +5,7 @@ What the edge-sensor observation predicts as ``f(x)`` in paper Eq. 7: every stic
 a fixed edge strength per pixel of length, blurred by a Gaussian of ``blur_px`` pixels and
 sampled at the sensor centres. Being closed form it is exact, differentiable (analytic
 Jacobian, CasADi expression) and fast over thousands of frames; the formulas and their
-numerics are in :mod:`plugins.analytic_blur.model`.
+numerics are in :mod:`bayesmotion.plugins.analytic_blur.model`.
 
 Markers go to pixels through the :class:`ImageCamera`, an affine map
 ``pixels = A @ point + b``, so the Jacobian in metres is the pixel Jacobian times ``A``.
@@ -22,10 +22,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from framework.config_checks import number
-from framework.camera import ImageCamera
-from framework.interfaces import PluginConfig, Renderer, SensorGrid
-from plugins.analytic_blur import model
+from bayesmotion.config.checks import number
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.interfaces import PluginConfig, Renderer, SensorGrid
+from bayesmotion.plugins.analytic_blur import model
 
 log = logging.getLogger(__name__)
 

@@ -7,8 +7,8 @@ Modules, one job each: :mod:`.text` (safe line reading), :mod:`.asf` (skeletons)
 
 from __future__ import annotations
 
-from framework.hookspecs import hookimpl
-from plugins.asf_amc.source import AsfAmcConfig, AsfAmcSource
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.plugins.asf_amc.source import AsfAmcConfig, AsfAmcSource
 
 __all__ = ["AsfAmcConfig", "AsfAmcSource", "bayesmotion_plugins"]
 

@@ -34,8 +34,8 @@ from typing import Mapping, Optional
 
 import numpy as np
 
-from framework.errors import DataError
-from plugins.asf_amc.text import read_bytes, text_lines
+from bayesmotion.errors import DataError
+from bayesmotion.plugins.asf_amc.text import read_bytes, text_lines
 
 #: A frame number longer than this is refused (and would not be a real file's).
 MAX_FRAME_DIGITS = 12

@@ -51,8 +51,8 @@ from typing import Optional
 
 import numpy as np
 
-from framework.errors import DataError
-from plugins.asf_amc.text import read_bytes, text_lines
+from bayesmotion.errors import DataError
+from bayesmotion.plugins.asf_amc.text import read_bytes, text_lines
 
 #: Degrees of freedom a bone may have: rotations, translations, length change.
 BONE_DOFS = ("rx", "ry", "rz", "tx", "ty", "tz", "l")

@@ -26,10 +26,10 @@ import math
 
 import numpy as np
 
-from framework.rotations import axis_rotation
+from bayesmotion.data.rotations import axis_rotation
 
-from plugins.asf_amc.amc import Motion
-from plugins.asf_amc.asf import Skeleton
+from bayesmotion.plugins.asf_amc.amc import Motion
+from bayesmotion.plugins.asf_amc.asf import Skeleton
 
 
 #: Per axis: the axis, then the two coordinates its rotation mixes (right-handed).

@@ -17,14 +17,14 @@ from typing import Any, ClassVar, Optional
 
 import numpy as np
 
-from framework.config_checks import number
-from framework.axes import y_up_to_z_up
-from framework.cache import file_digest
-from framework.errors import ConfigError, DataError
-from framework.file_source import FileSource, FileSourceConfig, ParsedMotion
-from plugins.asf_amc.amc import parse_amc
-from plugins.asf_amc.asf import Skeleton, parse_asf
-from plugins.asf_amc.kinematics import forward_kinematics
+from bayesmotion.config.checks import number
+from bayesmotion.data.axes import y_up_to_z_up
+from bayesmotion.data.parse_cache import file_digest
+from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.data.file_source import FileSource, FileSourceConfig, ParsedMotion
+from bayesmotion.plugins.asf_amc.amc import parse_amc
+from bayesmotion.plugins.asf_amc.asf import Skeleton, parse_asf
+from bayesmotion.plugins.asf_amc.kinematics import forward_kinematics
 
 log = logging.getLogger(__name__)
 

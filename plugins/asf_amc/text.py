@@ -13,8 +13,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from framework import input_files
-from framework.errors import DataError
+from bayesmotion.data import input_files
+from bayesmotion.errors import DataError
 
 #: Bytes a line may hold outside a comment: tab and printable ASCII.
 _BAD_BYTE = re.compile(rb"[^\t\x20-\x7e]")

@@ -7,8 +7,8 @@ config, units and axes).
 
 from __future__ import annotations
 
-from framework.hookspecs import hookimpl
-from plugins.bvh.source import CMU_SCALE, BvhConfig, BvhSource
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.plugins.bvh.source import CMU_SCALE, BvhConfig, BvhSource
 
 __all__ = ["CMU_SCALE", "BvhConfig", "BvhSource", "bayesmotion_plugins"]
 

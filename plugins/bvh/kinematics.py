@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from framework import rotations
+from bayesmotion.data import rotations
 
-from framework.errors import DataError
-from plugins.bvh.parser import BvhFile
+from bayesmotion.errors import DataError
+from bayesmotion.plugins.bvh.parser import BvhFile
 
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
 

@@ -15,11 +15,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from framework.axes import y_up_to_z_up
-from framework.errors import ConfigError, DataError
-from framework.file_source import FileSource, FileSourceConfig, ParsedMotion
-from plugins.bvh.kinematics import forward_kinematics
-from plugins.bvh.parser import read_bvh
+from bayesmotion.data.axes import y_up_to_z_up
+from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.data.file_source import FileSource, FileSourceConfig, ParsedMotion
+from bayesmotion.plugins.bvh.kinematics import forward_kinematics
+from bayesmotion.plugins.bvh.parser import read_bvh
 
 logger = logging.getLogger(__name__)
 
@@ -83,7 +83,7 @@ class BvhSource(FileSource):
         """Parse one BVH file into joint and end-site positions (metres, z up).
 
         Raises :class:`DataError` (naming the file, and the line or frame) for any file that
-        is not a well-formed BVH file; see :mod:`plugins.bvh.parser`.
+        is not a well-formed BVH file; see :mod:`bayesmotion.plugins.bvh.parser`.
         """
         scale = self.scale
         bvh = read_bvh(path)

@@ -6,8 +6,8 @@ file is an error, not a crash of ezc3d), :mod:`.source` (the plugin class and it
 
 from __future__ import annotations
 
-from framework.hookspecs import hookimpl
-from plugins.c3d.source import C3dConfig, C3dSource
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.plugins.c3d.source import C3dConfig, C3dSource
 
 __all__ = ["C3dConfig", "C3dSource", "bayesmotion_plugins"]
 

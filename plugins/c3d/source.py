@@ -6,8 +6,8 @@ project's axes; ``POINT:RATE`` is the file's frame rate. A point not seen in a f
 negative residual, or the all-zero coordinates many systems write for a gap) is NaN, which
 the rest of the framework treats as missing. C3D has no skeleton, so there are no sticks.
 
-Files are read with ezc3d, after :mod:`plugins.c3d.structure` has checked them: a corrupt
-file is a :class:`DataError` naming it, never a crash or a hang.
+Files are read with ezc3d, after :mod:`bayesmotion.plugins.c3d.structure` has checked them: a
+corrupt file is a :class:`DataError` naming it, never a crash or a hang.
 """
 
 from __future__ import annotations
@@ -20,10 +20,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from framework.axes import y_up_to_z_up
-from framework.errors import ConfigError, DataError
-from framework.file_source import FileSource, FileSourceConfig, ParsedMotion
-from plugins.c3d.structure import check_structure
+from bayesmotion.data.axes import y_up_to_z_up
+from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.data.file_source import FileSource, FileSourceConfig, ParsedMotion
+from bayesmotion.plugins.c3d.structure import check_structure
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +58,7 @@ class C3dConfig(FileSourceConfig):
     Attributes:
         up_axis: the file's up axis: "z" (the lab's z is up, as in most C3D files; the
             lab's x and y are kept as the project's x and y) or "y" (a y-up lab, turned
-            with :func:`framework.axes.y_up_to_z_up`).
+            with :func:`bayesmotion.data.axes.y_up_to_z_up`).
         labels: keep only these markers, in this order (so that files with their points in
             different orders give the same markers); empty keeps all, in the file's order.
         scale: file units to metres; null takes it from the file's ``POINT:UNITS`` (mm,

@@ -24,7 +24,7 @@ by the crafted files of ``tests/test_c3d.py``, unguarded ezc3d
   ``ANALOG:SCALE`` or ``ANALOG:OFFSET`` (read out of bounds).
 
 Its other failures are ordinary exceptions (``RuntimeError``, ``OSError``, ``ValueError``,
-``IndexError``), which :mod:`plugins.c3d.source` turns into :class:`DataError`.
+``IndexError``), which :mod:`bayesmotion.plugins.c3d.source` turns into :class:`DataError`.
 
 :func:`check_structure` reads the header block and the parameter section (at most 255
 blocks, the most a C3D can declare) and checks, the way ezc3d will use them, every field
@@ -52,8 +52,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional, Union
 
-from framework import input_files
-from framework.errors import DataError
+from bayesmotion.data import input_files
+from bayesmotion.errors import DataError
 
 BLOCK = 512
 KEY = 0x50

@@ -8,8 +8,8 @@ and the plugin class).
 
 from __future__ import annotations
 
-from framework.hookspecs import hookimpl
-from plugins.casadi_ipopt.solver import (BoneLengthSource, CasadiIpoptConfig,
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.plugins.casadi_ipopt.solver import (BoneLengthSource, CasadiIpoptConfig,
                                          CasadiIpoptSolver, ConstrainedSolution, Formulation)
 
 __all__ = ["BoneLengthSource", "CasadiIpoptConfig", "CasadiIpoptSolver",

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from framework.bones import bone_lengths
-from framework.segments import SegmentLayout
+from bayesmotion.data.bones import bone_lengths
+from bayesmotion.segments.cutting import SegmentLayout
 
 log = logging.getLogger(__name__)
 

@@ -57,17 +57,17 @@ from typing import ClassVar, Optional
 
 import numpy as np
 
-from framework.config_checks import items, number
-from framework.errors import ConfigError
-from framework.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
+from bayesmotion.config.checks import items, number
+from bayesmotion.errors import ConfigError
+from bayesmotion.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
-from framework.mixture_components import MixtureStrategy, solve_with_mixture, strategy
-from framework.progress import progress
-from framework.segments import SegmentLayout
-from plugins.casadi_ipopt.constraints import (CONSTRAINT_KINDS, LearntConstraints,
+from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
+from bayesmotion.progress import progress
+from bayesmotion.segments.cutting import SegmentLayout
+from bayesmotion.plugins.casadi_ipopt.constraints import (CONSTRAINT_KINDS, LearntConstraints,
                                               bone_length_rows, foot_height_indices,
                                               hinge_rows, learn_constraints)
-from plugins.casadi_ipopt.starts import START_KINDS, starting_segments
+from bayesmotion.plugins.casadi_ipopt.ipopt_starts import START_KINDS, starting_segments
 
 log = logging.getLogger(__name__)
 
@@ -115,7 +115,7 @@ class CasadiIpoptConfig(PluginConfig):
     max_iterations: int = number(3000, ge=1, le=10_000_000)
     # A prior with several Gaussian components: components (one NLP per component,
     # Laplace-weighted; the closed form's estimator) or energy (the mixture's log-sum-exp
-    # energy, whose minimum is the posterior mode). See framework.mixture_components.
+    # energy, whose minimum is the posterior mode). See bayesmotion.inference.mixture_components.
     mixture: MixtureStrategy = MixtureStrategy.components
     # IPOPT's Hessian: exact (CasADi's second derivatives) or limited_memory (L-BFGS), far
     # cheaper where the observation's expression is large (edge sensors: an erf per

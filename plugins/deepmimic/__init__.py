@@ -8,8 +8,8 @@ axes), :mod:`.source` (the plugin class and its config).
 
 from __future__ import annotations
 
-from framework.hookspecs import hookimpl
-from plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 
 __all__ = ["DeepMimicConfig", "DeepMimicSource", "bayesmotion_plugins"]
 

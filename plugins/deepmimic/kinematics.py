@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from framework.errors import DataError
-from plugins.deepmimic.motion_file import Motion
-from plugins.deepmimic.urdf import UrdfModel
+from bayesmotion.errors import DataError
+from bayesmotion.plugins.deepmimic.motion_file import Motion
+from bayesmotion.plugins.deepmimic.urdf import UrdfModel
 
 #: The DeepMimic humanoid URDF is drawn at 4 times its size in metres.
 URDF_SCALE: float = 0.25

@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from plugins.deepmimic.kinematics import URDF_SCALE, LinkPoses
-from plugins.deepmimic.urdf import UrdfModel
+from bayesmotion.plugins.deepmimic.kinematics import URDF_SCALE, LinkPoses
+from bayesmotion.plugins.deepmimic.urdf import UrdfModel
 
 #: Marker names, in the order of a clip's marker axis.
 MARKER_NAMES: tuple[str, ...] = (

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from plugins.deepmimic.motion_file import Motion
+from bayesmotion.plugins.deepmimic.motion_file import Motion
 
 logger = logging.getLogger(__name__)
 

@@ -13,16 +13,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar, Optional
 
-from framework.clip import Clip
-from framework.errors import ConfigError
-from framework.interfaces.base import PluginConfig
-from framework.interfaces.source import Source
-from plugins.deepmimic.axes import to_project_axes
-from plugins.deepmimic.kinematics import URDF_SCALE, forward_kinematics
-from plugins.deepmimic.markers import MARKER_NAMES, STICKS, marker_positions
-from plugins.deepmimic.motion_file import read_motion_file
-from plugins.deepmimic.resample import resample_motion
-from plugins.deepmimic.urdf import parse_urdf
+from bayesmotion.data.clip import Clip
+from bayesmotion.errors import ConfigError
+from bayesmotion.interfaces.base import PluginConfig
+from bayesmotion.interfaces.source import Source
+from bayesmotion.plugins.deepmimic.axes import to_project_axes
+from bayesmotion.plugins.deepmimic.kinematics import URDF_SCALE, forward_kinematics
+from bayesmotion.plugins.deepmimic.markers import MARKER_NAMES, STICKS, marker_positions
+from bayesmotion.plugins.deepmimic.motion_file import read_motion_file
+from bayesmotion.plugins.deepmimic.resample import resample_motion
+from bayesmotion.plugins.deepmimic.urdf import parse_urdf
 
 logger = logging.getLogger(__name__)
 

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from framework import input_files
-from framework.errors import DataError
+from bayesmotion.data import input_files
+from bayesmotion.errors import DataError
 
 logger = logging.getLogger(__name__)
 

@@ -4,7 +4,7 @@ The observed values are edge-sensor responses of video frames (:mod:`.pipeline`:
 magnitude over local contrast, blurred, sampled on a sensor grid), ``R = L * rows * columns``
 per segment, frame-major. The prediction ``f(x)`` comes from the experiment's renderer
 (``renderer=analytic_blur``: the sticks blurred in closed form, with a Jacobian and a CasADi
-form), seen by the fold's :class:`~framework.camera.ImageCamera`.
+form), seen by the fold's :class:`~bayesmotion.imaging.camera.ImageCamera`.
 
 Why a per-frame normalisation (``normalize=frame_mean``, the default): the image pipeline's
 responses and the stick model's differ by a gain that depends on the image (contrast, how
@@ -27,14 +27,14 @@ from typing import ClassVar
 
 import numpy as np
 
-from framework.config_checks import number
-from framework.camera import ImageCamera, camera_axes
-from framework.errors import ConfigError, ObservationError
-from framework.hookspecs import hookimpl
-from framework.interfaces import (Observation, ObservationBatch, ObservationContext,
+from bayesmotion.config.checks import number
+from bayesmotion.imaging.camera import ImageCamera, camera_axes
+from bayesmotion.errors import ConfigError, ObservationError
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.interfaces import (Observation, ObservationBatch, ObservationContext,
                                   PluginConfig, SensorGrid)
-from framework.segments import SegmentLayout, SegmentSet
-from plugins.edge_sensors.pipeline import PipelineOptions, sensor_responses
+from bayesmotion.segments.cutting import SegmentLayout, SegmentSet
+from bayesmotion.plugins.edge_sensors.pipeline import PipelineOptions, sensor_responses
 
 log = logging.getLogger(__name__)
 

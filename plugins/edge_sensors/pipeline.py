@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from framework.camera import ImageCamera
-from framework.errors import ObservationError
-from framework.interfaces.renderer import SensorGrid
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.errors import ObservationError
+from bayesmotion.interfaces.renderer import SensorGrid
 
 
 @dataclass(frozen=True)

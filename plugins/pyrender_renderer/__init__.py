@@ -9,8 +9,8 @@ OpenGL: they load on the first drawing.
 
 from __future__ import annotations
 
-from framework.hookspecs import hookimpl
-from plugins.pyrender_renderer.renderer import PyrenderConfig, PyrenderRenderer
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.plugins.pyrender_renderer.renderer import PyrenderConfig, PyrenderRenderer
 
 __all__ = ["PyrenderConfig", "PyrenderRenderer", "bayesmotion_plugins"]
 

@@ -12,7 +12,7 @@ loads no OpenGL.
 OpenGL fails in many ways (a missing library is an ImportError, no EGL device a
 ValueError, a context that cannot be made an OpenGL or EGL error, an old Mesa a shader
 error at the first draw); :func:`opengl_error` turns each into one
-:class:`~framework.errors.PluginError` line that says what was tried and how to fix it.
+:class:`~bayesmotion.errors.PluginError` line that says what was tried and how to fix it.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import os
 import sys
 from typing import Any
 
-from framework.errors import PluginError
+from bayesmotion.errors import PluginError
 
 log = logging.getLogger(__name__)
 

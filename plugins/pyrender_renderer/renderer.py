@@ -1,5 +1,6 @@
 """Renderer ``pyrender``: the stick figure drawn as lit cylinders by OpenGL (paper section 4's
-cylinder model), seen by the project's orthographic :class:`~framework.camera.ImageCamera`.
+cylinder model), seen by the project's orthographic
+:class:`~bayesmotion.imaging.camera.ImageCamera`.
 
 What it is for: synthetic "video" of motion capture with a real renderer's look (shading,
 occlusion, anti-aliased edges, a background to ignore), which the edge-sensor observation
@@ -33,12 +34,12 @@ from typing import Any, ClassVar, Optional
 
 import numpy as np
 
-from framework.config_checks import check_values, number
-from framework.camera import ImageCamera
-from framework.errors import ConfigError
-from framework.interfaces import PluginConfig, Renderer
-from framework.progress import progress
-from plugins.pyrender_renderer import gl
+from bayesmotion.config.checks import check_values, number
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.errors import ConfigError
+from bayesmotion.interfaces import PluginConfig, Renderer
+from bayesmotion.progress import progress
+from bayesmotion.plugins.pyrender_renderer import gl
 
 log = logging.getLogger(__name__)
 
@@ -297,7 +298,7 @@ class PyrenderRenderer(Renderer):
         if self._texture is None or self._texture[0] != key:
             import cv2
 
-            from framework.video import read_image
+            from bayesmotion.imaging.video_files import read_image
 
             image = read_image(self.config.texture_path)
             resized = cv2.resize(image, (camera.width, camera.height),
@@ -324,7 +325,8 @@ class PyrenderRenderer(Renderer):
                    camera: ImageCamera, *,
                    marker_names: tuple[str, ...] | None = None) -> np.ndarray:
         """The frames of :meth:`render` as ``(T, H, W, 3)`` uint8 RGB (grey in all three
-        channels), ready for :func:`framework.video.write_video` or an image viewer."""
+        channels), ready for :func:`bayesmotion.imaging.video_files.write_video` or an image
+        viewer."""
         images = self.render(markers, sticks, camera, marker_names=marker_names)
         grey = np.rint(images * 255.0).astype(np.uint8)
         return np.repeat(grey[..., None], 3, axis=-1)

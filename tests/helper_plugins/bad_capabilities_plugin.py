@@ -4,8 +4,8 @@ read as the letters l, i, n, ...); it must be listed as broken."""
 from dataclasses import dataclass
 from typing import ClassVar
 
-from framework.hookspecs import hookimpl
-from framework.interfaces import PluginConfig, Solver
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.interfaces import PluginConfig, Solver
 
 
 @dataclass

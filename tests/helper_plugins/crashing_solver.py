@@ -7,8 +7,8 @@ other jobs go on (tests/test_sweeps.py).
 from dataclasses import dataclass
 from typing import ClassVar
 
-from framework.hookspecs import hookimpl
-from framework.interfaces import PluginConfig, Solver
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.interfaces import PluginConfig, Solver
 
 
 @dataclass

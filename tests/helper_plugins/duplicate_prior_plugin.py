@@ -1,7 +1,7 @@
 """A test plugin that claims a name a built-in already has, and one hook with a typo."""
 
-from framework.hookspecs import hookimpl
-from plugins.pca_gaussian import PcaGaussianPrior
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.plugins.pca_gaussian import PcaGaussianPrior
 
 
 class AnotherPca(PcaGaussianPrior):

@@ -1,6 +1,6 @@
 """A test plugin module whose hook returns something that is not a plugin class."""
 
-from framework.hookspecs import hookimpl
+from bayesmotion.hookspecs import hookimpl
 
 
 class NotAPlugin:

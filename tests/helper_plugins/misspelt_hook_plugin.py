@@ -1,6 +1,6 @@
 """A test plugin whose hook name is misspelt: pluggy's validation must catch it."""
 
-from framework.hookspecs import hookimpl
+from bayesmotion.hookspecs import hookimpl
 
 
 @hookimpl

@@ -6,8 +6,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from framework.hookspecs import hookimpl
-from framework.interfaces import GaussianMixture, PluginConfig, Prior
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.interfaces import GaussianMixture, PluginConfig, Prior
 
 
 @dataclass

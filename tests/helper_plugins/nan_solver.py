@@ -6,8 +6,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from framework.hookspecs import hookimpl
-from framework.interfaces import PluginConfig, Solution, Solver
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.interfaces import PluginConfig, Solution, Solver
 
 
 @dataclass

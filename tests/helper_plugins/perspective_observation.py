@@ -9,8 +9,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from framework.hookspecs import hookimpl
-from framework.interfaces import Observation, ObservationBatch, PluginConfig
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.interfaces import Observation, ObservationBatch, PluginConfig
 
 
 @dataclass

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
-from framework.hookspecs import hookimpl
-from framework.interfaces import PluginConfig, Solver
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.interfaces import PluginConfig, Solver
 
 
 @dataclass

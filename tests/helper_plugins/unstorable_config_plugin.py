@@ -5,8 +5,8 @@ other plugin and every run go on."""
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-from framework.hookspecs import hookimpl
-from framework.interfaces import PluginConfig, Solver
+from bayesmotion.hookspecs import hookimpl
+from bayesmotion.interfaces import PluginConfig, Solver
 
 
 class Tolerances:

@@ -1,0 +1,3 @@
+"""The command-line tools: ``bayesmotion`` (runs, sweeps, ``plugins``, ``collect``),
+``bayesmotion-data``, and what they print when something goes wrong.
+"""

@@ -1,0 +1,145 @@
+"""``bayesmotion-data``: motion files for people who just need the files.
+
+    bayesmotion-data info FILE
+    bayesmotion-data convert IN OUT [--fps FPS] [--markers SET]
+
+The input format is chosen by extension among the installed source plugins that read
+single files (``bayesmotion plugins`` lists them: .bvh, .amc, .c3d, DeepMimic .txt, ...);
+the output format by OUT's extension: ``.npz`` (one ``markers (T, M, 3)`` array in metres,
+z up, with ``names`` and ``fps``), ``.csv`` or ``.c3d``. A bad file gives one line naming
+the file and line or frame, and exit status 2; nothing is written then.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from bayesmotion.cli import console
+from bayesmotion.data.clip import Clip
+from bayesmotion.cli.console import printable
+from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.data.input_files import regular_file
+from bayesmotion.interfaces import Source
+from bayesmotion.pipeline.logs import EscapingFormatter
+from bayesmotion.plugin_manager import PluginRegistry, discover
+from bayesmotion.outputs.run_directory import terminate_on_sigterm
+
+log = logging.getLogger(__name__)
+PROGRAM = "bayesmotion-data"
+EXIT_USAGE = console.EXIT_USAGE
+#: The highest rate --fps takes (the experiment's `fps` has the same bound).
+MAX_FPS = 1000.0
+
+
+def source_for(path: Path, registry: PluginRegistry) -> Source:
+    """An instance of the source plugin that reads files with ``path``'s extension."""
+    suffix = path.suffix.lower()
+    readers = {ext: info for info in registry if info.kind == "source"
+               for ext in getattr(info.cls, "file_extensions", ())}
+    if suffix not in readers:
+        known = ", ".join(f"{ext} ({readers[ext].name})" for ext in sorted(readers))
+        raise DataError(path, f"no installed source reads '{suffix or path.name}' files; "
+                              f"readable: {known}")
+    cls = readers[suffix].cls
+    config = cls.Config(plugin=cls.name)
+    if hasattr(config, "paths"):
+        config.paths = [str(path)]
+    if hasattr(config, "cache"):
+        config.cache = False
+    return cls(config)
+
+
+def read_clip(path: Path, fps: float | None, marker_set: str | None,
+              registry: PluginRegistry) -> Clip:
+    regular_file(path, "motion file")
+    clip = source_for(path, registry).load_file(path, fps)
+    if marker_set:
+        clip = registry.marker_set(marker_set).apply(clip)
+    return clip
+
+
+def describe(clip: Clip, registry: PluginRegistry) -> str:
+    """The facts of a clip a user asks for first: frames, rate, points, duration, units."""
+    markers = clip.markers
+    finite = np.isfinite(markers).all(axis=-1)
+    heights = np.nanmax(markers[..., 2], axis=1) - np.nanmin(markers[..., 2], axis=1)
+    matches = [f"{name} (naming {ms.naming_for(clip.marker_names)})"
+               for name, (ms, _) in sorted(registry.marker_sets.items())
+               if ms.naming_for(clip.marker_names)]
+    lines = [
+        f"file:      {clip.origin}",
+        f"frames:    {clip.n_frames} at {clip.fps:g} fps",
+        f"duration:  {clip.duration:.3f} s",
+        f"units:     {clip.metadata.get('units', 'm')} (shown here in metres, z up)",
+        f"points:    {clip.n_markers}: {', '.join(clip.marker_names)}",
+        f"sticks:    {len(clip.sticks)}",
+        f"missing:   {100 * (1 - finite.mean()):.1f}% of marker positions",
+        f"height:    {np.nanmedian(heights):.3f} m (median vertical extent per frame)",
+        f"marker sets it maps to: {', '.join(matches) if matches else 'none'}",
+    ]
+    return "\n".join(lines)
+
+
+def write_clip(clip: Clip, path: Path) -> Path:
+    from bayesmotion.outputs.marker_export import write_markers
+
+    return write_markers(path, clip.markers, clip.marker_names, clip.fps)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = console.OneLineParser(prog="bayesmotion-data",
+                                   description=__doc__.split("\n\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    info = commands.add_parser("info", help="frames, rate, points, duration and units of a file")
+    info.add_argument("file", type=Path)
+    convert = commands.add_parser("convert", help="a motion file to marker positions "
+                                                  "(.npz, .csv or .c3d)")
+    convert.add_argument("input", type=Path, metavar="IN")
+    convert.add_argument("output", type=Path, metavar="OUT")
+    convert.add_argument("--fps", type=float, default=None,
+                         help="resample to this rate (default: the file's)")
+    convert.add_argument("--markers", default=None, metavar="SET",
+                         help="map to a marker set (e.g. common); default: the file's points")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``bayesmotion-data`` console script: one line and exit status 2
+    for any foreseen failure (a bad file, an unwritable output), a traceback and a report
+    line for a bug (:mod:`bayesmotion.cli.console`)."""
+    args = build_parser().parse_args(argv)
+    handler = logging.StreamHandler()
+    handler.setFormatter(EscapingFormatter("%(levelname)s: %(message)s"))
+    logging.basicConfig(level=logging.WARNING, handlers=[handler])
+    registry = None
+    try:
+        with terminate_on_sigterm():
+            registry = discover()
+            if args.command == "info":
+                text = describe(read_clip(args.file, None, None, registry), registry)
+                print(printable(text, keep_newlines=True))
+            else:
+                if args.fps is not None and not (math.isfinite(args.fps)
+                                                 and 0 < args.fps <= MAX_FPS):
+                    raise ConfigError("--fps", f"must be in (0, {MAX_FPS:g}], got {args.fps}")
+                clip = read_clip(args.input, args.fps, args.markers, registry)
+                written = write_clip(clip, args.output)
+                print(printable(f"wrote {written}: {clip.n_frames} frames of "
+                                f"{clip.n_markers} markers at {clip.fps:g} fps"))
+    except BaseException as exc:  # noqa: BLE001 - one line, or a bug report
+        from bayesmotion.cli.main import plugin_modules
+
+        return console.handle(PROGRAM, exc, plugin_modules(registry))
+    finally:
+        console.flush_quietly()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,164 @@
+"""The experiment's config schema, as Hydra structured configs.
+
+The dataclasses below are stored in Hydra's ConfigStore as ``experiment_schema``; the primary
+config ``configs/config.yaml`` builds on it, so Hydra type-checks every value and rejects a
+misspelt key with its own clear message. Each plugin group (``source``, ``prior``,
+``observation``, ``renderer``, ``solver``) holds the selected plugin's own dataclass config.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any, Optional
+
+from omegaconf import MISSING
+
+from bayesmotion.config.checks import items, number
+
+
+class Normalization(str, Enum):
+    """How training and test segments are normalised before the prior sees them.
+
+    ``none``: world coordinates, the paper's choice. The prior then models where the figure
+    is as well as how it moves, and its least observable mode is a rigid translation along
+    the line of sight. ``center``: each segment's 3-D centroid (over frames and markers) is
+    subtracted, which removes the rigid translation modes from the prior; the test truth is
+    centred the same way, so the raw MPJPE no longer includes the global depth offset.
+    """
+
+    none = "none"
+    center = "center"
+
+
+class SplitMode(str, Enum):
+    """``leave_one_out``: one fold per sequence, tested on it, trained on the others.
+    ``named``: one fold, tested on the sequences in ``split.test``, trained on the rest."""
+
+    leave_one_out = "leave_one_out"
+    named = "named"
+
+
+@dataclass
+class SegmentsConfig:
+    length: int = number(10, ge=2, le=1000)
+    stride: int = number(5, ge=1, le=1000)
+    normalize: Normalization = Normalization.none
+    # Training copies turned about the vertical axis; the paper added one turned by 90.
+    augment_angles_deg: list[float] = number(default_factory=lambda: [0.0, 90.0], ge=-360,
+                                             le=360, max_items=360)
+    # null: the prior is fitted on the fold's training segments stacked. N: they are cut
+    # and streamed to the prior's partial_fit N at a time, never all held (a prior that
+    # declares 'partial_fit', such as pca_gaussian); N must exceed the prior's K.
+    fit_chunk: Optional[int] = number(None, ge=1, le=10_000_000)
+
+
+@dataclass
+class SplitConfig:
+    mode: SplitMode = SplitMode.leave_one_out
+    test: list[str] = field(default_factory=list)
+
+
+@dataclass
+class MarkersConfig:
+    # A marker set (`bayesmotion plugins` lists them): the markers every clip is mapped to.
+    # null keeps each source's own points; a prior trained on one source and tested on
+    # another needs a set both map to, such as `common`.
+    set: Optional[str] = None
+    # Rescale every clip's bones to the mean lengths of the fold's training clips (people
+    # differ in size); off keeps each figure's own proportions.
+    normalize_bones: bool = False
+
+
+@dataclass
+class AnalysisConfig:
+    # How many of the modes the observation reduces least to report (paper Fig. 6).
+    n_least_reduced: int = number(3, ge=0, le=1000)
+    # The test sequence drawn in the figures; null takes the first fold's.
+    sequence: Optional[str] = None
+    n_prior_draws: int = number(3, ge=0, le=100)
+    # Consecutive overlapping segments blended for the Fig. 5 comparison.
+    n_figure_segments: int = number(3, ge=1, le=100)
+    # The 3-D figures are seen from this many degrees off the camera's azimuth.
+    view_offset_deg: float = number(60.0, ge=-360, le=360)
+    figures: bool = True
+
+
+@dataclass
+class VideoConfig:
+    # rendered: the test clips drawn by `video_renderer` (experiment=synthetic_video);
+    # file: the user's video at `path` (experiment=video).
+    source: str = "rendered"
+    # A video file or a folder of images, for source=file.
+    path: Optional[str] = None
+    # The rendered video's size in pixels (a real video has its own).
+    width: int = number(160, ge=16, le=4096)
+    height: int = number(128, ge=16, le=4096)
+    # The camera frames the test clip with this fraction of the image to spare per side.
+    margin: float = number(0.1, ge=0, lt=0.5)
+    # A real video's scale; null estimates it from the springs on frame 0 (units=pixels).
+    pixels_per_metre: Optional[float] = number(None, gt=0, le=1e6)
+    # Write the video's frames as an MP4 beside the figures.
+    write_mp4: bool = True
+    # A user's video is read up to this many frames (the rest is left out, with a warning)
+    # and refused if its frames would need more memory than max_gigabytes (as float64).
+    max_frames: int = number(10_000, ge=1, le=1_000_000)
+    max_gigabytes: float = number(4.0, gt=0, le=1024)
+
+
+@dataclass
+class OutputsConfig:
+    # Blend every test sequence into one track and write it (sequences/NAME.EXT).
+    sequences: bool = True
+    # The formats of the blended tracks: any of npz, csv, c3d.
+    formats: list[str] = items(lambda: ["npz", "csv", "c3d"], max_items=8)
+    # Fit the cylinder figure (constant limb lengths) to each track (on in the video
+    # experiments; about 1 s a clip on marker estimates, whose limbs stretch) ...
+    figure_fit: bool = False
+    # ... and write it as BVH (sequences/NAME.bvh).
+    bvh: bool = True
+
+
+@dataclass
+class ExperimentConfig:
+    seed: int = number(0, ge=0, lt=2 ** 63)
+    # BLAS threads of the run: 1 is fastest for a fold's small matrices (the default run
+    # takes a third of the compute time); null leaves the library's count (all cores),
+    # worth it only for batches of ~1e5 segments or more in one closed-form solve.
+    blas_threads: Optional[int] = number(1, ge=1, le=1024)
+    # Frames per second every source is resampled to (the paper worked at about 20).
+    fps: float = number(20.0, gt=0, le=1000)
+    # An npz file with `observations (N, R)` and optionally `mask (N, R)` to use instead of
+    # simulated observations, for example the estimates.npz of an earlier run.
+    observations_file: Optional[str] = None
+    markers: MarkersConfig = field(default_factory=MarkersConfig)
+    segments: SegmentsConfig = field(default_factory=SegmentsConfig)
+    split: SplitConfig = field(default_factory=SplitConfig)
+    analysis: AnalysisConfig = field(default_factory=AnalysisConfig)
+    outputs: OutputsConfig = field(default_factory=OutputsConfig)
+    source: Any = MISSING
+    # A second source to test on: the prior is trained on every clip of `source` and
+    # tested on every clip of `test_source` (split.test may pick some of them).
+    test_source: Any = None
+    prior: Any = MISSING
+    observation: Any = MISSING
+    # More observation models whose energies add to `observation`'s (paper Eq. 7), by a
+    # name of your choice: `+observation@observations.springs=springs
+    # observations.springs.path=clicks.csv`.
+    observations: dict[str, Any] = field(default_factory=dict)
+    solver: Any = MISSING
+    # The renderer an image observation predicts through (edge sensors: analytic_blur).
+    renderer: Any = None
+    # The renderer that draws the synthetic video from the truth (pyrender).
+    video_renderer: Any = None
+    video: VideoConfig = field(default_factory=VideoConfig)
+    # Observations (by their name under `observations`) left out in a second solve whose
+    # estimate is reported as `without_NAME`, e.g. [springs]: what the springs bring.
+    compare_without: list[str] = items(list, max_items=16)
+
+
+def store_schema() -> None:
+    """Store :class:`ExperimentConfig` in Hydra's ConfigStore as ``experiment_schema``."""
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(name="experiment_schema", node=ExperimentConfig)

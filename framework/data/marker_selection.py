@@ -1,0 +1,90 @@
+"""Marker sets: which markers a prior is trained on, taken from any source's points.
+
+A source gives the points its format has (a BVH file its joints and end sites, a C3D file
+its labelled markers). A marker set names the markers an experiment uses, the sticks that
+join them (for drawing and for the edge-sensor model), and, per *naming*, where each marker
+comes from in a source: one point of that name, or the mean of several points. A clip is
+mapped by the first naming whose points it has, so one set serves sources with different
+skeletons, and a prior trained on one source can be tested on another.
+
+Marker sets are contributed by plugins through the ``bayesmotion_marker_sets`` hook.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence, Union
+
+import numpy as np
+
+from bayesmotion.data.clip import Clip
+from bayesmotion.errors import ConfigError
+
+Origin = Union[str, tuple[str, ...]]
+
+
+@dataclass(frozen=True)
+class MarkerSet:
+    """A named list of markers with sticks and, per naming, their origin in a source.
+
+    Attributes:
+        name: what users select it by (``markers.set=NAME``).
+        markers: the marker names, in order.
+        sticks: pairs of marker names joined when drawn.
+        namings: naming name -> {marker: a source point name, or a tuple of point names
+            whose mean is the marker}.
+        description: one line for ``bayesmotion plugins``.
+    """
+
+    name: str
+    markers: tuple[str, ...]
+    sticks: tuple[tuple[str, str], ...]
+    namings: Mapping[str, Mapping[str, Origin]]
+    description: str = ""
+    _index: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if len(set(self.markers)) != len(self.markers):
+            raise ValueError(f"marker set '{self.name}': duplicate marker names")
+        for a, b in self.sticks:
+            if a not in self.markers or b not in self.markers:
+                raise ValueError(f"marker set '{self.name}': stick ({a}, {b}) names an "
+                                 f"unknown marker")
+        for naming, origins in self.namings.items():
+            missing = [m for m in self.markers if m not in origins]
+            if missing:
+                raise ValueError(f"marker set '{self.name}', naming '{naming}': no origin "
+                                 f"for {missing}")
+        self._index.update({m: i for i, m in enumerate(self.markers)})
+
+    @property
+    def stick_indices(self) -> tuple[tuple[int, int], ...]:
+        return tuple((self._index[a], self._index[b]) for a, b in self.sticks)
+
+    def naming_for(self, names: Sequence[str]) -> str | None:
+        """The first naming whose every point is among ``names``, or None."""
+        available = set(names)
+        for naming, origins in self.namings.items():
+            needed = {p for origin in origins.values()
+                      for p in ((origin,) if isinstance(origin, str) else origin)}
+            if needed <= available:
+                return naming
+        return None
+
+    def apply(self, clip: Clip) -> Clip:
+        """The clip's markers of this set (a marker from several points is their mean)."""
+        naming = self.naming_for(clip.marker_names)
+        if naming is None:
+            raise ConfigError("markers.set", f"clip '{clip.name}' ({clip.origin or 'no file'}) "
+                                             f"has none of the namings of marker set "
+                                             f"'{self.name}' ({', '.join(self.namings)}); its "
+                                             f"points are: {', '.join(clip.marker_names)}")
+        where = {name: i for i, name in enumerate(clip.marker_names)}
+        columns = []
+        for marker in self.markers:
+            origin = self.namings[naming][marker]
+            points = (origin,) if isinstance(origin, str) else origin
+            columns.append(clip.markers[:, [where[p] for p in points]].mean(axis=1))
+        return Clip(clip.name, np.stack(columns, axis=1), clip.fps, self.markers,
+                    self.stick_indices, clip.origin,
+                    dict(clip.metadata, marker_set=self.name, naming=naming))

@@ -1,0 +1,3 @@
+"""Cameras and image sequences: the orthographic image camera, and reading and writing video
+files, GIFs and image folders.
+"""

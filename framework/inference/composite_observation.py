@@ -1,0 +1,94 @@
+"""Several observation models at once: their energies add (paper Eq. 7).
+
+The experiment's ``observation`` plus every model under ``observations`` act as one model
+whose observed values are the parts' values side by side. Linear parts stack into one
+matrix, so the closed form stays exact for marker observations plus springs.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from bayesmotion.interfaces import Observation, ObservationBatch
+from bayesmotion.segments.cutting import SegmentLayout, SegmentSet
+
+
+class CompositeObservation(Observation):
+    """The concatenation of observation models; capabilities are those all parts share."""
+
+    name: ClassVar[str] = "composite"
+
+    def __init__(self, parts: list[Observation]) -> None:
+        super().__init__(None)
+        self.parts = parts
+        self.capabilities = frozenset.intersection(*(frozenset(p.capabilities) for p in parts))
+        self.name = "+".join(p.name for p in parts)
+
+    def _split(self, layout: SegmentLayout) -> list[slice]:
+        sizes = [len(p.noise_std(layout)) for p in self.parts]
+        edges = np.cumsum([0] + sizes)
+        return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+    @staticmethod
+    def _join(batches: list[ObservationBatch], parts: list[Observation],
+              layout: SegmentLayout) -> ObservationBatch:
+        noise = None
+        if any(b.noise_std is not None for b in batches):
+            noise = np.hstack([p.batch_noise_std(b, layout) for p, b in zip(parts, batches)])
+        return ObservationBatch(np.hstack([b.values for b in batches]),
+                                np.hstack([b.mask for b in batches]), noise)
+
+    def bind(self, context) -> None:
+        for part in self.parts:
+            part.bind(context)
+
+    def simulate(self, segments, layout, rng) -> ObservationBatch:
+        return self._join([p.simulate(segments, layout, rng) for p in self.parts],
+                          self.parts, layout)
+
+    def observe(self, test: SegmentSet, rng, frames) -> ObservationBatch:
+        return self._join([p.observe(test, rng, frames) for p in self.parts], self.parts,
+                          test.layout)
+
+    def _part_batches(self, batch: ObservationBatch, layout: SegmentLayout):
+        for part, columns in zip(self.parts, self._split(layout)):
+            yield part, ObservationBatch(
+                batch.values[:, columns], batch.mask[:, columns],
+                None if batch.noise_std is None else batch.noise_std[:, columns])
+
+    def energy(self, segments, batch, layout) -> np.ndarray:
+        """The parts' energies added (each part computes its own, however it does)."""
+        return sum(part.energy(segments, rows, layout)
+                   for part, rows in self._part_batches(batch, layout))
+
+    def energy_gradient(self, segments, batch, layout) -> np.ndarray:
+        """The parts' gradients added: no stacked Jacobian of every part is formed."""
+        return sum(part.energy_gradient(segments, rows, layout)
+                   for part, rows in self._part_batches(batch, layout))
+
+    def predict(self, segments, layout) -> np.ndarray:
+        return np.hstack([p.predict(segments, layout) for p in self.parts])
+
+    def noise_std(self, layout) -> np.ndarray:
+        return np.concatenate([p.noise_std(layout) for p in self.parts])
+
+    def matrix(self, layout) -> np.ndarray:
+        return np.vstack([p.matrix(layout) for p in self.parts])
+
+    def jacobian(self, segments, layout) -> np.ndarray:
+        blocks = [p.jacobian(segments, layout) for p in self.parts]
+        if all(b.ndim == 2 for b in blocks):
+            return np.vstack(blocks)
+        n = len(segments)
+        return np.concatenate([np.broadcast_to(b, (n,) + b.shape) if b.ndim == 2 else b
+                               for b in blocks], axis=1)
+
+    def casadi_predict(self, segment, layout):
+        import casadi
+
+        return casadi.vertcat(*(p.casadi_predict(segment, layout) for p in self.parts))
+
+    def view_direction(self):
+        return self.parts[0].view_direction()

@@ -1,0 +1,76 @@
+"""report.md: a short human-readable summary of a run's results.json."""
+
+from __future__ import annotations
+
+
+def _mm(value: float) -> str:
+    return f"{value:.1f}"
+
+
+def render(results: dict) -> str:
+    """Markdown for the run: plugins, data, prior, the paper's findings, metrics, figures."""
+    data, prior, plugins = results["data"], results["prior"], results["plugins"]
+    lines = [
+        "# bayesmotion run",
+        "",
+        "Plugins: " + ", ".join(f"{kind} `{name}`" for kind, name in plugins.items()) + ".",
+        "",
+        f"Data: {len(data['sequences'])} sequences from `{data['source']}` at "
+        f"{data['fps']:g} fps, {len(data['markers'])} markers, segments of "
+        f"{data['frames_per_segment']} frames every {data['stride']} "
+        f"(normalisation `{data['normalize']}`, training turned by "
+        f"{', '.join(f'{a:g}' for a in data['augment_angles_deg'])} degrees); "
+        f"{len(data['folds'])} fold(s), {data['train_segments_per_fold_mean']:.0f} training "
+        f"segments per fold on average, {data['test_segments']} test segments in all.",
+        "",
+        f"Prior `{prior['name']}` with K = {prior['n_components']}.",
+        "",
+    ]
+    findings = results.get("findings") or {}
+    if findings:
+        modes = findings["least_reduced_modes_first_fold"]
+        lines += [
+            "## What one view can see (paper section 3)",
+            "",
+            f"- Median share of modes whose variance the observation reduces below a tenth of "
+            f"the prior's: {findings['median_fraction_of_modes_reduced_below_tenth']:.0%}; "
+            f"below half: {findings['median_fraction_of_modes_reduced_below_half']:.0%}.",
+            f"- log10 of the posterior-to-prior volume ratio: "
+            f"{findings['log10_volume_ratio_mean']:.1f} on average over the folds "
+            f"(from {findings['log10_volume_ratio_range'][0]:.1f} to "
+            f"{findings['log10_volume_ratio_range'][1]:.1f}).",
+            "- Least-reduced modes (first fold): " + "; ".join(
+                f"mode {m['mode']} keeps {m['reduction']:.0%} of its variance, "
+                f"{m['rigid_depth_share']:.0%} of it a rigid translation along the line of "
+                f"sight" for m in modes) + ".",
+            f"- The direction the view leaves most uncertain (the top eigenvector of the "
+            f"posterior covariance) is "
+            f"{findings['most_uncertain_axis_rigid_depth_share_mean']:.0%} "
+            f"a rigid translation along the line of sight on average, with a posterior "
+            f"standard deviation of {findings['most_uncertain_axis_std_m_mean']:.2f} m.",
+            "",
+        ]
+    lines += ["## Reconstruction error", "",
+              "| estimator | MPJPE (mm) | depth-aligned MPJPE (mm) |", "| --- | ---: | ---: |"]
+    for name, metric in results["metrics"].items():
+        lines.append(f"| {name} | {_mm(metric['mpjpe_mm'])} | "
+                     f"{_mm(metric['mpjpe_depth_aligned_mm'])} |")
+    names = list(results["metrics"])
+    if not names:
+        lines += ["", "No truth (a user's video): no reconstruction error."]
+    else:
+        lines += ["", "Per test sequence (depth-aligned MPJPE, mm):", "",
+                  "| sequence | " + " | ".join(names) + " |",
+                  "| --- |" + " ---: |" * len(names)]
+        for sequence in results["metrics"][names[0]]["per_sequence"]:
+            row = [_mm(results["metrics"][n]["per_sequence"][sequence]["mpjpe_depth_aligned_mm"])
+                   for n in names]
+            lines.append(f"| {sequence} | " + " | ".join(row) + " |")
+    timings = results["timings"]
+    lines += ["", f"Timings: fit {timings['fit_s']:.2f} s, solve {timings['solve_s']:.3f} s "
+                  f"for {timings['segments_solved']} segments, total {timings['total_s']:.1f} s.",
+              ""]
+    if results.get("figures"):
+        lines += ["## Figures", ""] + [f"![{path}]({path})" for path in results["figures"]]
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,145 @@
+"""Whole sequences out of a run: blended tracks, the fitted figure, exports, Fig. 7, video.
+
+Per test sequence (DESIGN section 1, "Whole sequences"): the overlapped segment estimates
+are blended into one ``(T, M, 3)`` track with each segment's depth offset set for
+continuity (:mod:`bayesmotion.segments.sequences`), the cylinder figure is fitted to it
+(:mod:`bayesmotion.outputs.body_fit`), and both are written in the field's formats under
+``sequences/``: the markers as npz, CSV and C3D, the figure as BVH. Where the experiment
+observed video (``video`` in the fold's context), the paper's Fig. 7 strips and a
+side-by-side MP4 go to ``figures/``.
+
+The numbers come back for results.json: per sequence the MPJPE of the blended track and of
+the fitted figure against the truth (raw, and with one depth offset for the whole sequence
+removed: what continuity leaves), and the figure's fit residual.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bayesmotion.progress import progress
+
+log = logging.getLogger(__name__)
+
+#: scipy's relative tolerances for the figure fit: the tracks it is fitted to are estimates
+#: with errors of centimetres, so stopping at a relative change of 1e-6 leaves the fitted
+#: figure within micrometres of its exact least-squares optimum, at a fraction of the cost.
+FIT_TOLERANCE = 1e-6
+
+
+def _depth_aligned_error_mm(estimate: np.ndarray, truth: np.ndarray,
+                            view: np.ndarray | None) -> tuple[float | None, float | None]:
+    """Mean per-joint error (mm) raw, and after removing one depth offset per sequence;
+    None where there is no truth (a user's video)."""
+    seen = np.all(np.isfinite(estimate), axis=-1) & np.all(np.isfinite(truth), axis=-1)
+    if not seen.any():
+        return None, None
+    difference = np.where(seen[..., None], estimate - truth, 0.0)
+    raw = float(np.linalg.norm(difference, axis=-1)[seen].mean() * 1000.0)
+    if view is None:
+        return raw, raw
+    offset = float((difference @ view)[seen].mean())
+    aligned = float(np.linalg.norm(difference - offset * view, axis=-1)[seen].mean() * 1000.0)
+    return raw, aligned
+
+
+def check_outputs_config(outputs: Any) -> None:
+    """Refuse unknown export formats before any work is done."""
+    from bayesmotion.errors import ConfigError
+    from bayesmotion.outputs.marker_export import EXPORT_FORMATS
+
+    known = [f.lstrip(".") for f in EXPORT_FORMATS]
+    unknown = [f for f in outputs.formats if str(f).lower().lstrip(".") not in known]
+    if unknown:
+        raise ConfigError("outputs.formats", f"unknown format(s) {unknown}; choose from "
+                                             f"{', '.join(known)}")
+
+
+def sequence_tracks(state, name: str = "bayes") -> dict[str, tuple[np.ndarray, Any]]:
+    """Per test sequence, the blended track ``(T, M, 3)`` of estimator ``name`` and its fold."""
+    from bayesmotion.segments.sequences import assemble_all
+
+    tracks = {}
+    for fold in state.folds:
+        frames = {n: state.test_clips[n].n_frames for n in dict.fromkeys(fold.test.sequence)}
+        view = state.observation.view_direction()
+        assembled = assemble_all(fold.estimates[name], fold.test.sequence, fold.test.start,
+                                 state.layout, frames,
+                                 np.array([0.0, 1.0, 0.0]) if view is None else view)
+        for sequence, track in assembled.items():
+            tracks[sequence] = (track, fold)
+    return tracks
+
+
+def write_sequence_outputs(state, run_dir: Path) -> tuple[dict, list[Path]]:
+    """Write every test sequence's track, figure and (for video) Fig. 7 and MP4; return the
+    numbers for results.json and the figure files written."""
+    from bayesmotion.outputs.marker_export import write_markers
+    from bayesmotion.outputs.body_fit import FigureModel, fit_figure
+
+    options = state.cfg.outputs
+    view = state.observation.view_direction()
+    folder = run_dir / "sequences"
+    summary: dict[str, dict] = {}
+    figures: list[Path] = []
+    model = None
+    if options.figure_fit and state.layout.sticks:
+        model = FigureModel.from_sticks(state.layout.marker_names, state.layout.sticks)
+    for sequence, (track, fold) in progress(sequence_tracks(state).items(),
+                                            desc="sequences", unit="sequence"):
+        clip = state.test_clips[sequence]
+        item: dict[str, Any] = {"frames": int(track.shape[0])}
+        truth = clip.markers
+        raw, aligned = _depth_aligned_error_mm(track, truth, view)
+        item.update(track_mpjpe_mm=raw, track_mpjpe_sequence_aligned_mm=aligned)
+        for extension in options.formats:
+            suffix = str(extension).lower().lstrip(".")
+            write_markers(folder / f"{sequence}.{suffix}", track, clip.marker_names, clip.fps)
+        figure_markers = None
+        covered = np.all(np.isfinite(track), axis=(1, 2))
+        if model is not None and covered.any():
+            # The frames some segment covers (a clip's last few may be left over): the
+            # figure is fitted to those, and the BVH holds them.
+            fitted = fit_figure(track[covered], model, clip.fps, tolerance=FIT_TOLERANCE)
+            figure_markers = np.full_like(track, np.nan)
+            figure_markers[covered] = fitted.positions()
+            raw, aligned = _depth_aligned_error_mm(figure_markers, truth, view)
+            item.update(figure_mpjpe_mm=raw, figure_mpjpe_sequence_aligned_mm=aligned,
+                        figure_fit_rms_mm=1000.0 * fitted.rms,
+                        figure_lengths_m=fitted.lengths.tolist(),
+                        figure_fit_s=fitted.seconds)
+            if options.bvh:
+                from bayesmotion.outputs.bvh_writer import write_bvh
+
+                write_bvh(folder / f"{sequence}.bvh", fitted)
+        context = fold.context
+        if context is not None and sequence in context.frames:
+            figures += _video_figures(state, run_dir, sequence, context, track,
+                                      figure_markers, truth)
+        summary[sequence] = item
+    return summary, figures
+
+
+def _video_figures(state, run_dir: Path, sequence: str, context, track: np.ndarray,
+                   figure_markers: np.ndarray | None, truth: np.ndarray) -> list[Path]:
+    from bayesmotion.outputs import video_panels as video_figures
+
+    frames = context.frames[sequence]
+    covered = np.all(np.isfinite(track), axis=(1, 2))
+    keep = np.flatnonzero(covered)
+    if not len(keep):
+        return []
+    renderer = state.plugins["video_renderer"].make() if "video_renderer" in state.plugins \
+        else None
+    drawn = figure_markers if figure_markers is not None else track
+    views = video_figures.panels(frames[keep], track[keep], drawn[keep], state.layout.sticks,
+                                 context.camera, renderer, truth[keep])
+    written = video_figures.write_fig7(run_dir / "figures", views)
+    if state.cfg.video.write_mp4:
+        written.append(video_figures.write_side_by_side(
+            run_dir / "figures" / f"{sequence}_side_by_side.mp4", views, float(state.cfg.fps)))
+    return written
