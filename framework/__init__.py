@@ -42,17 +42,24 @@ _PUBLIC = {
     "ObservationContext": "bayesmotion.interfaces",
     "SensorGrid": "bayesmotion.interfaces",
     "Solution": "bayesmotion.interfaces",
+    "Capability": "bayesmotion.capabilities",
     # Config fields with declared bounds.
     "number": "bayesmotion.config.checks",
     "items": "bayesmotion.config.checks",
     # Data.
     "Clip": "bayesmotion.data.clip",
     "MarkerSet": "bayesmotion.data.marker_selection",
+    "MarkerNaming": "bayesmotion.data.marker_selection",
+    "sided_origins": "bayesmotion.data.marker_selection",
     "FileSource": "bayesmotion.data.file_source",
     "FileSourceConfig": "bayesmotion.data.file_source",
     "ParsedMotion": "bayesmotion.data.file_source",
     "SegmentLayout": "bayesmotion.segments.cutting",
+    "SegmentSet": "bayesmotion.segments.cutting",
+    "PcaBasis": "bayesmotion.inference.pca_basis",
     "ImageCamera": "bayesmotion.imaging.camera",
+    "camera_axes": "bayesmotion.imaging.camera",
+    "projection_matrix": "bayesmotion.imaging.camera",
     # Errors a plugin raises for what a user got wrong.
     "BayesmotionError": "bayesmotion.errors",
     "ConfigError": "bayesmotion.errors",
@@ -63,10 +70,20 @@ _PUBLIC = {
     "CapabilityError": "bayesmotion.errors",
 }
 
-__all__ = ["__version__", *_PUBLIC]
+#: Public modules: opening a user's files without hanging, exhausting memory or a traceback
+#: (every source reading its own format needs it).
+_PUBLIC_MODULES = {
+    "input_files": "bayesmotion.data.input_files",
+}
+
+__all__ = ["__version__", *_PUBLIC, *_PUBLIC_MODULES]
 
 
 def __getattr__(name: str) -> Any:
+    if name in _PUBLIC_MODULES:
+        value = import_module(_PUBLIC_MODULES[name])
+        globals()[name] = value
+        return value
     module = _PUBLIC.get(name)
     if module is None:
         raise AttributeError(f"module 'bayesmotion' has no attribute '{name}'")
@@ -76,4 +93,4 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_PUBLIC))
+    return sorted(set(globals()) | set(_PUBLIC) | set(_PUBLIC_MODULES))

@@ -1,11 +1,106 @@
-"""Capability checks: refuse an impossible plugin combination before any work is done."""
+"""Capabilities: one vocabulary of what a plugin can do, and the combination checks.
+
+A plugin declares ``capabilities`` (the words it offers) and ``requires`` (per other kind,
+the words it needs from the plugin selected there). Every word comes from one vocabulary,
+:data:`BUILT_IN` plus what plugins add through the hook ``bayesmotion_capabilities``, so a
+misspelt word (``"gaussain"``) makes its plugin broken, naming the word, instead of
+silently never matching. The checks then refuse an impossible combination before any work.
+"""
 
 from __future__ import annotations
 
-from typing import Mapping
+from dataclasses import dataclass
+from typing import Iterable, Mapping
 
 from bayesmotion.errors import CapabilityError
-from bayesmotion.interfaces import Plugin
+from bayesmotion.interfaces import KINDS, Plugin
+
+
+@dataclass(frozen=True)
+class Capability:
+    """A word of the vocabulary: what a plugin of ``kind`` that declares ``name`` offers."""
+
+    kind: str
+    name: str
+    meaning: str
+
+
+BUILT_IN: tuple[Capability, ...] = (
+    Capability("source", "markers", "clips of 3-D marker trajectories"),
+    Capability("source", "sticks", "clips carry the sticks that join their markers"),
+    Capability("prior", "gaussian", "one Gaussian over the coefficients (gaussian_mixture() "
+                                    "with C = 1)"),
+    Capability("prior", "gaussian_mixture", "gaussian_mixture() is the exact prior"),
+    Capability("prior", "sampling", "sample() draws coefficients"),
+    Capability("prior", "density", "log_density() is a normalised log density"),
+    Capability("prior", "gradient", "energy_gradient() is analytic"),
+    Capability("prior", "casadi", "casadi_energy() gives the energy as a CasADi expression"),
+    Capability("prior", "partial_fit", "partial_fit() learns from a stream of chunks"),
+    Capability("observation", "linear", "y = P x + e with a constant matrix()"),
+    Capability("observation", "gaussian_noise", "independent Gaussian noise of noise_std() "
+                                                "per observed value"),
+    Capability("observation", "gradient", "jacobian() is analytic"),
+    Capability("observation", "casadi", "casadi_predict() gives f(x) as a CasADi expression"),
+    Capability("observation", "images", "observes video frames, given through bind()"),
+    Capability("renderer", "images", "render() draws grey images"),
+    Capability("renderer", "sensors", "responses() predicts edge-sensor responses"),
+    Capability("renderer", "gradient", "responses_jacobian() is analytic"),
+    Capability("renderer", "casadi", "casadi_responses() gives the responses as a CasADi "
+                                     "expression"),
+    Capability("solver", "iterative", "minimises the energy of Eq. 7 step by step"),
+    Capability("solver", "multi_start", "starts from several points and keeps the best"),
+    Capability("solver", "constraints", "honours constraints (bone lengths, joint limits)"),
+    Capability("solver", "batched", "solves all segments in one batched computation"),
+    Capability("solver", "exact", "the exact posterior, not an approximation"),
+)
+
+
+class Vocabulary:
+    """The capability words per plugin kind, with their meanings."""
+
+    def __init__(self, words: Iterable[Capability] = BUILT_IN) -> None:
+        self._words: dict[str, dict[str, str]] = {kind: {} for kind in KINDS}
+        for word in words:
+            problem = self.add(word)
+            if problem:
+                raise ValueError(problem)
+
+    def add(self, word: object) -> str | None:
+        """Add one word; why it cannot be added (not a :class:`Capability`, an unknown
+        kind, not an identifier, the same word with another meaning), or None."""
+        if not isinstance(word, Capability):
+            return f"{word!r} is not a bayesmotion.Capability"
+        if word.kind not in self._words:
+            return (f"capability '{word.name}' is for an unknown plugin kind '{word.kind}' "
+                    f"(kinds: {', '.join(KINDS)})")
+        if not (isinstance(word.name, str) and word.name.isidentifier()):
+            return f"capability {word.name!r} must be an identifier string"
+        known = self._words[word.kind].get(word.name)
+        if known is not None and known != word.meaning:
+            return (f"{word.kind} capability '{word.name}' already means '{known}'")
+        self._words[word.kind][word.name] = str(word.meaning)
+        return None
+
+    def words(self, kind: str) -> dict[str, str]:
+        """``word -> meaning`` for plugins of ``kind``."""
+        return dict(self._words[kind])
+
+    def unknown(self, kind: str, declared: Iterable[str]) -> list[str]:
+        """The declared words that are not in the vocabulary of ``kind``, sorted."""
+        return sorted(set(declared) - set(self._words.get(kind, {})))
+
+    def problem(self, cls: type[Plugin]) -> str | None:
+        """Why the words ``cls`` declares or requires are not all known, or None."""
+        unknown = self.unknown(cls.kind, cls.capabilities)
+        if unknown:
+            return (f"{cls.__name__} declares unknown {cls.kind} capabilities "
+                    f"{_listing(unknown)}; known: {_listing(self._words[cls.kind])}")
+        for other, needed in cls.requires.items():
+            unknown = self.unknown(other, needed)
+            if unknown:
+                return (f"{cls.__name__} requires unknown {other} capabilities "
+                        f"{_listing(unknown)}; known: {_listing(self._words[other])}")
+        return None
 
 
 def combination_problems(selected: Mapping[str, type[Plugin]]) -> list[str]:
@@ -39,7 +134,7 @@ def check_combination(selected: Mapping[str, type[Plugin]]) -> None:
         raise CapabilityError("impossible plugin combination: " + "; ".join(problems))
 
 
-def _listing(capabilities: frozenset[str] | set[str]) -> str:
+def _listing(capabilities: Iterable[str]) -> str:
     names = sorted(capabilities)
     return ", ".join(f"'{name}'" for name in names)
 

@@ -62,6 +62,31 @@ def bayesmotion_marker_sets() -> list:
 
 
 @hookspec
+def bayesmotion_capabilities() -> list:
+    """Return capability words (:class:`bayesmotion.Capability`: kind, name, meaning) this
+    module's plugins declare or require beyond the built-in vocabulary.
+
+    Every word a plugin declares in ``capabilities`` or names in ``requires`` must be in the
+    vocabulary, so that a misspelt one is an error instead of a requirement that silently
+    never matches. Words are collected from every module before any plugin class is
+    checked; the same word with another meaning is refused.
+    """
+
+
+@hookspec
+def bayesmotion_marker_namings() -> list:
+    """Return namings (:class:`bayesmotion.MarkerNaming`) for marker sets that any plugin
+    provides: how this module's points map to that set's markers.
+
+    A source plugin adds its format's naming to a shared set this way (``common``, the
+    markers every skeleton maps to) instead of the set's plugin knowing every format. They
+    are attached once every plugin is discovered, in discovery order after the set's own; a
+    naming for a set no plugin provides, or one that leaves a marker without an origin, is
+    listed as broken.
+    """
+
+
+@hookspec
 def bayesmotion_run_complete(run_dir: Path, results: dict[str, Any]) -> None:
     """Called after a run has written its outputs into ``run_dir``.
 

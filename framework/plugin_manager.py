@@ -24,9 +24,10 @@ from typing import Any
 import pluggy
 
 from bayesmotion import hookspecs
+from bayesmotion.capabilities import Vocabulary
 from bayesmotion.errors import ConfigError, PluginError
 from bayesmotion.interfaces import KINDS, Plugin, PluginConfig
-from bayesmotion.data.marker_selection import MarkerSet
+from bayesmotion.data.marker_selection import MarkerNaming, MarkerSet
 
 log = logging.getLogger(__name__)
 
@@ -71,6 +72,15 @@ class PluginRegistry:
         self._plugins: dict[str, dict[str, PluginInfo]] = {kind: {} for kind in KINDS}
         self.broken: list[BrokenPlugin] = []
         self.marker_sets: dict[str, tuple[MarkerSet, str]] = {}   # name -> (set, distribution)
+        self._namings: list[tuple[Any, str]] = []
+        self.vocabulary = Vocabulary()
+
+    def add_capability(self, word: Any, distribution: str) -> None:
+        """Add one capability word to the vocabulary; a bad one is recorded as broken."""
+        problem = self.vocabulary.add(word)
+        if problem:
+            self.broken.append(BrokenPlugin(str(getattr(word, "name", word)), distribution,
+                                            problem))
 
     def add_marker_set(self, marker_set: Any, distribution: str) -> None:
         """Register one marker set; an invalid or duplicate one is recorded as broken."""
@@ -85,6 +95,30 @@ class PluginRegistry:
             return
         self.broken.append(BrokenPlugin(label, distribution, problem))
 
+    def add_marker_naming(self, naming: Any, distribution: str) -> None:
+        """Keep one naming until every set is known (:meth:`attach_namings`)."""
+        self._namings.append((naming, distribution))
+
+    def attach_namings(self) -> None:
+        """Attach the namings plugins gave for marker sets, in discovery order; one for an
+        unknown set, a duplicate or an incomplete one is recorded as broken."""
+        for naming, distribution in self._namings:
+            label = str(getattr(naming, "name", naming))
+            if not isinstance(naming, MarkerNaming):
+                problem = f"{naming!r} is not a bayesmotion.MarkerNaming"
+            elif naming.marker_set not in self.marker_sets:
+                problem = (f"naming '{naming.name}' is for marker set '{naming.marker_set}', "
+                           f"which no installed plugin provides")
+            else:
+                marker_set, owner = self.marker_sets[naming.marker_set]
+                try:
+                    self.marker_sets[naming.marker_set] = (marker_set.with_naming(naming), owner)
+                    continue
+                except ValueError as exc:
+                    problem = str(exc)
+            self.broken.append(BrokenPlugin(label, distribution, problem))
+        self._namings.clear()
+
     def marker_set(self, name: str) -> MarkerSet:
         """The marker set called ``name``; an unknown name lists the available ones."""
         try:
@@ -97,7 +131,7 @@ class PluginRegistry:
     def add(self, cls: type, distribution: str, module: str = "") -> None:
         """Register one plugin class; an invalid or duplicate one is recorded as broken."""
         label = getattr(cls, "name", getattr(cls, "__name__", repr(cls)))
-        problem = _class_problem(cls)
+        problem = _class_problem(cls) or self.vocabulary.problem(cls)
         if problem is None and cls.name in self._plugins[cls.kind]:
             other = self._plugins[cls.kind][cls.name]
             problem = (f"{cls.kind} name '{cls.name}' is already provided by "
@@ -131,6 +165,13 @@ class PluginRegistry:
 
     def names(self, kind: str) -> list[str]:
         return sorted(self._plugins[kind])
+
+    def providing(self, kind: str, capability: str) -> str:
+        """The installed plugins of ``kind`` that declare ``capability``, for a hint in an
+        error message (``"edge_sensors"``, ``"none is installed"``)."""
+        names = [name for name in self.names(kind)
+                 if capability in self._plugins[kind][name].cls.capabilities]
+        return ", ".join(names) or "none is installed"
 
     def __iter__(self) -> Iterator[PluginInfo]:
         for kind in KINDS:
@@ -256,6 +297,7 @@ def discover(environment: dict[str, str] | None = None) -> PluginRegistry:
     own_only = bool(environment.get(AUTOLOAD_VAR))
     sources = list(_entry_point_modules(registry, own_only)) + list(
         _environment_modules(registry, environment.get(ENV_VAR)))
+    loaded: list[tuple[str, str, Any]] = []
     for name, distribution, module in sources:
         if registry.manager.is_registered(module):
             continue
@@ -268,12 +310,22 @@ def discover(environment: dict[str, str] | None = None) -> PluginRegistry:
             registry.broken.append(BrokenPlugin(name, distribution,
                                                 f"{type(exc).__name__}: {exc}"))
             continue
+        loaded.append((name, distribution, module))
+        for word in _call_hook(registry, module, name, distribution,
+                               "bayesmotion_capabilities") or []:
+            registry.add_capability(word, distribution)
+    # Every module's words are known before any class is checked against the vocabulary.
+    for name, distribution, module in loaded:
         classes = _call_hook(registry, module, name, distribution, "bayesmotion_plugins")
         for cls in classes or []:
             registry.add(cls, distribution, getattr(module, "__name__", name))
         for marker_set in _call_hook(registry, module, name, distribution,
                                      "bayesmotion_marker_sets") or []:
             registry.add_marker_set(marker_set, distribution)
+        for naming in _call_hook(registry, module, name, distribution,
+                                 "bayesmotion_marker_namings") or []:
+            registry.add_marker_naming(naming, distribution)
+    registry.attach_namings()
     return registry
 
 

@@ -1,7 +1,7 @@
 """Prior ``gmm``: a mixture of Gaussians over the PCA coefficients of motion segments.
 
 ``p(alpha) = sum_c pi_c N(alpha; mu_c, Sig_c)`` (DESIGN section 1, "Mixture prior"). The
-basis is the ``pca_gaussian`` prior's (fitted inside, by composition), so ``mean_``,
+basis is a :class:`bayesmotion.PcaBasis`, as the ``pca_gaussian`` prior's, so ``mean_``,
 ``basis_``, ``variances_``, ``singular_values_`` and ``explained_variance_ratio_`` mean the
 same as there; the mixture is then fitted on the training coefficients by scikit-learn's
 :class:`~sklearn.mixture.GaussianMixture` (EM with k-means initialisation).
@@ -41,11 +41,8 @@ import numpy as np
 from scipy.linalg import solve_triangular
 from scipy.special import logsumexp
 
-from bayesmotion.config.checks import number
-from bayesmotion.errors import ConfigError
-from bayesmotion.hookspecs import hookimpl
-from bayesmotion.interfaces import GaussianMixture, PluginConfig, Prior
-from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion import (ConfigError, GaussianMixture, PcaBasis, PluginConfig, Prior, hookimpl,
+                         number)
 
 log = logging.getLogger(__name__)
 
@@ -131,18 +128,12 @@ class GmmPrior(Prior):
         covariance_type = _enum(CovarianceType, cfg.covariance_type, "prior.covariance_type")
         _enum(MixtureEstimate, cfg.estimate, "prior.estimate")
 
-        pca = PcaGaussianPrior(PcaGaussianConfig(
-            plugin="pca_gaussian", n_components=cfg.n_components,
-            explained_variance=cfg.explained_variance)).fit(segments)
-        self.mean_ = pca.mean_
-        self.basis_ = pca.basis_
-        self.variances_ = pca.variances_
-        self.singular_values_ = pca.singular_values_
-        self.explained_variance_ratio_ = pca.explained_variance_ratio_
-        self.n_samples_ = pca.n_samples_
+        pca = PcaBasis(cfg.n_components, cfg.explained_variance, key="prior").fit(segments)
+        for name, value in pca.state().items():
+            setattr(self, name, value)
         n_samples = pca.n_samples_
         scale = np.sqrt(self.variances_)
-        whitened = pca.encode(segments) / scale
+        whitened = self.encode(segments) / scale
         # log|d alpha / d z|: converts whitened log-likelihoods to coefficient space.
         log_jacobian = float(np.sum(np.log(scale)))
 
@@ -289,7 +280,12 @@ class GmmPrior(Prior):
         return white * self._scale
 
     def gaussian_mixture(self) -> GaussianMixture:
-        return GaussianMixture(self.weights_, self.means_, self.covariances_)
+        estimate = _enum(MixtureEstimate, self.config.estimate, "prior.estimate")
+        return GaussianMixture(self.weights_, self.means_, self.covariances_, estimate.value)
+
+    def learnt_arrays(self) -> dict[str, np.ndarray]:
+        return {"variances": self.variances_, "singular_values": self.singular_values_,
+                "mixture_weights": self.weights_, "bic": self.bic_}
 
 
 def _full_covariances(model, covariance_type: CovarianceType, k: int) -> np.ndarray:

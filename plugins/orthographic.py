@@ -8,18 +8,13 @@ every marker of every frame of a segment, ``y = P x + e`` (DESIGN section 1).
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
 
-from bayesmotion.config.checks import number
-from bayesmotion.imaging.camera import camera_axes
-from bayesmotion.errors import ConfigError
-from bayesmotion.hookspecs import hookimpl
-from bayesmotion.interfaces import Observation, ObservationBatch, PluginConfig
-from bayesmotion.segments.cutting import SegmentLayout
+from bayesmotion import (ConfigError, Observation, ObservationBatch, PluginConfig, SegmentLayout,
+                         camera_axes, hookimpl, number, projection_matrix)
 
 
 @dataclass
@@ -34,16 +29,6 @@ class OrthographicConfig(PluginConfig):
     missing_markers: list[str] = field(default_factory=list)
     # Probability that a marker is missing in a frame, independently (occlusion).
     missing_fraction: float = number(0.0, ge=0, lt=1)
-
-
-@functools.lru_cache(maxsize=32)
-def projection_matrix(n_points: int, azimuth_deg: float) -> np.ndarray:
-    """``P (2 n, 3 n)``: image x and z of each of n points; cached (iterative solvers ask for
-    it at every step), and read-only so no caller can change the cached copy."""
-    right, _, up = camera_axes(azimuth_deg)
-    matrix = np.kron(np.eye(n_points), np.stack([right, up]))
-    matrix.setflags(write=False)
-    return matrix
 
 
 class OrthographicObservation(Observation):

@@ -1,29 +1,19 @@
 """Prior ``pca_gaussian``: the paper's Gaussian over PCA coefficients of motion segments.
 
-Stack the N training segments, subtract their mean, take the thin SVD
-``X - m = U S V^T`` and keep K columns of U (the basis motions); the coefficients are
-Gaussian with variances ``s_k^2 / (N - 1)`` (DESIGN section 1). ``partial_fit`` gets the same
-prior from a stream of chunks, through the running mean and scatter
-(bayesmotion.inference.streaming_pca), for training sets too large to stack.
+The basis is :class:`bayesmotion.PcaBasis` (the thin SVD of the centred training segments,
+K modes kept); the coefficients are Gaussian with the modes' variances ``s_k^2 / (N - 1)``.
+``partial_fit`` gets the same prior from a stream of chunks, for training sets too large to
+stack.
 """
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
 from typing import ClassVar, Optional
 
 import numpy as np
 
-from bayesmotion.config.checks import number
-from bayesmotion.errors import ConfigError
-from bayesmotion.hookspecs import hookimpl
-from bayesmotion.interfaces import GaussianMixture, PluginConfig, Prior
-
-log = logging.getLogger(__name__)
-
-# Modes whose variance is below this fraction of the largest are numerically absent.
-RANK_TOLERANCE = 1e-12
+from bayesmotion import GaussianMixture, PcaBasis, PluginConfig, Prior, hookimpl, number
 
 
 @dataclass
@@ -37,9 +27,10 @@ class PcaGaussianConfig(PluginConfig):
 class PcaGaussianPrior(Prior):
     """Gaussian prior over the coefficients of a PCA basis of motion segments.
 
-    Learnt state: ``mean_ (D,)``, ``basis_ (D, K)``, ``variances_ (K,)``,
-    ``singular_values_ (min(N, D),)``, ``explained_variance_ratio_``, ``n_samples_``; after
-    :meth:`partial_fit` also ``accumulator_`` (the running mean and ``D x D`` scatter).
+    Learnt state: the basis's (``mean_ (D,)``, ``basis_ (D, K)``, ``variances_ (K,)``,
+    ``singular_values_ (min(N, D),)``, ``explained_variance_ratio_``, ``n_samples_``),
+    ``pca_`` (the :class:`bayesmotion.PcaBasis` itself) and ``accumulator_`` (the running
+    mean and ``D x D`` scatter after :meth:`partial_fit`, else ``None``).
     Fitted at once (:meth:`fit`, the SVD) or from a stream of chunks (:meth:`partial_fit`,
     capability ``"partial_fit"``).
     """
@@ -52,114 +43,39 @@ class PcaGaussianPrior(Prior):
 
     def fit(self, segments: np.ndarray, rng: np.random.Generator | None = None
             ) -> "PcaGaussianPrior":
-        """The thin SVD of the centred training segments ``(N, D)``; returns ``self``.
-
-        Discards the running statistics of any earlier :meth:`partial_fit` calls.
-        """
-        segments = np.asarray(segments, dtype=np.float64)
-        n_samples, dim = segments.shape
-        if n_samples < 2:
-            raise ConfigError("segments", f"the prior needs at least 2 training segments, "
-                                          f"got {n_samples}")
-        mean = segments.mean(axis=0)
-        _, singular_values, vt = np.linalg.svd(segments - mean, full_matrices=False)
-        self.accumulator_ = None
-        return self._set_fitted_state(mean, singular_values, vt.T, n_samples)
+        """The thin SVD of the centred training segments ``(N, D)``
+        (:meth:`bayesmotion.PcaBasis.fit`); returns ``self``. Discards the running
+        statistics of any earlier :meth:`partial_fit` calls."""
+        self.pca_ = self._basis().fit(segments)
+        return self._take(self.pca_)
 
     def partial_fit(self, segments: np.ndarray, rng: np.random.Generator | None = None
                     ) -> "PcaGaussianPrior":
-        """Add a chunk of training segments ``(n, D)`` to the running mean and scatter
-        (:class:`~bayesmotion.inference.streaming_pca.ScatterAccumulator`: centred chunk statistics
-        merged by Chan, Golub and LeVeque's pairwise update, never raw sums of squares) and
-        refit from them; returns ``self``.
+        """Add a chunk of training segments ``(n, D)`` and refit from every segment seen so
+        far, as :meth:`fit` would on them stacked (:meth:`bayesmotion.PcaBasis.partial_fit`
+        says how, what it refuses, and its numerical caveat); returns ``self``."""
+        if getattr(self, "pca_", None) is None:
+            self.pca_ = self._basis()
+        # Kept before the call: a call refused for too few segments keeps its chunk.
+        return self._take(self.pca_.partial_fit(segments))
 
-        After every call the prior is fitted on every segment seen so far, as :meth:`fit`
-        would be on them stacked (the same attributes, the same choice of K, the same
-        errors: a fixed K needs more segments seen than K; a call refused for that keeps
-        its chunk, so the next one can succeed), like scikit-learn's ``IncrementalPCA``.
-        A chunk of another D, an empty one, or one with NaN or infinite values is refused
-        (``ValueError``) and leaves the state as it was. :meth:`fit` keeps no scatter, so
-        ``partial_fit`` after ``fit`` is refused rather than silently forgetting the data.
+    def _basis(self) -> PcaBasis:
+        return PcaBasis(self.config.n_components, self.config.explained_variance, key="prior")
 
-        Memory is ``D^2`` numbers whatever the number of segments; each call costs one
-        eigendecomposition of the ``D x D`` scatter besides the chunk's ``n D^2``, so
-        chunks of many thousands of rows amortise it. Axes come with their
-        largest-magnitude entry positive (:meth:`fit` keeps the SVD's signs).
-
-        Numerical caveat: the eigendecomposition of the scatter ``(X - m)^T (X - m)``
-        squares the condition number that the SVD of ``X - m`` works with. A variance
-        ``v_k`` comes out with an absolute error of about ``eps * v_1`` (the SVD: about
-        ``eps * sqrt(v_1 v_k)``), so modes below about ``1e-8 v_1`` lose relative
-        accuracy, and modes below the rank tolerance (``1e-12 v_1``) are counted as absent
-        by both. On the embedded clips (K = 50 modes over 3.3 decades of variance) the
-        two agree to about 1e-13 (tests/test_streaming_prior.py checks 1e-8).
-        """
-        from bayesmotion.inference.streaming_pca import ScatterAccumulator
-
-        chunk = np.asarray(segments, dtype=np.float64)
-        accumulator = getattr(self, "accumulator_", None)
-        if accumulator is None and hasattr(self, "mean_"):
-            raise ValueError(
-                f"prior '{self.name}' was fitted by fit(), which keeps no running scatter, "
-                f"so partial_fit cannot continue it: stream every chunk through "
-                f"partial_fit on a fresh prior, or fit() on all the segments")
-        if chunk.ndim != 2 or len(chunk) == 0:
-            raise ValueError(f"partial_fit needs a chunk of segments (n, D) with n >= 1, got "
-                             f"shape {chunk.shape}")
-        if accumulator is None:
-            accumulator = ScatterAccumulator(chunk.shape[1])
-        accumulator.update(chunk)    # refuses a chunk of another D or with NaN / inf
-        self.accumulator_ = accumulator
-        n_samples = accumulator.count
-        if n_samples < 2:
-            raise ConfigError("segments", f"the prior needs at least 2 training segments, "
-                                          f"got {n_samples} so far")
-        variances, axes = accumulator.principal_axes()
-        kept = min(n_samples, accumulator.dim)     # the thin SVD's number of values
-        return self._set_fitted_state(accumulator.mean.copy(),
-                                      np.sqrt(variances[:kept] * (n_samples - 1)),
-                                      axes[:, :kept], n_samples)
-
-    def _set_fitted_state(self, mean: np.ndarray, singular_values: np.ndarray,
-                          axes: np.ndarray, n_samples: int) -> "PcaGaussianPrior":
-        """The fitted state from the mean ``(D,)``, the singular values ``(r,)`` of the
-        centred segments in decreasing order and their principal axes ``(D, r)`` as
-        columns; shared by :meth:`fit` (from the SVD) and :meth:`partial_fit` (from the
-        scatter's eigendecomposition): the variances, K, the basis, the spectrum."""
-        dim = len(mean)
-        variances = singular_values**2 / (n_samples - 1)
-        if not variances[0] > 0:
-            raise ConfigError("segments", f"the {n_samples} training segments are all the "
-                                          f"same; a prior needs varied motion")
-        self.mean_ = mean
-        self.singular_values_ = singular_values
-        self.explained_variance_ratio_ = variances / variances.sum()
-        rank = int(np.sum(variances > RANK_TOLERANCE * variances[0]))
-        k = self._choose_k(rank, n_samples, dim)
-        self.basis_ = axes[:, :k].copy()
-        self.variances_ = variances[:k].copy()
-        self.n_samples_ = n_samples
-        log.debug("pca_gaussian: K=%d of rank %d, %.1f%% of the variance", k, rank,
-                  100 * self.explained_variance_ratio_[:k].sum())
+    def _take(self, pca: PcaBasis) -> "PcaGaussianPrior":
+        for name, value in pca.state().items():
+            setattr(self, name, value)
+        self.accumulator_ = pca.accumulator_
         return self
 
-    def _choose_k(self, rank: int, n_samples: int, dim: int) -> int:
-        cfg = self.config
-        if cfg.explained_variance is not None:
-            cumulative = np.cumsum(self.explained_variance_ratio_[:rank])
-            return int(min(np.searchsorted(cumulative, cfg.explained_variance - 1e-12) + 1,
-                           rank))
-        if cfg.n_components is None:
-            raise ConfigError("prior.n_components",
-                              "set n_components or explained_variance")
-        if cfg.n_components > rank:
-            raise ConfigError(
-                "prior.n_components",
-                f"K={cfg.n_components} is more than the training data allows: {n_samples} "
-                f"segments of dimension {dim} have rank {rank} (at most N-1 = "
-                f"{n_samples - 1}); use prior.n_components<={rank} or "
-                f"prior.explained_variance")
-        return int(cfg.n_components)
+    def learnt_arrays(self) -> dict[str, np.ndarray]:
+        return {"variances": self.variances_, "singular_values": self.singular_values_}
+
+    def min_fit_segments(self) -> int:
+        """A fixed K needs K + 1 segments (rank at most N - 1); K by explained variance
+        follows the data, so any two do."""
+        fixed = self.config.explained_variance is None and self.config.n_components
+        return max(2, int(self.config.n_components) + 1) if fixed else 2
 
     def log_density(self, coeffs: np.ndarray) -> np.ndarray:
         coeffs = np.atleast_2d(coeffs)

@@ -23,13 +23,9 @@ from typing import ClassVar, Mapping, Optional
 
 import numpy as np
 
-from bayesmotion.data import input_files
-from bayesmotion.config.checks import number
-from bayesmotion.errors import ConfigError, DataError
-from bayesmotion.hookspecs import hookimpl
-from bayesmotion.interfaces import Observation, ObservationBatch, PluginConfig
-from bayesmotion.segments.cutting import SegmentLayout, SegmentSet
-from bayesmotion.plugins.orthographic import camera_axes, projection_matrix
+from bayesmotion import (ConfigError, DataError, Observation, ObservationBatch, PluginConfig,
+                         SegmentLayout, SegmentSet, camera_axes, hookimpl, input_files, number,
+                         projection_matrix)
 
 log = logging.getLogger(__name__)
 
@@ -160,9 +156,11 @@ class SpringsObservation(Observation):
                                                             f"'{self.config.units}'")
         return self.config.units == "pixels"
 
-    def image_points(self, sequence: str, frame: int) -> dict[str, tuple[float, float]]:
-        """The clicked points ``marker -> (x, z)`` of one frame, in the file's units: what a
-        camera is fitted to when a video's scale is unknown."""
+    def clicked_pixels(self, sequence: str, frame: int) -> dict[str, tuple[float, float]]:
+        """The springs of one frame as ``marker -> (u, v)`` pixels when they are given in
+        pixels (a real video's camera is fitted to them); none when in metres."""
+        if not self._in_pixels():
+            return {}
         return {s.marker: (s.x, s.z) for s in self.springs()
                 if s.sequence == sequence and s.frame == frame}
 

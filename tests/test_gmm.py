@@ -342,3 +342,20 @@ def test_string_options_from_python_are_accepted():
     p = prior(n_components=DIM, mixture_components=2, covariance_type="tied",
               estimate="mmse").fit(x)
     assert p.covariances_.shape == (2, DIM, DIM)
+
+
+def test_the_learnt_arrays_and_the_requested_estimate_come_through_the_interface():
+    """What the outputs and solvers read from a mixture prior is asked of it: the learnt
+    arrays (checked finite, written to results.json) and the point estimate its config asks
+    for, carried by its Gaussian mixture."""
+    rng = np.random.default_rng(3)
+    segments = rng.standard_normal((200, 12)) @ rng.standard_normal((12, 12))
+    for estimate in ("map", "mmse"):
+        p = GmmPrior(GmmConfig(plugin="gmm", n_components=4, mixture_components=2,
+                               estimate=estimate)).fit(segments)
+        assert p.gaussian_mixture().estimate == estimate
+    learnt = p.learnt_arrays()
+    assert set(learnt) == {"variances", "singular_values", "mixture_weights", "bic"}
+    np.testing.assert_array_equal(learnt["variances"], p.variances_)
+    np.testing.assert_allclose(learnt["mixture_weights"].sum(), 1.0)
+    assert learnt["singular_values"].shape == (12,)

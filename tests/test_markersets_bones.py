@@ -13,7 +13,8 @@ from bayesmotion.errors import ConfigError
 from bayesmotion.data.marker_selection import MarkerSet
 from bayesmotion.plugin_manager import discover
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from bayesmotion.plugins.marker_sets import CMU_HIP, CMU_UPLEG, COMMON_MARKERS
+from bayesmotion.plugins.bvh.cmu import CMU_HIP, CMU_UPLEG
+from bayesmotion.plugins.marker_sets import COMMON_MARKERS
 
 TOY = MarkerSet("toy", ("a", "b", "mid"), (("a", "b"), ("b", "mid")),
                 {"first": {"a": "A", "b": "B", "mid": ("A", "C")},

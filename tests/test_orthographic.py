@@ -9,8 +9,8 @@ import pytest
 from bayesmotion.errors import ConfigError, ObservationError
 from bayesmotion.interfaces import ObservationBatch
 from bayesmotion.segments.cutting import SegmentLayout
-from bayesmotion.plugins.orthographic import (OrthographicConfig, OrthographicObservation,
-                                              camera_axes)
+from bayesmotion.imaging.camera import camera_axes
+from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
 
 LAYOUT = SegmentLayout(4, ("pelvis", "knee", "ankle"))
 

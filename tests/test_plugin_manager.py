@@ -12,6 +12,7 @@ from hydra.core.global_hydra import GlobalHydra
 
 from bayesmotion.capabilities import check_combination, combination_problems
 from bayesmotion.errors import CapabilityError, PluginError
+from bayesmotion.interfaces import KINDS
 from bayesmotion.plugin_manager import discover
 from bayesmotion.config.schema import store_schema
 
@@ -125,3 +126,51 @@ def test_configs_are_stored_and_type_checked_by_hydra():
         with pytest.raises(Exception, match="azimuth_deg"):
             compose("config", overrides=["observation.azimuth_deg=north"])
     GlobalHydra.instance().clear()
+
+
+def test_marker_namings_join_the_sets_they_name_and_bad_ones_are_broken(helper_path):
+    """A plugin adds its own naming to a set another plugin provides; a naming of a set no
+    one provides, one that leaves markers without an origin, a second naming of a name the
+    set has, and an object that is not a naming are each listed as broken."""
+    import numpy as np
+
+    from bayesmotion import Clip
+    from bayesmotion.plugins.marker_sets import COMMON_MARKERS
+
+    registry = discover({**os.environ, "BAYESMOTION_PLUGINS": "namings_plugin"})
+    reasons = {b.name: b.reason for b in registry.broken}
+    assert "which no installed plugin provides" in reasons["orphan"]
+    assert "no origin for" in reasons["incomplete"] and "'neck'" in reasons["incomplete"]
+    assert "already has a naming 'cmu_asf'" in reasons["cmu_asf"]
+    assert "is not a bayesmotion.MarkerNaming" in reasons["not a naming"]
+    common = registry.marker_set("common")
+    assert list(common.namings)[-1] == "upper_case"
+    assert set(common.namings["upper_case"]) == set(COMMON_MARKERS)   # extra origin dropped
+    # Every built-in source's naming is there, each from its own plugin.
+    assert {"deepmimic", "cmu_upleg", "cmu_hip", "cmu_asf", "plug_in_gait"} <= set(
+        common.namings)
+    names = tuple(m.upper() for m in COMMON_MARKERS)
+    points = np.arange(len(names) * 3 * 2, dtype=float).reshape(2, len(names), 3)
+    mapped = common.apply(Clip("upper", points[:, ::-1], 30.0, names[::-1], ()))
+    assert mapped.metadata["naming"] == "upper_case"
+    np.testing.assert_array_equal(mapped.markers, points)
+
+
+def test_capabilities_come_from_one_vocabulary(helper_path):
+    """A misspelt capability or an unknown requirement makes the plugin broken, naming the
+    word; a module may add words (collected before any class is checked) and use them; a
+    word redefined with another meaning, or for an unknown kind, is refused."""
+    registry = discover({**os.environ, "BAYESMOTION_PLUGINS": "vocabulary_plugin"})
+    reasons = {b.name: b.reason for b in registry.broken}
+    assert reasons["misspelt"].startswith(
+        "MisspeltPrior declares unknown prior capabilities 'gaussain'; known: 'casadi', ")
+    assert "requires unknown prior capabilities 'telepathy'" in reasons["unknown_need"]
+    assert "already means 'one Gaussian" in reasons["gaussian"]
+    assert "unknown plugin kind 'nonsense_kind'" in reasons["x"]
+    assert registry.get("solver", "perspective_ready").name == "perspective_ready"
+    assert "perspective" in registry.vocabulary.words("observation")
+    # Every built-in declares and requires only words of the vocabulary, each explained.
+    for info in registry:
+        if info.distribution.startswith("bayesmotion "):
+            assert registry.vocabulary.problem(info.cls) is None, info.name
+    assert all(registry.vocabulary.words(kind).values() for kind in KINDS)

@@ -10,7 +10,7 @@ import pytest
 import bayesmotion
 
 
-@pytest.mark.parametrize("name", [n for n in bayesmotion.__all__ if n != "__version__"])
+@pytest.mark.parametrize("name", list(bayesmotion._PUBLIC))
 def test_every_public_name_resolves_to_the_object_its_module_defines(name):
     import importlib
 
@@ -18,6 +18,14 @@ def test_every_public_name_resolves_to_the_object_its_module_defines(name):
     module = importlib.import_module(bayesmotion._PUBLIC[name])
     assert value is getattr(module, name)
     assert name in dir(bayesmotion)
+
+
+def test_public_modules_resolve_to_the_modules():
+    from bayesmotion.data import input_files
+
+    assert bayesmotion.input_files is input_files
+    assert set(bayesmotion.__all__) == {"__version__", *bayesmotion._PUBLIC,
+                                        *bayesmotion._PUBLIC_MODULES}
 
 
 def test_an_unknown_name_is_an_attribute_error():

@@ -290,6 +290,21 @@ def test_the_option_on_a_prior_that_does_not_stream_names_the_key():
         run_folds(composed("prior=gmm", "segments.fit_chunk=100"), REGISTRY)
     assert info.value.key == "segments.fit_chunk"
     assert "'gmm'" in str(info.value) and "pca_gaussian" in str(info.value)
-    with pytest.raises(ConfigError, match=r"at least 21 to fit K=20") as info:
+    with pytest.raises(ConfigError, match=r"at least 21, the fewest segments prior "
+                                          r"'pca_gaussian' can fit") as info:
         run_folds(composed("segments.fit_chunk=20"), REGISTRY)
     assert info.value.key == "segments.fit_chunk"
+
+
+@pytest.mark.parametrize("options, fewest", [
+    ({"n_components": 20}, 21), ({"n_components": 1}, 2),
+    ({"n_components": 20, "explained_variance": 0.9}, 2)])
+def test_the_prior_says_how_few_segments_it_can_fit(options, fewest, segments):
+    """The runner asks the prior (no reading of its config): K + 1 for a fixed K, 2 when K
+    follows the data; and a fit from exactly that many succeeds."""
+    p = prior(**options)
+    assert p.min_fit_segments() == fewest
+    p.fit(segments[:fewest])
+    with pytest.raises(ConfigError):
+        prior(**options).fit(segments[:fewest - 1]) if fewest > 2 else prior(**options).fit(
+            segments[:1])

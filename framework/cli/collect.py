@@ -88,7 +88,7 @@ def _read_overrides(path: Path) -> list[str]:
     except Exception as exc:  # yaml and omegaconf raise many types for a damaged file
         raise DataError(path, f"cannot be read as Hydra's overrides list: {exc}") from None
     if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
-        raise DataError(path, "expected a list of overrides such as 'prior=gmm'")
+        raise DataError(path, "expected a list of overrides such as 'prior=NAME'")
     return overrides
 
 
@@ -142,7 +142,7 @@ def _scalars(data: Any, prefix: str) -> dict[str, Cell]:
 def _failure_overrides(record: dict[str, Any], path: Path) -> list[str]:
     overrides = record.get("overrides", [])
     if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
-        raise DataError(path, "'overrides' should be a list of overrides such as 'prior=gmm'")
+        raise DataError(path, "'overrides' should be a list of overrides such as 'prior=NAME'")
     return overrides
 
 

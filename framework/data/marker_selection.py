@@ -7,12 +7,15 @@ comes from in a source: one point of that name, or the mean of several points. A
 mapped by the first naming whose points it has, so one set serves sources with different
 skeletons, and a prior trained on one source can be tested on another.
 
-Marker sets are contributed by plugins through the ``bayesmotion_marker_sets`` hook.
+Marker sets are contributed by plugins through the ``bayesmotion_marker_sets`` hook, and
+namings of any installed set through ``bayesmotion_marker_namings``: the plugin that reads a
+format says how its points map to a set (the BVH source for CMU's BVH names, the C3D source
+for Plug-in Gait labels), so no plugin needs another's tables.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Mapping, Sequence, Union
 
 import numpy as np
@@ -21,6 +24,31 @@ from bayesmotion.data.clip import Clip
 from bayesmotion.errors import ConfigError
 
 Origin = Union[str, tuple[str, ...]]
+
+
+def sided_origins(left: Mapping[str, Origin], right: Mapping[str, Origin]
+                  ) -> dict[str, Origin]:
+    """``{"left_" + part: origin}`` and ``{"right_" + part: origin}`` from one mapping per
+    side: the two halves of a naming of a set whose markers are ``left_*`` and ``right_*``."""
+    return {**{f"left_{k}": v for k, v in left.items()},
+            **{f"right_{k}": v for k, v in right.items()}}
+
+
+@dataclass(frozen=True)
+class MarkerNaming:
+    """Where the markers of the set ``marker_set`` come from in one source's points.
+
+    Attributes:
+        marker_set: the name of the set this naming belongs to.
+        name: the naming's name (shown by ``bayesmotion plugins``, recorded in a clip's
+            metadata).
+        origins: marker -> a source point name, or a tuple of point names whose mean is
+            the marker; origins of markers the set does not have are ignored.
+    """
+
+    marker_set: str
+    name: str
+    origins: Mapping[str, Origin]
 
 
 @dataclass(frozen=True)
@@ -56,6 +84,16 @@ class MarkerSet:
                 raise ValueError(f"marker set '{self.name}', naming '{naming}': no origin "
                                  f"for {missing}")
         self._index.update({m: i for i, m in enumerate(self.markers)})
+
+    def with_naming(self, naming: "MarkerNaming") -> "MarkerSet":
+        """This set with one more naming, after those it has. Origins of markers the set
+        does not have are dropped (a source can name all its points for any set); every
+        marker of the set needs one, and a naming of a name already there is refused."""
+        if naming.name in self.namings:
+            raise ValueError(f"marker set '{self.name}' already has a naming "
+                             f"'{naming.name}'")
+        origins = {m: naming.origins[m] for m in self.markers if m in naming.origins}
+        return replace(self, namings={**self.namings, naming.name: origins})
 
     @property
     def stick_indices(self) -> tuple[tuple[int, int], ...]:

@@ -12,6 +12,7 @@ down from the top; pixel centres at integer coordinates, so the image spans ``u`
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +29,18 @@ def camera_axes(azimuth_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     right = np.array([np.cos(a), np.sin(a), 0.0])
     depth = np.array([-np.sin(a), np.cos(a), 0.0])
     return right, depth, np.array([0.0, 0.0, 1.0])
+
+
+@functools.lru_cache(maxsize=32)
+def projection_matrix(n_points: int, azimuth_deg: float) -> np.ndarray:
+    """``P (2 n, 3 n)``: the image-plane x and z of each of n points seen orthographically
+    from ``azimuth_deg`` (every observation of markers that drops depth uses it); cached
+    (iterative solvers ask for it at every step), and read-only so no caller can change the
+    cached copy."""
+    right, _, up = camera_axes(azimuth_deg)
+    matrix = np.kron(np.eye(n_points), np.stack([right, up]))
+    matrix.setflags(write=False)
+    return matrix
 
 
 @dataclass(frozen=True)

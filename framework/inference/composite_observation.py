@@ -92,3 +92,10 @@ class CompositeObservation(Observation):
 
     def view_direction(self):
         return self.parts[0].view_direction()
+
+    def clicked_pixels(self, sequence: str, frame: int) -> dict[str, tuple[float, float]]:
+        """Every part's clicked points (a later part's point for a marker wins)."""
+        points: dict[str, tuple[float, float]] = {}
+        for part in self.parts:
+            points.update(part.clicked_pixels(sequence, frame))
+        return points

@@ -62,10 +62,12 @@ def strategy(value: object, key: str = "solver.mixture") -> MixtureStrategy:
 
 
 def mixture_estimate(prior: Prior) -> str:
-    """``"map"`` (heaviest component's mean) or ``"mmse"`` (mixture mean): the prior's
-    ``estimate`` option, ``map`` for priors without one."""
-    value = getattr(prior.config, "estimate", "map")
-    return str(getattr(value, "value", value))
+    """``"map"`` (heaviest component's mean) or ``"mmse"`` (mixture mean): what the prior's
+    Gaussian mixture asks for (:attr:`GaussianMixture.estimate`), ``map`` for priors
+    without one."""
+    if "gaussian_mixture" not in prior.capabilities:
+        return "map"
+    return str(prior.gaussian_mixture().estimate)
 
 
 def mixture_of(prior: Prior) -> GaussianMixture | None:

@@ -8,7 +8,8 @@ squares would cancel); the basis and variances are then the eigendecomposition o
 scatter, as the SVD gives them: ``X - m = U S V^T`` has ``V`` for eigenvectors and ``S^2``
 for eigenvalues of the scatter. The scatter squares the condition number that the SVD works
 with, so a variance is found to about ``eps`` times the largest (the SVD: ``eps`` times the
-geometric mean of the two); PcaGaussianPrior.partial_fit says what that means for a prior.
+geometric mean of the two); :meth:`bayesmotion.inference.pca_basis.PcaBasis.partial_fit` says
+what that means for a prior.
 """
 
 from __future__ import annotations

@@ -127,6 +127,12 @@ class Observation(Plugin):
         """The unit 3-vector along the camera's line of sight, if the model has one."""
         return None
 
+    def clicked_pixels(self, sequence: str, frame: int) -> dict[str, tuple[float, float]]:
+        """Image points ``marker -> (u, v)`` in pixels that the user placed on ``frame`` of
+        ``sequence``: what a real video's camera (scale and position) is fitted to. Models
+        holding such points (springs given in pixels) return them; the default has none."""
+        return {}
+
     # -- the energy of paper Eq. 7: what iterative solvers minimise --------------------------
 
     def batch_noise_std(self, batch: ObservationBatch, layout: SegmentLayout) -> np.ndarray:

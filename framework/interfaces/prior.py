@@ -16,12 +16,15 @@ class GaussianMixture:
     """A mixture of Gaussians over a prior's coefficients: what exact solvers need.
 
     Shapes: ``weights (C,)`` summing to one, ``means (C, K)``, ``covariances (C, K, K)``.
-    A single Gaussian is the mixture with C = 1.
+    A single Gaussian is the mixture with C = 1. ``estimate`` is the point estimate the
+    prior wants solvers to report from the mixture posterior: ``"map"`` (the mean of the
+    heaviest posterior component) or ``"mmse"`` (the posterior mixture mean).
     """
 
     weights: np.ndarray
     means: np.ndarray
     covariances: np.ndarray
+    estimate: str = "map"
 
 
 class Prior(Plugin):
@@ -86,6 +89,21 @@ class Prior(Plugin):
     def gaussian_mixture(self) -> GaussianMixture:
         """The prior over coefficients as a Gaussian mixture, for exact solvers."""
         raise NotImplementedError(f"prior '{self.name}' is not a Gaussian or mixture")
+
+    def learnt_arrays(self) -> dict[str, np.ndarray]:
+        """What the prior learnt beyond ``mean_`` and ``basis_``, by name, for the run's
+        outputs: each is checked finite after the fit and listed in results.json's prior
+        entry. Two names the framework also draws from: ``variances (K,)``, each
+        coefficient's prior variance (``prior.npz``), and ``singular_values``, those of
+        the centred training segments in decreasing order (``prior.npz``, the spectrum
+        figure, the explained variance). The default: none."""
+        return {}
+
+    def min_fit_segments(self) -> int:
+        """The fewest training segments one fit (or one :meth:`partial_fit` chunk) can
+        learn from with this config: ``segments.fit_chunk`` is refused below it before any
+        work. The default: 2, the fewest a variance needs."""
+        return 2
 
     @property
     def n_components(self) -> int:

@@ -15,6 +15,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 import bayesmotion
+from bayesmotion.inference.pca_basis import explained_variance_ratio
 from bayesmotion.outputs import report
 from bayesmotion.outputs.atomic import write_json, write_npz, write_text
 
@@ -37,12 +38,13 @@ def prior_arrays(state) -> dict[str, np.ndarray]:
     With K differing between folds, basis and variances are zero-padded to the largest K
     (a zero-variance mode contributes nothing to Eq. 5)."""
     priors = [f.prior for f in state.folds]
+    learnt = [p.learnt_arrays() for p in priors]
     k_max = max(p.n_components for p in priors)
     arrays = {
         "mean": np.stack([p.mean_ for p in priors]),
         "basis": _padded([p.basis_ for p in priors], k_max),
-        "variances": _padded([np.asarray(getattr(p, "variances_", np.zeros(p.n_components)))
-                              for p in priors], k_max),
+        "variances": _padded([np.asarray(learnt[f].get("variances", np.zeros(p.n_components)))
+                              for f, p in enumerate(priors)], k_max),
         "n_components": np.array([p.n_components for p in priors]),
         "test_sequences": np.array([",".join(f.fold.test) for f in state.folds]),
     }
@@ -58,9 +60,9 @@ def prior_arrays(state) -> dict[str, np.ndarray]:
             means[f, :c, :k] = m.means
             covariances[f, :c, :k, :k] = m.covariances
         arrays["mixture_means"], arrays["mixture_covariances"] = means, covariances
-    if all(hasattr(p, "singular_values_") for p in priors):
-        width = max(len(p.singular_values_) for p in priors)
-        arrays["singular_values"] = _padded([p.singular_values_ for p in priors], width)
+    if all("singular_values" in a for a in learnt):
+        width = max(len(a["singular_values"]) for a in learnt)
+        arrays["singular_values"] = _padded([a["singular_values"] for a in learnt], width)
     return arrays
 
 
@@ -170,14 +172,11 @@ def build_results(state, metrics: dict) -> dict:
     for f in folds:
         p = f.prior
         item = {"test": list(f.fold.test), "n_components": p.n_components}
-        if hasattr(p, "explained_variance_ratio_"):
-            item["explained_variance"] = float(p.explained_variance_ratio_[:p.n_components].sum())
-        if hasattr(p, "singular_values_"):
-            item["singular_values"] = p.singular_values_.tolist()
-        if hasattr(p, "weights_"):
-            item["mixture_weights"] = np.asarray(p.weights_).tolist()
-        if hasattr(p, "bic_"):
-            item["bic"] = np.asarray(p.bic_).tolist()
+        learnt = p.learnt_arrays()
+        if "singular_values" in learnt:
+            item["explained_variance"] = float(explained_variance_ratio(
+                learnt["singular_values"])[:p.n_components].sum())
+        item.update({name: np.asarray(values).tolist() for name, values in learnt.items()})
         prior_info.append(item)
     failed = [{"fold": f.index, "sequence": str(f.test.sequence[i]), "start": int(f.test.start[i])}
               for f in folds if f.solution.converged is not None

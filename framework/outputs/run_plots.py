@@ -7,8 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bayesmotion.outputs import plotting as plots
 from bayesmotion.errors import ConfigError
+from bayesmotion.inference.pca_basis import explained_variance_ratio
+from bayesmotion.outputs import plotting as plots
 from bayesmotion.segments.cutting import blend_segments
 
 log = logging.getLogger(__name__)
@@ -52,10 +53,11 @@ def write_figures(state, results: dict, folder: Path) -> list[Path]:
     view = camera + float(state.cfg.analysis.view_offset_deg)
     paths = []
 
-    if hasattr(prior, "singular_values_"):
+    singular_values = prior.learnt_arrays().get("singular_values")
+    if singular_values is not None:
         paths.append(plots.plot_spectrum(
-            prior.singular_values_, prior.n_components, folder / "spectrum.png",
-            explained_variance_ratio=getattr(prior, "explained_variance_ratio_", None)))
+            singular_values, prior.n_components, folder / "spectrum.png",
+            explained_variance_ratio=explained_variance_ratio(singular_values)))
     if fold.analysis is not None:
         paths.append(plots.plot_variance_reduction(
             fold.analysis.prior_variances, fold.analysis.posterior_variances,

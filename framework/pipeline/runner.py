@@ -198,9 +198,10 @@ def _check_clip_values(clip: Clip, source: str) -> None:
 def _check_prior(prior: Prior, fold: int) -> None:
     """A fitted prior's parameters must be finite: a NaN here would spread everywhere."""
     what = f"prior '{prior.name}' fitted for fold {fold + 1}"
-    for name in ("mean_", "basis_", "variances_"):
-        if hasattr(prior, name):
-            check_array(getattr(prior, name), f"{what}: {name}")
+    check_array(prior.mean_, f"{what}: mean_")
+    check_array(prior.basis_, f"{what}: basis_")
+    for name, values in prior.learnt_arrays().items():
+        check_array(values, f"{what}: {name}")
     if "gaussian_mixture" in prior.capabilities:
         mixture = prior.gaussian_mixture()
         for name in ("weights", "means", "covariances"):
@@ -313,14 +314,11 @@ def _check_fit_chunk(cfg: DictConfig, plugins: dict[str, SelectedPlugin],
             f"of chunks: it does not declare 'partial_fit'; set segments.fit_chunk=null to "
             f"fit it on the stacked training segments, or choose a prior that streams "
             f"({', '.join(streaming) or 'none is installed'})")
-    k = getattr(prior.config, "n_components", None)
-    if getattr(prior.config, "explained_variance", None) is not None or not isinstance(k, int):
-        k = None                    # K follows the data: any two segments fit a prior
-    low = 2 if k is None else max(2, k + 1)
+    low = prior.make().min_fit_segments()
     if chunk < low:
-        why = f" to fit K={k} (prior.n_components)" if k is not None else ""
-        raise ConfigError("segments.fit_chunk", f"must be at least {low}{why}: every chunk "
-                                                f"refits prior '{prior.cls.name}', got {chunk}")
+        raise ConfigError("segments.fit_chunk", f"must be at least {low}, the fewest segments "
+                                                f"prior '{prior.cls.name}' can fit with its "
+                                                f"config: every chunk refits it, got {chunk}")
 
 
 def fit_prior(prior: Prior, solver: Solver, clips: list[Clip], angles: list[float],
@@ -438,8 +436,9 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
     if cfg.video.source == "file":
         if not images:
             raise ConfigError("video.path", f"observation '{observation.name}' does not "
-                                            f"observe images; use observation=edge_sensors "
-                                            f"(or experiment=video)")
+                                            f"observe images; choose an observation that "
+                                            f"does ({registry.providing('observation', 'images')}"
+                                            f"), or experiment=video")
         if "test_source" in plugins:
             raise ConfigError("video.path", "the video is the test sequence: leave out "
                                             "test_source")
@@ -501,7 +500,7 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
                                    cfg.video, renderer, fold_clips(fold)[0])
         elif images:
             context = synthetic_context(observation, fold_clips(fold)[1], cfg.video, renderer,
-                                        video_renderer)
+                                        video_renderer, registry.providing("renderer", "images"))
         else:
             context = ObservationContext(renderer=renderer)
         observation.bind(context)

@@ -42,12 +42,15 @@ def azimuth_of(observation: Observation) -> float:
 
 
 def synthetic_context(observation: Observation, test_clips: list[Clip], video_cfg: Any,
-                      renderer: Any, video_renderer: Any) -> ObservationContext:
-    """The rendered video of ``test_clips`` and its camera."""
+                      renderer: Any, video_renderer: Any, image_renderers: str = ""
+                      ) -> ObservationContext:
+    """The rendered video of ``test_clips`` and its camera (``image_renderers``: the
+    installed renderers that draw images, for the error that asks for one)."""
     if video_renderer is None:
-        raise ConfigError("video_renderer", "a synthetic video is drawn by a renderer with "
-                                            "'images'; select one with "
-                                            "video_renderer=pyrender (or give video.path)")
+        choices = image_renderers or "`bayesmotion plugins` lists them"
+        raise ConfigError("video_renderer", f"a synthetic video is drawn by a renderer with "
+                                            f"'images' ({choices}): select one with "
+                                            f"video_renderer=NAME, or give video.path")
     if "images" not in video_renderer.capabilities:
         raise ConfigError("video_renderer", f"renderer '{video_renderer.name}' draws no "
                                             f"images")
@@ -93,17 +96,6 @@ def video_clip(path: str, fps: float, marker_names: tuple[str, ...],
                 {"video_fps": float(video_fps)}), frames
 
 
-def clicked_points(observation: Observation, sequence: str, frame: int = 0
-                   ) -> dict[str, tuple[float, float]]:
-    """Image points (pixels) the user gave for ``frame``, from every observation part that
-    has them (``image_points``: the springs)."""
-    points: dict[str, tuple[float, float]] = {}
-    for part in getattr(observation, "parts", [observation]):
-        if hasattr(part, "image_points") and getattr(part.config, "units", "") == "pixels":
-            points.update(part.image_points(sequence, frame))
-    return points
-
-
 def fit_camera(points: dict[str, tuple[float, float]], width: int, height: int,
                azimuth_deg: float, video_cfg: Any, train_clips: list[Clip]) -> ImageCamera:
     """The camera of a real video, from the user's clicks on its first frame.
@@ -120,7 +112,9 @@ def fit_camera(points: dict[str, tuple[float, float]], width: int, height: int,
     names, sticks = reference.marker_names, reference.sticks
     unknown = sorted(set(points) - set(names))
     if unknown:
-        raise ConfigError("observations.springs", f"springs name unknown marker(s) {unknown}")
+        raise ConfigError("observations", f"the points clicked on the video name unknown "
+                                          f"marker(s) {unknown}; the markers are "
+                                          f"{', '.join(names)}")
     scale = video_cfg.pixels_per_metre
     if scale is None:
         lengths = np.nanmedian(np.concatenate(
@@ -133,8 +127,9 @@ def fit_camera(points: dict[str, tuple[float, float]], width: int, height: int,
                   if names[a] in points and names[b] in points and lengths[s] > 0]
         if not bounds:
             raise ConfigError("video.pixels_per_metre", "a real video needs its scale: give "
-                                                        "video.pixels_per_metre, or springs "
-                                                        "(units=pixels) on frame 0 for both "
+                                                        "video.pixels_per_metre, or points "
+                                                        "clicked in pixels on frame 0 (an "
+                                                        "observation holding them) for both "
                                                         "ends of at least one stick")
         scale = max(bounds)
     if not (np.isfinite(scale) and scale > 0):
@@ -155,7 +150,7 @@ def real_context(observation: Observation, clip: Clip, frames: np.ndarray, video
                  renderer: Any, train_clips: list[Clip]) -> ObservationContext:
     """The user's video, its camera fitted to the first frame's clicks."""
     height, width = frames.shape[1:3]
-    camera = fit_camera(clicked_points(observation, clip.name), width, height,
+    camera = fit_camera(observation.clicked_pixels(clip.name, 0), width, height,
                         azimuth_of(observation), video_cfg, train_clips)
     log.info("video camera: %.1f pixels per metre, centre (%.2f, %.2f) m", camera.pixels_per_metre,
              *camera.centre)

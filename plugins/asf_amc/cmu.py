@@ -1,4 +1,5 @@
-"""How CMU's BVH conversions line up with the ASF/AMC originals (for marker sets and tests).
+"""How CMU's BVH conversions line up with the ASF/AMC originals (the namings of the marker
+sets ``cmu31`` and ``common``, and tests).
 
 CMU's database comes as ASF/AMC and as BVH conversions whose joints carry CMU's BVH names
 (``LeftUpLeg``, ``LeftLeg``, ...). A BVH joint sits where an ASF bone *starts*, so it is
@@ -23,6 +24,8 @@ ASF segments the BVH omits on the way there.
 """
 
 from __future__ import annotations
+
+from bayesmotion import MarkerNaming, sided_origins
 
 #: BVH joint (CMU names) -> (ASF point, ASF bones the BVH leaves out before it).
 #: The BVH point = the ASF point minus the vectors (end - start) of those bones.
@@ -75,3 +78,17 @@ BVH_ANATOMICAL_OVERRIDES: dict[str, str] = {
     "LeftShoulder": "thorax",
     "RightShoulder": "thorax",
 }
+
+#: The ASF/AMC namings of the sets ``cmu31`` (CMU's BVH skeleton: each BVH joint's
+#: anatomical place among the bone ends) and ``common`` (the point at the end of each bone).
+NAMINGS = (
+    MarkerNaming("cmu31", "cmu_asf", {
+        name: BVH_ANATOMICAL_OVERRIDES.get(name, origin)
+        for name, (origin, _) in BVH_TO_ASF.items() if not name.endswith("_end")}),
+    MarkerNaming("common", "cmu_asf", {
+        "pelvis": "root", "neck": "lowerneck", "head_top": "head", **sided_origins(
+            {"hip": "lhipjoint", "knee": "lfemur", "ankle": "ltibia", "toe": "ltoes",
+             "shoulder": "lclavicle", "elbow": "lhumerus", "hand": "lradius"},
+            {"hip": "rhipjoint", "knee": "rfemur", "ankle": "rtibia", "toe": "rtoes",
+             "shoulder": "rclavicle", "elbow": "rhumerus", "hand": "rradius"})}),
+)

@@ -41,7 +41,8 @@ JOINT_MARKERS: dict[str, str] = {
     "left_shoulder": "left_shoulder", "left_elbow": "left_elbow", "left_hand": "left_wrist",
 }
 
-_STICK_NAMES: tuple[tuple[str, str], ...] = (
+#: Sticks of the figure, by marker name.
+STICK_NAMES: tuple[tuple[str, str], ...] = (
     ("pelvis", "chest"), ("chest", "neck"), ("neck", "head_top"),
     ("pelvis", "right_hip"), ("right_hip", "right_knee"), ("right_knee", "right_ankle"),
     ("right_ankle", "right_toe"),
@@ -54,7 +55,7 @@ _STICK_NAMES: tuple[tuple[str, str], ...] = (
 
 #: Sticks of the figure, as index pairs into :data:`MARKER_NAMES`.
 STICKS: tuple[tuple[int, int], ...] = tuple(
-    (MARKER_NAMES.index(a), MARKER_NAMES.index(b)) for a, b in _STICK_NAMES)
+    (MARKER_NAMES.index(a), MARKER_NAMES.index(b)) for a, b in STICK_NAMES)
 
 
 def surface_points(model: UrdfModel, scale: float = URDF_SCALE
