@@ -85,7 +85,7 @@ CORE = {
     "framework/inference/linear_gaussian.py": ("tests/test_linear_gaussian.py",
                                                "tests/test_closed_form.py"),
     "framework/pipeline/posterior_analysis.py": ("tests/test_analysis.py",),
-    "framework/pipeline/metrics.py": ("tests/test_metrics.py",),
+    "framework/pipeline/evaluation.py": ("tests/test_metrics.py",),
     "framework/imaging/camera.py": ("tests/test_springs.py", "tests/test_analytic_blur.py"),
 }
 

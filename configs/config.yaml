@@ -14,12 +14,19 @@ defaults:
   - test_source: null
   - renderer: null
   - video_renderer: null
+  # This file's own values come before the experiment's, so that a preset (experiment=...)
+  # can change any of them (metrics, outputs.formats, ...).
+  - _self_
   - experiment: null
   - override hydra/job_logging: bayesmotion
-  - _self_
 
 seed: 0
 fps: 20.0
+# Scored with both MPJPEs; the first is the headline (a single view cannot see depth, so
+# the depth-aligned error is the one that measures the recovered motion).
+metrics: [mpjpe_depth_aligned, mpjpe]
+outputs:
+  formats: [npz, csv, c3d]
 
 hydra:
   job:

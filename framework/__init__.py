@@ -42,6 +42,10 @@ _PUBLIC = {
     "ObservationContext": "bayesmotion.interfaces",
     "SensorGrid": "bayesmotion.interfaces",
     "Solution": "bayesmotion.interfaces",
+    "Metric": "bayesmotion.interfaces",
+    "MetricContext": "bayesmotion.interfaces",
+    "Exporter": "bayesmotion.interfaces",
+    "MarkerTrack": "bayesmotion.interfaces",
     "Capability": "bayesmotion.capabilities",
     # Config fields with declared bounds.
     "number": "bayesmotion.config.checks",

@@ -19,6 +19,7 @@ class ConfigError(BayesmotionError, ValueError):
 
     def __init__(self, key: str, message: str) -> None:
         self.key = key
+        self.reason = message
         super().__init__(f"config key '{key}': {message}")
 
 

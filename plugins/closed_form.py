@@ -1,6 +1,6 @@
 """Solver ``closed_form``: the exact posterior mean of paper Eq. 5, batched.
 
-For a mixture prior the posterior is again a mixture, exactly (DESIGN section 1): each
+For a mixture prior the posterior is again a mixture, exactly (docs/math.md): each
 component gives a Gaussian posterior by Eq. 5/6, weighted by how well it explains the
 observations; the estimate is the heaviest component's mean (the prior's ``estimate=map``)
 or the mixture mean (``mmse``), and the other one comes along as an alternative.

@@ -1,6 +1,6 @@
 """Prior ``gmm``: a mixture of Gaussians over the PCA coefficients of motion segments.
 
-``p(alpha) = sum_c pi_c N(alpha; mu_c, Sig_c)`` (DESIGN section 1, "Mixture prior"). The
+``p(alpha) = sum_c pi_c N(alpha; mu_c, Sig_c)`` (docs/math.md, "The mixture prior"). The
 basis is a :class:`bayesmotion.PcaBasis`, as the ``pca_gaussian`` prior's, so ``mean_``,
 ``basis_``, ``variances_``, ``singular_values_`` and ``explained_variance_ratio_`` mean the
 same as there; the mixture is then fitted on the training coefficients by scikit-learn's

@@ -3,7 +3,7 @@
 Every marker is seen orthographically by a camera at ``azimuth_deg`` about the vertical:
 its two image-plane coordinates (along the camera's right axis, and up) are kept, its depth
 dropped, and independent Gaussian noise is added. With ``P`` the matrix that does this for
-every marker of every frame of a segment, ``y = P x + e`` (DESIGN section 1).
+every marker of every frame of a segment, ``y = P x + e`` (docs/math.md).
 """
 
 from __future__ import annotations

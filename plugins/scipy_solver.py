@@ -11,8 +11,8 @@ included; on a Gaussian prior with a linear Gaussian observation it agrees with
 observation.energy_gradient(x) @ prior.basis_``) when both plugins declare ``"gradient"``,
 central differences of E otherwise.
 
-Why several starts: under orthography every bone's depth is ambiguous in sign (DESIGN
-section 1, "Known hard part"), so E has a minimum for each way of folding the limbs, and a
+Why several starts: under orthography every bone's depth is ambiguous in sign (docs/math.md,
+"The energy of the iterative solvers"), so E has a minimum for each way of folding the limbs, and a
 local method finds the one whose basin it starts in. The solver runs from several starts and
 keeps the lowest final energy:
 

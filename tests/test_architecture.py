@@ -51,3 +51,41 @@ def test_the_framework_imports_no_plugin():
                for line, module in _imports(path)
                if module.split(".")[:2] == ["bayesmotion", "plugins"]]
     assert imports == []
+
+
+def _builtin_names() -> set[str]:
+    """The names of the plugins and marker sets this distribution registers, but those of
+    exporters named as their file format (``npz``: the framework reads npz files too)."""
+    from bayesmotion.plugin_manager import discover
+
+    registry = discover({"BAYESMOTION_DISABLE_PLUGIN_AUTOLOAD": "1"})
+    return {info.name for info in registry
+            if not (info.kind == "exporter" and info.cls.extension == f".{info.name}")
+            } | set(registry.marker_sets)
+
+
+def _strings(path: Path) -> list[tuple[int, str]]:
+    """The string constants of a module that are not docstrings, with their lines."""
+    tree = ast.parse(path.read_text())
+    docstrings = {id(node.body[0].value) for node in ast.walk(tree)
+                  if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef,
+                                       ast.AsyncFunctionDef))
+                  and node.body and isinstance(node.body[0], ast.Expr)
+                  and isinstance(node.body[0].value, ast.Constant)}
+    return [(node.lineno, node.value) for node in ast.walk(tree)
+            if isinstance(node, ast.Constant) and isinstance(node.value, str)
+            and id(node) not in docstrings]
+
+
+def test_the_framework_names_no_built_in_plugin():
+    """The built-ins are ordinary plugins: no framework code selects, tests for or hints
+    at one by name (defaults live in configs/config.yaml, hints list what is installed)."""
+    import re
+
+    names = _builtin_names() - {"common"}      # a word too ordinary to police
+    assert {"pca_gaussian", "closed_form", "pyrender", "mpjpe", "bvh", "deepmimic"} <= names
+    word = re.compile(r"(?<![\w.])(" + "|".join(sorted(names)) + r")(?![\w])")
+    found = [f"{path.relative_to(REPO)}:{line}: {text!r}"
+             for path in sorted(FRAMEWORK.rglob("*.py")) for line, text in _strings(path)
+             if word.search(text)]
+    assert found == []

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from bayesmotion.data.axes import y_up_to_z_up
-from bayesmotion.outputs.bvh_writer import bvh_text, file_rotations, write_bvh
+from bayesmotion.plugins.bvh_export import bvh_text, file_rotations, write_bvh
 from bayesmotion.data.clip import Clip
 from bayesmotion.outputs.body_fit import FigureModel, FittedFigure, fit_clip, fit_figure
 from bayesmotion.plugins.bvh.parser import read_bvh

@@ -2,7 +2,7 @@
 
 There is no C3D file among the shared data, so the files are made here from real motion
 capture: pybullet's DeepMimic "walk" clip, written with
-:func:`bayesmotion.outputs.marker_export.write_markers` (mm), with ezc3d directly (other units,
+:func:`bayesmotion.outputs.track_export.write_markers` (mm), with ezc3d directly (other units,
 y-up, all-zero gaps) and with a small pure-Python C3D assembler (analog channels, DEC processor
 files, and corrupt files whose layout is otherwise consistent, so that each hits one ezc3d
 weakness the pre-check must catch).
@@ -23,7 +23,7 @@ import pytest
 
 from bayesmotion.data.axes import Y_UP_TO_Z_UP
 from bayesmotion.errors import ConfigError, DataError
-from bayesmotion.outputs.marker_export import write_markers
+from bayesmotion.outputs.track_export import write_markers
 
 ezc3d = pytest.importorskip("ezc3d")
 

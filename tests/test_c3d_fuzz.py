@@ -35,7 +35,7 @@ ezc3d = pytest.importorskip("ezc3d")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from bayesmotion.outputs.marker_export import write_markers  # noqa: E402
+from bayesmotion.outputs.track_export import write_markers  # noqa: E402
 
 pytestmark = pytest.mark.slow
 

@@ -15,7 +15,7 @@ import pytest
 
 from bayesmotion.errors import ConfigError
 from bayesmotion.interfaces import ObservationBatch
-from bayesmotion.pipeline.metrics import per_segment_mpjpe, remove_depth_offset
+from bayesmotion.plugins.mpjpe import per_segment_mpjpe, remove_depth_offset
 from bayesmotion.segments.cutting import (SegmentLayout, augment_by_rotation, cut_segments,
                                 normalize_segments)
 from bayesmotion.plugins.casadi_ipopt import (CasadiIpoptConfig, CasadiIpoptSolver,

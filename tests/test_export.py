@@ -1,4 +1,4 @@
-"""bayesmotion.outputs.marker_export: writing marker trajectories as npz, csv and c3d,
+"""bayesmotion.outputs.track_export: writing marker trajectories as npz, csv and c3d,
 atomically."""
 
 from __future__ import annotations
@@ -11,7 +11,10 @@ import numpy as np
 import pytest
 
 from bayesmotion.errors import ConfigError
-from bayesmotion.outputs.marker_export import EXPORT_FORMATS, write_markers
+from bayesmotion.outputs.track_export import exporters_by_extension, write_markers
+
+#: The extensions of the built-in marker exporters.
+EXPORT_FORMATS = (".npz", ".csv", ".c3d")
 
 ezc3d = pytest.importorskip("ezc3d")
 
@@ -40,8 +43,12 @@ def float32_mm_tolerance(values: np.ndarray) -> float:
     return float(np.nanmax(np.abs(values))) * 2.0 ** -24 * (1 + 1e-6)
 
 
-def test_formats_listed():
-    assert EXPORT_FORMATS == (".npz", ".csv", ".c3d")
+def test_the_installed_marker_exporters_are_the_built_in_formats():
+    """The built-in exporters that write marker tracks, found by extension (bvh writes the
+    fitted figure, so is not among them)."""
+    exporters = exporters_by_extension()
+    assert sorted(exporters) == sorted(EXPORT_FORMATS)
+    assert {cls.name for cls in exporters.values()} == {"npz", "csv", "c3d"}
 
 
 def test_npz_round_trip(tmp_path, markers):

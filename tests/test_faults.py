@@ -129,7 +129,7 @@ def extreme_gif(tmp: Path) -> Path:
 
 
 def all_gaps_c3d(tmp: Path) -> Path:
-    from bayesmotion.outputs.marker_export import write_markers
+    from bayesmotion.outputs.track_export import write_markers
 
     path = tmp / "gaps.c3d"
     write_markers(path, np.full((30, 3, 3), np.nan), ["a", "b", "c"], 20.0)
@@ -212,6 +212,30 @@ FAULTS = [
           "config key 'solver.starts': holds 1000 items, more than the 16 it may hold"),
     Fault("video_width_huge", ["video.width=1000000"],
           "config key 'video.width': must be in [16, 4096], got 1000000"),
+    # Metrics and exporters are plugins named in lists: checked before any work.
+    Fault("unknown_metric", ["metrics=[mpjpe,pck]"],
+          "config key 'metrics': unknown metric plugin 'pck'; available metric plugins: "
+          "mpjpe, mpjpe_depth_aligned"),
+    Fault("no_metric", ["metrics=[]"], "config key 'metrics': name at least one metric"),
+    Fault("metric_twice", ["metrics=[mpjpe,mpjpe]"],
+          "config key 'metrics': names mpjpe more than once"),
+    Fault("unknown_format", ["outputs.formats=[npz,fbx]"],
+          "config key 'outputs.formats': unknown exporter plugin 'fbx'; available exporter "
+          "plugins: bvh, c3d, csv, npz"),
+    Fault("bvh_without_a_fitted_figure", ["outputs.formats=[bvh]"],
+          "config key 'outputs.formats': exporter 'bvh' writes the fitted figure: set "
+          "outputs.figure_fit=true, or leave 'bvh' out"),
+    Fault("format_option_typo", ["outputs.formats=[npz,bvh]", "outputs.figure_fit=true",
+                                 "+outputs.format_options.bvh.scle=1"],
+          "config key 'outputs.format_options.bvh.scle': no such key in the options of "
+          "exporter 'bvh'; did you mean outputs.format_options.bvh.scale?"),
+    Fault("format_option_out_of_range", ["outputs.formats=[npz,bvh]",
+                                         "outputs.figure_fit=true",
+                                         "+outputs.format_options.bvh.scale=0"],
+          "config key 'outputs.format_options.bvh.scale': must be in (0, 1000], got 0"),
+    Fault("options_for_an_unselected_format", ["+outputs.format_options.bvh.scale=1"],
+          "config key 'outputs.format_options.bvh': options for exporter 'bvh', which "
+          "outputs.formats does not name (npz, csv, c3d)"),
     # Hydra refuses these while composing the config: no run starts, nothing is touched.
     Fault("key_typo", ["prior.n_componets=30"],
           "config key 'prior.n_componets': no such key in 'prior'; did you mean "
@@ -237,7 +261,8 @@ FAULTS = [
           "1 observed value(s) are NaN or infinite (first at segment 1, row 7)",
           make=_nan_observations),
     Fault("observations_of_1e300", ["observations_file={tmp}/observations.npz"],
-          "the MPJPE of estimate 'bayes' is not finite (mpjpe_mm): the estimates reach ",
+          "the metrics of estimate 'bayes' are not finite (mpjpe_depth_aligned_mm): the "
+          "estimates reach ",
           make=_huge_observations),
     Fault("springs_fifo", SPRINGS + ["observations.springs.path={tmp}/springs.csv"],
           "springs.csv: is a FIFO, not a regular springs file",
@@ -529,7 +554,7 @@ def test_control_characters_from_files_are_escaped(tmp_path):
     """A C3D marker labelled with an escape sequence (clear the screen) and a Unicode line
     separator: `bayesmotion-data info` prints it escaped, and an error naming one stays
     one line."""
-    from bayesmotion.outputs.marker_export import write_markers
+    from bayesmotion.outputs.track_export import write_markers
 
     c3d = tmp_path / "odd.c3d"
     write_markers(c3d, np.ones((5, 2, 3)), ["he\x1b[2Jad", "toe"], 20.0)

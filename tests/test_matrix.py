@@ -14,7 +14,8 @@ from hydra.core.global_hydra import GlobalHydra
 from bayesmotion.capabilities import compatibility_matrix, fitting_renderer
 from bayesmotion.errors import CapabilityError
 from bayesmotion.plugin_manager import discover
-from bayesmotion.pipeline.runner import estimator_metrics, run_folds
+from bayesmotion.pipeline.evaluation import estimator_metrics
+from bayesmotion.pipeline.runner import run_folds
 from bayesmotion.config.schema import store_schema
 
 REGISTRY = discover(os.environ)

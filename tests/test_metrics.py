@@ -1,11 +1,22 @@
-"""MPJPE, raw and with the unobservable per-segment depth offset removed."""
+"""MPJPE, raw and with the unobservable per-segment depth offset removed (the metric
+plugins), and the framework's summary of metrics overall and per sequence."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from bayesmotion.pipeline.metrics import mpjpe_summary, per_segment_mpjpe, remove_depth_offset
+from bayesmotion import MetricContext, SegmentLayout
+from bayesmotion.pipeline.evaluation import metric_summary
+from bayesmotion.plugins.mpjpe import (DepthAlignedMpjpe, Mpjpe, per_segment_mpjpe,
+                                       remove_depth_offset)
+
+
+def mpjpe_summary(estimate, truth, sequence, view):
+    """Both built-in MPJPE metrics, summarised as a run does."""
+    layout = SegmentLayout(truth.shape[1], tuple(f"m{i}" for i in range(truth.shape[2])))
+    return metric_summary([Mpjpe(), DepthAlignedMpjpe()], estimate, truth, sequence,
+                          MetricContext(layout, view))
 
 VIEW = np.array([0.0, 1.0, 0.0])
 
@@ -79,3 +90,23 @@ def test_summary_reports_raw_and_aligned_per_sequence():
     assert summary["mpjpe_depth_aligned_mm"] == pytest.approx(2.0)
     assert summary["per_sequence"]["walk"]["segments"] == 2
     assert summary["per_sequence"]["run"]["mpjpe_depth_aligned_mm"] == pytest.approx(2.0)
+
+
+def test_keys_follow_name_and_unit_and_a_wrong_shape_is_refused():
+    from typing import ClassVar
+
+    from bayesmotion import Metric, PluginConfig
+
+    class Ratio(Metric):
+        name: ClassVar[str] = "ratio"
+        unit: ClassVar[str] = ""
+        Config: ClassVar[type] = PluginConfig
+
+        def per_segment(self, estimate, truth, context):
+            return np.ones(len(estimate) + 1)
+
+    assert Mpjpe.key() == "mpjpe_mm" and Ratio.key() == "ratio"
+    t = truth()
+    layout = SegmentLayout(t.shape[1], tuple(f"m{i}" for i in range(t.shape[2])))
+    with pytest.raises(ValueError, match="metric 'ratio' returned shape \\(5,\\) for 4"):
+        metric_summary([Ratio()], t, t, np.array(["a"] * 4), MetricContext(layout, VIEW))

@@ -274,7 +274,8 @@ def test_the_least_reduced_modes_figure_draws_those_modes_at_both_extremes(monke
     from bayesmotion.outputs import run_plots as figures
     from bayesmotion.outputs import results as run_outputs
     from bayesmotion.plugin_manager import discover
-    from bayesmotion.pipeline.runner import estimator_metrics, run_folds
+    from bayesmotion.pipeline.evaluation import estimator_metrics
+    from bayesmotion.pipeline.runner import run_folds
     from bayesmotion.config.schema import store_schema
 
     registry = discover({"BAYESMOTION_DISABLE_PLUGIN_AUTOLOAD": "1"})
@@ -317,3 +318,53 @@ def test_the_least_reduced_modes_figure_draws_those_modes_at_both_extremes(monke
         centre = plots.view_project(layout.unflatten(prior.mean_), view)[frames[::every]]
         offsets = (high + low) / 2.0 - centre[:, pairs].reshape(-1, 2, 2)
         np.testing.assert_allclose(offsets[..., 1], 0.0, atol=1e-9)   # shifted only along x
+
+
+def test_fig7_strips_say_what_they_show(tmp_path, monkeypatch):
+    """Each Fig. 7 strip has a title saying what it shows, each frame its number and time,
+    and a legend of its colours; the truth's colour only where there is a truth."""
+    from bayesmotion.outputs import plotting, video_panels
+
+    drawn = {}
+    real_save = plotting._save
+
+    def capture(fig, path):
+        drawn[Path(path).name] = fig
+        return real_save(fig, path)
+
+    monkeypatch.setattr(plotting, "_save", capture)
+    views = tuple(np.full((12, 24, 32, 3), value, np.uint8) for value in (0, 128, 255))
+    frames = np.arange(3, 15)
+    paths = video_panels.write_fig7(tmp_path, views, 20.0, frames=frames, n_columns=4)
+    assert [p.name for p in paths] == ["fig7_input.png", "fig7_markers.png",
+                                       "fig7_figure.png"]
+    markers = drawn["fig7_markers.png"]
+    assert markers.get_suptitle().startswith("(b) the recovered markers seen 30° off")
+    assert [ax.get_title() for ax in markers.axes] == [
+        "frame 3 (0.15 s)", "frame 7 (0.35 s)", "frame 10 (0.50 s)", "frame 14 (0.70 s)"]
+    legend, = markers.legends
+    assert [t.get_text() for t in legend.get_texts()] == ["recovered", "truth"]
+    np.testing.assert_allclose(legend.get_lines()[1].get_color(),
+                               np.array(video_panels.TRUTH_BGR[::-1]) / 255)
+    # The image shown is the view's frame, converted from BGR.
+    np.testing.assert_array_equal(markers.axes[0].images[0].get_array(), views[1][0][..., ::-1])
+    assert drawn["fig7_input.png"].get_suptitle().startswith("(a) the input frames")
+    drawn.clear()
+    video_panels.write_fig7(tmp_path, views, 20.0, has_truth=False)
+    legend, = drawn["fig7_markers.png"].legends
+    assert [t.get_text() for t in legend.get_texts()] == ["recovered"]
+    assert drawn["fig7_figure.png"].legends == []
+
+
+def test_the_per_sequence_figure_names_the_metric_it_draws(tmp_path, monkeypatch):
+    from bayesmotion.outputs import plotting
+
+    drawn = []
+    real_save = plotting._save
+    monkeypatch.setattr(plotting, "_save", lambda fig, path: (drawn.append(fig),
+                                                              real_save(fig, path))[1])
+    plotting.plot_mpjpe({"walk": {"bayes": 12.0}}, tmp_path / "m.png",
+                        label="depth-aligned MPJPE (mm)")
+    ax, = drawn[0].axes
+    assert ax.get_ylabel() == "depth-aligned MPJPE (mm)"
+    assert ax.get_title() == "Depth-aligned MPJPE (mm) by sequence and estimator"

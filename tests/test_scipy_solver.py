@@ -143,7 +143,8 @@ def test_finite_difference_path_gives_the_same_result(embedded, pca_prior):
 class BoneLengthObservation(OrthographicObservation):
     """A nonlinear toy: the orthographic image plus every stick's squared 3-D length per
     frame. Mirroring a limb's depth about where it attaches changes neither, so the data
-    cannot tell the folds apart and only the prior can (DESIGN, "Known hard part")."""
+    cannot tell the folds apart and only the prior can (docs/math.md, "The energy of the
+    iterative solvers")."""
 
     name = "bone_lengths"
     capabilities = frozenset({"gaussian_noise", "gradient"})

@@ -1,5 +1,5 @@
 """Segments: cutting clips into overlapping windows, the flatten order, rotation about the
-vertical, normalisation and the linear blend of overlapping segments (DESIGN section 1)."""
+vertical, normalisation and the linear blend of overlapping segments (docs/math.md)."""
 
 from __future__ import annotations
 

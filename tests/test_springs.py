@@ -11,7 +11,7 @@ from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.inference.composite_observation import CompositeObservation
 from bayesmotion.errors import DataError
 from bayesmotion.interfaces import ObservationContext
-from bayesmotion.pipeline.metrics import per_segment_mpjpe, remove_depth_offset
+from bayesmotion.plugins.mpjpe import per_segment_mpjpe, remove_depth_offset
 from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 from bayesmotion.plugins.closed_form import ClosedFormConfig, ClosedFormSolver
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource

@@ -19,7 +19,8 @@ from bayesmotion.data.clip import Clip
 from bayesmotion.errors import ConfigError
 from bayesmotion.interfaces import Solver
 from bayesmotion.plugin_manager import discover
-from bayesmotion.pipeline.runner import fit_prior, run_experiment, run_folds
+from bayesmotion.pipeline.fold_step import fit_prior
+from bayesmotion.pipeline.runner import run_experiment, run_folds
 from bayesmotion.config.schema import store_schema
 from bayesmotion.segments.cutting import (
     augment_by_rotation,

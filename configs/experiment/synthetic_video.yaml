@@ -23,6 +23,7 @@ observations:
 compare_without: [springs]
 outputs:
   figure_fit: true
+  formats: [npz, csv, c3d, bvh]
 solver:
   # Each start costs up to a few seconds a segment on the edge-sensor energy; null runs
   # all 8 (prior mean, warm, 6 mirrors), about four times as long.

@@ -25,3 +25,4 @@ analysis:
   figures: false
 outputs:
   figure_fit: true
+  formats: [npz, csv, c3d, bvh]

@@ -2,7 +2,7 @@
 
 A sweep (``bayesmotion -m ...``) leaves one run directory per job under its
 ``hydra.sweep.dir``, next to Hydra's ``multirun.yaml``; each job directory holds either the
-job's finished run (``results.json``, DESIGN section 3, and ``.hydra/overrides.yaml``, the
+job's finished run (``results.json``, docs/file-formats.md, and ``.hydra/overrides.yaml``, the
 job's own overrides) or, when the job failed or its process died, its ``failure.json``
 alone, which names the overrides too (:mod:`bayesmotion.outputs.run_directory`). Comparing
 the jobs means opening every one of them, so this module reads them all into one

@@ -86,10 +86,11 @@ def describe(clip: Clip, registry: PluginRegistry) -> str:
     return "\n".join(lines)
 
 
-def write_clip(clip: Clip, path: Path) -> Path:
-    from bayesmotion.outputs.marker_export import write_markers
+def write_clip(clip: Clip, path: Path, registry: PluginRegistry | None = None) -> Path:
+    """Write ``clip`` with the installed exporter of ``path``'s extension."""
+    from bayesmotion.outputs.track_export import write_markers
 
-    return write_markers(path, clip.markers, clip.marker_names, clip.fps)
+    return write_markers(path, clip.markers, clip.marker_names, clip.fps, registry)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -129,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
                                                  and 0 < args.fps <= MAX_FPS):
                     raise ConfigError("--fps", f"must be in (0, {MAX_FPS:g}], got {args.fps}")
                 clip = read_clip(args.input, args.fps, args.markers, registry)
-                written = write_clip(clip, args.output)
+                written = write_clip(clip, args.output, registry)
                 print(printable(f"wrote {written}: {clip.n_frames} frames of "
                                 f"{clip.n_markers} markers at {clip.fps:g} fps"))
     except BaseException as exc:  # noqa: BLE001 - one line, or a bug report

@@ -233,9 +233,11 @@ def _announce(results: dict | None, run_dir: Path) -> float | None:
     if "bayes" not in results["metrics"]:
         print(printable(f"bayesmotion: no truth to score against; outputs in {run_dir}"))
         return None
-    metric = results["metrics"]["bayes"]["mpjpe_depth_aligned_mm"]
-    print(printable(f"bayesmotion: depth-aligned MPJPE {metric:.1f} mm; outputs in {run_dir}"))
-    return metric
+    first = results["metric_definitions"][0]
+    value = results["metrics"]["bayes"][first["key"]]
+    unit = f" {first['unit']}" if first["unit"] else ""
+    print(printable(f"bayesmotion: {first['label']} {value:.1f}{unit}; outputs in {run_dir}"))
+    return value
 
 
 def _group_options(registry: PluginRegistry) -> dict[str, list[str]]:

@@ -110,13 +110,15 @@ class VideoConfig:
 class OutputsConfig:
     # Blend every test sequence into one track and write it (sequences/NAME.EXT).
     sequences: bool = True
-    # The formats of the blended tracks: any of npz, csv, c3d.
-    formats: list[str] = items(lambda: ["npz", "csv", "c3d"], max_items=8)
+    # The exporters (plugins) every blended track is written with (sequences/NAME.EXT);
+    # configs/config.yaml names the defaults, `bayesmotion plugins` lists those installed.
+    formats: list[str] = items(list, max_items=16)
+    # Options of the exporters, by name: `+outputs.format_options.bvh.scale=1.0`.
+    format_options: dict[str, Any] = field(default_factory=dict)
     # Fit the cylinder figure (constant limb lengths) to each track (on in the video
-    # experiments; about 1 s a clip on marker estimates, whose limbs stretch) ...
+    # experiments; about 1 s a clip on marker estimates, whose limbs stretch), for the
+    # exporters that write it (bvh).
     figure_fit: bool = False
-    # ... and write it as BVH (sequences/NAME.bvh).
-    bvh: bool = True
 
 
 @dataclass
@@ -152,6 +154,11 @@ class ExperimentConfig:
     # The renderer that draws the synthetic video from the truth (pyrender).
     video_renderer: Any = None
     video: VideoConfig = field(default_factory=VideoConfig)
+    # The metrics (plugins) every estimator is scored with; the first is the run's headline
+    # (its last line, the findings, the per-sequence figure). Defaults in config.yaml.
+    metrics: list[str] = items(list, max_items=16)
+    # Options of the metrics, by name: `+metric_options.NAME.OPTION=value`.
+    metric_options: dict[str, Any] = field(default_factory=dict)
     # Observations (by their name under `observations`) left out in a second solve whose
     # estimate is reported as `without_NAME`, e.g. [springs]: what the springs bring.
     compare_without: list[str] = items(list, max_items=16)

@@ -5,9 +5,9 @@ camera, :func:`camera_axes`) plus the image it makes: a size in pixels and the w
 scale and centre. Renderers draw with it and the edge-sensor observation predicts with it,
 so a drawn frame and a predicted response agree on where every marker lands.
 
-Pixels follow the image convention (DESIGN section 4): column ``u`` to the right, row ``v``
-down from the top; pixel centres at integer coordinates, so the image spans ``u`` in
-``[-0.5, width - 0.5]``.
+Pixels follow the image convention (docs/architecture.md, "Conventions"): column ``u`` to the
+right, row ``v`` down from the top; pixel centres at integer coordinates, so the image spans
+``u`` in ``[-0.5, width - 0.5]``.
 """
 
 from __future__ import annotations

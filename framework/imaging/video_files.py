@@ -8,7 +8,7 @@ directions use one convention: frames are grey ``(T, H, W)`` float64 in [0, 1] (
 Every problem with an input file is a :class:`~bayesmotion.errors.DataError` that names the
 file (and the frame), so the command line prints one clear line. Every output is written
 to a temporary file in its final folder and renamed over its final name, so a failed write
-leaves no half-written file and keeps an existing one intact (DESIGN section 3).
+leaves no half-written file and keeps an existing one intact (docs/file-formats.md).
 """
 
 from __future__ import annotations

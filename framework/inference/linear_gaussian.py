@@ -2,7 +2,7 @@
 
 With coefficients ``alpha ~ N(0, Lam)`` and observations ``r = A alpha + e``,
 ``e ~ N(0, diag(noise_var))`` (``r`` is ``y - P m``, ``A = P U``), the posterior is Gaussian
-with mean ``G r`` and covariance ``Q`` (paper Eq. 5 and 6, DESIGN section 1). The gain
+with mean ``G r`` and covariance ``Q`` (paper Eq. 5 and 6, docs/math.md). The gain
 ``G`` does not depend on the data, so one gain serves every segment of a batch.
 
 Two exact forms: the covariance form inverts an R x R matrix (R observed values), the

@@ -1,7 +1,7 @@
 """Iterative solvers on a mixture prior, one Gaussian component at a time.
 
 Why: with a mixture prior ``p(alpha) = sum_c pi_c N(alpha; mu_c, Sig_c)`` the posterior is a
-mixture too (DESIGN section 1), and the closed form reports the heaviest posterior
+mixture too (docs/math.md), and the closed form reports the heaviest posterior
 component's mean (or the mixture mean). Minimising Eq. 7 with the mixture's log-sum-exp
 energy finds the posterior's *mode* instead, which is a different point wherever two
 components share the weight. To report the same estimator as the closed form, and one that

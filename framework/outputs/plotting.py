@@ -390,11 +390,12 @@ def plot_variance_reduction(prior_variances: np.ndarray, posterior_variances: np
 
 
 def plot_mpjpe(per_sequence: Mapping[str, Mapping[str, float | None]],
-               path: str | os.PathLike) -> Path:
-    """Grouped bar chart of MPJPE: one group per sequence, one bar per estimator.
+               path: str | os.PathLike, label: str = "MPJPE (mm)") -> Path:
+    """Grouped bar chart of an error metric: one group per sequence, one bar per estimator.
 
-    ``per_sequence`` is ``{sequence: {estimator: mpjpe_mm}}``. Estimators are ordered as
-    first seen; one missing for a sequence (absent, None or NaN) leaves a gap, not a
+    ``per_sequence`` is ``{sequence: {estimator: value}}``; ``label`` names the metric and
+    its unit (``"depth-aligned MPJPE (mm)"``) on the axis and in the title. Estimators are
+    ordered as first seen; one missing for a sequence (absent, None or NaN) leaves a gap, not a
     misleading 0.
     """
     if not per_sequence:
@@ -425,9 +426,9 @@ def plot_mpjpe(per_sequence: Mapping[str, Mapping[str, float | None]],
     long_names = n_s > 6 or max(len(s) for s in seqs) > 10
     ax.set_xticklabels(seqs, rotation=30 if long_names else 0,
                        ha="right" if long_names else "center")
-    ax.set_ylabel("MPJPE (mm)")
+    ax.set_ylabel(label)
     ax.set_xlabel("sequence")
-    ax.set_title("Mean per-joint position error by sequence and estimator")
+    ax.set_title(f"{label[:1].upper()}{label[1:]} by sequence and estimator")
     ax.grid(True, axis="y", alpha=0.3)
     ax.set_axisbelow(True)
     if ests:

@@ -50,20 +50,24 @@ def render(results: dict) -> str:
             f"standard deviation of {findings['most_uncertain_axis_std_m_mean']:.2f} m.",
             "",
         ]
+    definitions = results.get("metric_definitions") or []
+    headers = [_header(d) for d in definitions]
     lines += ["## Reconstruction error", "",
-              "| estimator | MPJPE (mm) | depth-aligned MPJPE (mm) |", "| --- | ---: | ---: |"]
+              "| estimator | " + " | ".join(headers) + " |",
+              "| --- |" + " ---: |" * len(headers)]
     for name, metric in results["metrics"].items():
-        lines.append(f"| {name} | {_mm(metric['mpjpe_mm'])} | "
-                     f"{_mm(metric['mpjpe_depth_aligned_mm'])} |")
+        lines.append(f"| {name} | " + " | ".join(_mm(metric[d["key"]]) for d in definitions)
+                     + " |")
     names = list(results["metrics"])
     if not names:
         lines += ["", "No truth (a user's video): no reconstruction error."]
     else:
-        lines += ["", "Per test sequence (depth-aligned MPJPE, mm):", "",
+        first = definitions[0]
+        lines += ["", f"Per test sequence ({_header(first)}):", "",
                   "| sequence | " + " | ".join(names) + " |",
                   "| --- |" + " ---: |" * len(names)]
         for sequence in results["metrics"][names[0]]["per_sequence"]:
-            row = [_mm(results["metrics"][n]["per_sequence"][sequence]["mpjpe_depth_aligned_mm"])
+            row = [_mm(results["metrics"][n]["per_sequence"][sequence][first["key"]])
                    for n in names]
             lines.append(f"| {sequence} | " + " | ".join(row) + " |")
     timings = results["timings"]
@@ -74,3 +78,9 @@ def render(results: dict) -> str:
         lines += ["## Figures", ""] + [f"![{path}]({path})" for path in results["figures"]]
         lines.append("")
     return "\n".join(lines)
+
+
+def _header(definition: dict) -> str:
+    """A metric's column header: its label and unit, ``depth-aligned MPJPE (mm)``."""
+    unit = f" ({definition['unit']})" if definition["unit"] else ""
+    return f"{definition['label']}{unit}"

@@ -1,6 +1,6 @@
 """The run directory's contents: results.json, prior.npz, estimates.npz, figures, report.md.
 
-The layout is the contract of DESIGN section 3. Arrays are saved so that the estimates can
+The layout is the contract of docs/file-formats.md. Arrays are saved so that the estimates can
 be recomputed outside the project: for segment i of fold f, with ``U = basis[f]``,
 ``Lam = diag(variances[f])``, ``A = projection @ U`` and ``S = diag(noise_std**2)``,
 ``coeffs[i] = Lam A^T (A Lam A^T + S)^-1 (observations[i] - projection @ mean[f])`` (Eq. 5).
@@ -95,8 +95,22 @@ def estimate_arrays(state) -> dict[str, np.ndarray]:
     return arrays
 
 
-def _findings(posterior: list[dict], metrics: dict) -> dict:
-    """The paper's section-3 findings, stated with this run's numbers."""
+def metric_definitions(metrics) -> list[dict]:
+    """results.json's ``metric_definitions``: per metric of the run, in order (the first is
+    the headline), its plugin name, its key in ``metrics``, its label and unit."""
+    return [{"name": m.name, "key": m.key(), "label": m.label or m.name, "unit": m.unit}
+            for m in metrics]
+
+
+def headline(results: dict) -> dict | None:
+    """The run's headline metric (the first of ``metric_definitions``), or None."""
+    definitions = results.get("metric_definitions") or []
+    return definitions[0] if definitions else None
+
+
+def _findings(posterior: list[dict], metrics: dict, headline_key: str | None) -> dict:
+    """The paper's section-3 findings, stated with this run's numbers (the comparison of
+    estimators in the headline metric)."""
     if not posterior:
         return {}
     below_half = float(np.median([p["fraction_reduced_below_half"] for p in posterior]))
@@ -119,12 +133,10 @@ def _findings(posterior: list[dict], metrics: dict) -> dict:
             [np.sqrt(p["posterior_principal_axes"][0]["posterior_variance"])
              for p in posterior])),
     }
-    if "likelihood_only" in metrics and "bayes" in metrics:
-        bayes, ml = metrics["bayes"], metrics["likelihood_only"]
-        findings["bayes_no_worse_than_likelihood_only"] = bool(
-            bayes["mpjpe_depth_aligned_mm"] <= ml["mpjpe_depth_aligned_mm"])
-        findings["bayes_vs_likelihood_only_depth_aligned_mm"] = [
-            bayes["mpjpe_depth_aligned_mm"], ml["mpjpe_depth_aligned_mm"]]
+    if "likelihood_only" in metrics and "bayes" in metrics and headline_key:
+        bayes, ml = metrics["bayes"][headline_key], metrics["likelihood_only"][headline_key]
+        findings["bayes_no_worse_than_likelihood_only"] = bool(bayes <= ml)
+        findings["bayes_vs_likelihood_only"] = {"metric": headline_key, "values": [bayes, ml]}
     return findings
 
 
@@ -157,7 +169,7 @@ def _cameras(folds) -> list[dict]:
 
 
 def build_results(state, metrics: dict) -> dict:
-    """The content of results.json (DESIGN section 3)."""
+    """The content of results.json (docs/file-formats.md)."""
     cfg = state.cfg
     folds = state.folds
     posterior = []
@@ -216,7 +228,9 @@ def build_results(state, metrics: dict) -> dict:
                   "n_components": n_components[0] if len(n_components) == 1 else n_components,
                   "folds": prior_info},
         "posterior": posterior,
-        "findings": _findings(posterior, metrics),
+        "findings": _findings(posterior, metrics,
+                              state.metrics[0].key() if state.metrics else None),
+        "metric_definitions": metric_definitions(state.metrics),
         "metrics": metrics,
         "observation_check": _agreement_summary(folds),
         "cameras": _cameras(folds),

@@ -10,6 +10,7 @@ import numpy as np
 from bayesmotion.errors import ConfigError
 from bayesmotion.inference.pca_basis import explained_variance_ratio
 from bayesmotion.outputs import plotting as plots
+from bayesmotion.outputs.results import headline
 from bayesmotion.segments.cutting import blend_segments
 
 log = logging.getLogger(__name__)
@@ -95,10 +96,14 @@ def write_figures(state, results: dict, folder: Path) -> list[Path]:
         paths.append(plots.plot_modes(mean, modes, sticks, folder / "least_reduced_modes.png",
                                       view_azimuth_deg=view))
 
-    per_sequence = {}
-    for estimator, metric in results["metrics"].items():
-        for name, values in metric["per_sequence"].items():
-            per_sequence.setdefault(name, {})[estimator] = values["mpjpe_depth_aligned_mm"]
-    paths.append(plots.plot_mpjpe(per_sequence, folder / "mpjpe_per_sequence.png"))
+    first = headline(results)
+    if first is not None and results["metrics"]:
+        per_sequence = {}
+        for estimator, metric in results["metrics"].items():
+            for name, values in metric["per_sequence"].items():
+                per_sequence.setdefault(name, {})[estimator] = values[first["key"]]
+        unit = f" ({first['unit']})" if first["unit"] else ""
+        paths.append(plots.plot_mpjpe(per_sequence, folder / "mpjpe_per_sequence.png",
+                                      label=f"{first['label']}{unit}"))
     log.info("figures of test sequence %s written to %s", sequence, folder)
     return paths

@@ -1,10 +1,11 @@
 """Whole sequences out of a run: blended tracks, the fitted figure, exports, Fig. 7, video.
 
-Per test sequence (DESIGN section 1, "Whole sequences"): the overlapped segment estimates
+Per test sequence (docs/math.md, "Whole sequences"): the overlapped segment estimates
 are blended into one ``(T, M, 3)`` track with each segment's depth offset set for
 continuity (:mod:`bayesmotion.segments.sequences`), the cylinder figure is fitted to it
-(:mod:`bayesmotion.outputs.body_fit`), and both are written in the field's formats under
-``sequences/``: the markers as npz, CSV and C3D, the figure as BVH. Where the experiment
+(:mod:`bayesmotion.outputs.body_fit`) when ``outputs.figure_fit``, and both are written by
+the exporters of ``outputs.formats`` under ``sequences/NAME.EXT`` (those that write the
+markers always, those that write the fitted figure where there is one). Where the experiment
 observed video (``video`` in the fold's context), the paper's Fig. 7 strips and a
 side-by-side MP4 go to ``figures/``.
 
@@ -21,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from bayesmotion.interfaces import MarkerTrack
 from bayesmotion.progress import progress
 
 log = logging.getLogger(__name__)
@@ -47,18 +49,6 @@ def _depth_aligned_error_mm(estimate: np.ndarray, truth: np.ndarray,
     return raw, aligned
 
 
-def check_outputs_config(outputs: Any) -> None:
-    """Refuse unknown export formats before any work is done."""
-    from bayesmotion.errors import ConfigError
-    from bayesmotion.outputs.marker_export import EXPORT_FORMATS
-
-    known = [f.lstrip(".") for f in EXPORT_FORMATS]
-    unknown = [f for f in outputs.formats if str(f).lower().lstrip(".") not in known]
-    if unknown:
-        raise ConfigError("outputs.formats", f"unknown format(s) {unknown}; choose from "
-                                             f"{', '.join(known)}")
-
-
 def sequence_tracks(state, name: str = "bayes") -> dict[str, tuple[np.ndarray, Any]]:
     """Per test sequence, the blended track ``(T, M, 3)`` of estimator ``name`` and its fold."""
     from bayesmotion.segments.sequences import assemble_all
@@ -78,7 +68,6 @@ def sequence_tracks(state, name: str = "bayes") -> dict[str, tuple[np.ndarray, A
 def write_sequence_outputs(state, run_dir: Path) -> tuple[dict, list[Path]]:
     """Write every test sequence's track, figure and (for video) Fig. 7 and MP4; return the
     numbers for results.json and the figure files written."""
-    from bayesmotion.outputs.marker_export import write_markers
     from bayesmotion.outputs.body_fit import FigureModel, fit_figure
 
     options = state.cfg.outputs
@@ -96,9 +85,7 @@ def write_sequence_outputs(state, run_dir: Path) -> tuple[dict, list[Path]]:
         truth = clip.markers
         raw, aligned = _depth_aligned_error_mm(track, truth, view)
         item.update(track_mpjpe_mm=raw, track_mpjpe_sequence_aligned_mm=aligned)
-        for extension in options.formats:
-            suffix = str(extension).lower().lstrip(".")
-            write_markers(folder / f"{sequence}.{suffix}", track, clip.marker_names, clip.fps)
+        fitted = None
         figure_markers = None
         covered = np.all(np.isfinite(track), axis=(1, 2))
         if model is not None and covered.any():
@@ -112,10 +99,10 @@ def write_sequence_outputs(state, run_dir: Path) -> tuple[dict, list[Path]]:
                         figure_fit_rms_mm=1000.0 * fitted.rms,
                         figure_lengths_m=fitted.lengths.tolist(),
                         figure_fit_s=fitted.seconds)
-            if options.bvh:
-                from bayesmotion.outputs.bvh_writer import write_bvh
-
-                write_bvh(folder / f"{sequence}.bvh", fitted)
+        exported = MarkerTrack(track, clip.marker_names, clip.fps, state.layout.sticks, fitted)
+        for exporter in state.exporters:
+            if "markers" in exporter.capabilities or fitted is not None:
+                exporter.write(folder / f"{sequence}{exporter.extension}", exported)
         context = fold.context
         if context is not None and sequence in context.frames:
             figures += _video_figures(state, run_dir, sequence, context, track,
@@ -138,7 +125,8 @@ def _video_figures(state, run_dir: Path, sequence: str, context, track: np.ndarr
     drawn = figure_markers if figure_markers is not None else track
     views = video_figures.panels(frames[keep], track[keep], drawn[keep], state.layout.sticks,
                                  context.camera, renderer, truth[keep])
-    written = video_figures.write_fig7(run_dir / "figures", views)
+    written = video_figures.write_fig7(run_dir / "figures", views, float(state.cfg.fps),
+                                       frames=keep, has_truth=np.isfinite(truth).any())
     if state.cfg.video.write_mp4:
         written.append(video_figures.write_side_by_side(
             run_dir / "figures" / f"{sequence}_side_by_side.mp4", views, float(state.cfg.fps)))

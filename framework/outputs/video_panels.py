@@ -94,26 +94,49 @@ def panels(frames: np.ndarray, estimate: np.ndarray, figure_markers: np.ndarray,
     return overlay, markers, figure
 
 
-def write_fig7(folder: Path, views: tuple[np.ndarray, np.ndarray, np.ndarray],
-               n_columns: int = 5, zoom: int = 2) -> list[Path]:
-    """One PNG strip per view, ``n_columns`` frames spread over the sequence, each frame
-    enlarged ``zoom`` times (pixel for pixel: a sensor-sized video is small to look at)."""
-    import cv2
+#: Fig. 7's strips: file name, title, and what each colour means in it.
+FIG7_STRIPS = (
+    ("fig7_input", "(a) the input frames, the recovered figure drawn over them",
+     (("recovered markers", ESTIMATE_BGR),)),
+    ("fig7_markers", f"(b) the recovered markers seen {OFF_CAMERA_DEG:.0f}° off the camera, "
+                     f"where a single view's depth errors show",
+     (("recovered", ESTIMATE_BGR), ("truth", TRUTH_BGR))),
+    ("fig7_figure", f"(c) the fitted cylinder figure, {OFF_CAMERA_DEG:.0f}° off the camera",
+     ()),
+)
 
-    from bayesmotion.outputs.atomic import atomic_write
+
+def write_fig7(folder: Path, views: tuple[np.ndarray, np.ndarray, np.ndarray],
+               fps: float, frames: np.ndarray | None = None, has_truth: bool = True,
+               n_columns: int = 5) -> list[Path]:
+    """One PNG strip per view (the paper's Fig. 7 a-c): ``n_columns`` frames spread over
+    the sequence, each captioned with its frame number and time, under a title that says
+    what the strip shows and a legend of its colours (the truth only where it is known).
+    ``frames``: the sequence's frame number of each view row (default 0, 1, ...)."""
+    from matplotlib.lines import Line2D
+
+    from bayesmotion.outputs.plotting import _new_figure, _save
 
     count = len(views[0])
+    numbers = np.arange(count) if frames is None else np.asarray(frames)
     picks = np.unique(np.linspace(0, count - 1, min(n_columns, count)).round().astype(int))
+    height, width = views[0].shape[1:3]
     written = []
-    for name, view in zip(("fig7_input", "fig7_markers", "fig7_figure"), views):
-        strip = np.concatenate([np.pad(cv2.resize(view[i], None, fx=zoom, fy=zoom,
-                                                  interpolation=cv2.INTER_NEAREST),
-                                       ((2, 2), (2, 2), (0, 0)), constant_values=128)
-                                for i in picks], axis=1)
-        ok, encoded = cv2.imencode(".png", strip)
-        if not ok:
-            raise RuntimeError(f"OpenCV could not encode {name}.png")
-        written.append(atomic_write(folder / f"{name}.png", lambda fh: fh.write(encoded)))
+    for (name, title, colours), view in zip(FIG7_STRIPS, views):
+        fig = _new_figure(min(2.2 * len(picks) * width / max(height, 1), 16.0) + 0.4, 3.2)
+        axes = fig.subplots(1, len(picks), squeeze=False)[0]
+        for ax, i in zip(axes, picks):
+            ax.imshow(view[i][..., ::-1], interpolation="nearest")
+            ax.set_title(f"frame {int(numbers[i])} ({numbers[i] / fps:.2f} s)", fontsize=8)
+            ax.set_xticks([])
+            ax.set_yticks([])
+        fig.suptitle(title, fontsize=10)
+        shown = [(label, bgr) for label, bgr in colours if has_truth or label != "truth"]
+        if shown:
+            fig.legend([Line2D([], [], color=np.array(bgr[::-1]) / 255.0, lw=2)
+                        for _, bgr in shown], [label for label, _ in shown],
+                       loc="outside lower center", ncols=len(shown), fontsize=8)
+        written.append(_save(fig, folder / f"{name}.png"))
     return written
 
 

@@ -1,7 +1,7 @@
 """Motion segments: cutting clips into overlapping windows, flattening, augmenting, blending.
 
 A segment is L consecutive frames of M markers, flattened frame-major, then marker, then
-x, y, z (DESIGN section 1), so ``segments.reshape(N, L, M, 3)`` recovers the frames.
+x, y, z (docs/math.md), so ``segments.reshape(N, L, M, 3)`` recovers the frames.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Whole sequences from overlapped segment estimates (DESIGN section 1, "Whole sequences").
+"""Whole sequences from overlapped segment estimates (docs/math.md, "Whole sequences").
 
 Every test segment is estimated on its own, so each comes with its own rigid offset along
 the camera's line of sight: an orthographic camera cannot see depth, and the posterior

@@ -1,5 +1,5 @@
 """Renderer ``analytic_blur``: the stick figure as Gaussian-blurred line segments, in closed
-form (DESIGN section 1, "Edge sensors").
+form (docs/math.md, "Edge sensors").
 
 What the edge-sensor observation predicts as ``f(x)`` in paper Eq. 7: every stick drawn with
 a fixed edge strength per pixel of length, blurred by a Gaussian of ``blur_px`` pixels and

@@ -2,9 +2,9 @@
 it turns that into, as CasADi expressions of a symbolic segment.
 
 Three kinds of prior knowledge that the PCA Gaussian cannot express but every real figure
-obeys (DESIGN section 1, "Known hard part"): bones keep their length, knees and elbows bend
-one way, and feet stay above the floor. Each is learnt from the training data rather than
-assumed, because marker sets, units and skeletons differ between sources:
+obeys (docs/math.md, "The energy of the iterative solvers"): bones keep their length, knees and
+elbows bend one way, and feet stay above the floor. Each is learnt from the training data rather
+than assumed, because marker sets, units and skeletons differ between sources:
 
 * bone lengths: the median length of every stick over the training frames;
 * hinges: the sign of ``((a - j) x (b - j)) . ref`` (``a - j - b`` the hinge's markers,

@@ -2,9 +2,9 @@
 constraints, minimised by IPOPT through CasADi from several starting points.
 
 Why a constrained solver: under orthography each bone's depth is ambiguous in sign, and the
-single Gaussian resolves the ambiguity poorly on activities it has not seen (DESIGN
-section 1, "Known hard part"). Constant bone lengths, one-way knees and feet above the floor
-rule out many of the wrong foldings; starting from each folding (depth-mirrored starts) and
+single Gaussian resolves the ambiguity poorly on activities it has not seen (docs/math.md,
+"The energy of the iterative solvers"). Constant bone lengths, one-way knees and feet above the
+floor rule out many of the wrong foldings; starting from each folding (depth-mirrored starts) and
 keeping the lowest energy picks among the rest.
 
 Two formulations (config ``formulation``):

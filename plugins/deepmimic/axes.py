@@ -1,8 +1,8 @@
 """The one change of axes from DeepMimic's to the project's.
 
 DeepMimic (and its pybullet port): X is the character's forward direction in the rest pose,
-Y up, Z to the character's right. The project (DESIGN section 4): x right, y depth away from
-the camera, z up, with the orthographic camera looking along +y.
+Y up, Z to the character's right. The project (docs/architecture.md, "Conventions"): x right, y
+depth away from the camera, z up, with the orthographic camera looking along +y.
 
 Mapping project ``(x, y, z) = (-Z, -X, Y)``: up stays up, the character's forward becomes -y
 (it faces the camera), and its right becomes -x (seen from the camera, a person facing you

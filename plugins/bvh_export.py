@@ -1,4 +1,8 @@
-"""Writing a fitted figure (:mod:`bayesmotion.outputs.body_fit`) as a BVH file other programs read.
+"""Exporter ``bvh``: the fitted figure (:mod:`bayesmotion.outputs.body_fit`) as a BVH file.
+
+Animation programs (Blender, MotionBuilder, Maya) read BVH: the joints and their
+rotations, frame by frame. The exporter declares ``"body"``: it writes the cylinder figure
+fitted to a recovered track (``outputs.figure_fit=true``), not free markers.
 
 ``write_bvh(path, figure, scale=0.01)`` writes the standard layout::
 
@@ -51,6 +55,7 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import dataclass
 import re
 import warnings
 from pathlib import Path
@@ -58,9 +63,12 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from typing import ClassVar
+
+from bayesmotion import Exporter, MarkerTrack, PluginConfig, hookimpl, number
 from bayesmotion.data.axes import Y_UP_TO_Z_UP
-from bayesmotion.outputs.body_fit import FittedFigure
 from bayesmotion.outputs.atomic import write_text
+from bayesmotion.outputs.body_fit import FittedFigure
 
 logger = logging.getLogger(__name__)
 
@@ -170,3 +178,27 @@ def write_bvh(path: Path | str, figure: FittedFigure, *, scale: float = 0.01) ->
     logger.info("wrote %s: %d joints, %d frames at %g fps", out, figure.model.n_joints,
                 figure.n_frames, figure.fps)
     return out
+
+
+@dataclass
+class BvhExportConfig(PluginConfig):
+    # Metres per file unit: 0.01 writes centimetres, what most animation programs expect.
+    scale: float = number(0.01, gt=0, le=1000)
+
+
+class BvhExporter(Exporter):
+    name: ClassVar[str] = "bvh"
+    Config: ClassVar[type] = BvhExportConfig
+    extension: ClassVar[str] = ".bvh"
+    capabilities: ClassVar[frozenset[str]] = frozenset({"body"})
+
+    def write(self, path: Path, track: MarkerTrack) -> Path:
+        if track.body is None:
+            raise ValueError("the bvh exporter writes a fitted figure: the track has none "
+                             "(outputs.figure_fit=true fits one)")
+        return write_bvh(path, track.body, scale=self.config.scale)
+
+
+@hookimpl
+def bayesmotion_plugins() -> list[type]:
+    return [BvhExporter]

@@ -1,0 +1,55 @@
+"""Metric plugins: how far an estimate is from the truth, per segment.
+
+A run scores every estimator (the Bayesian estimate, the likelihood-only one, ...) with
+every metric of ``metrics=[...]``: each metric gives one number per test segment, and the
+framework averages them over all segments and per sequence (results.json ``metrics``). The
+first metric of the list is the run's headline (the last line it prints, the findings, the
+per-sequence figure).
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from bayesmotion.interfaces.base import Plugin
+from bayesmotion.segments.cutting import SegmentLayout
+
+
+@dataclass(frozen=True)
+class MetricContext:
+    """What a metric may need besides the estimate and the truth.
+
+    ``layout``: the segments' frames, markers and sticks. ``view_direction``: the unit
+    vector along the camera's line of sight, None where the observation has no camera.
+    """
+
+    layout: SegmentLayout
+    view_direction: np.ndarray | None = None
+
+
+class Metric(Plugin):
+    """An error measure of estimated segments against true ones.
+
+    Class attributes: ``label`` (how tables and figures name it, ``"MPJPE"``) and ``unit``
+    (``"mm"``, ``""`` for a ratio); results.json keys the values ``NAME_UNIT``
+    (``mpjpe_mm``), or ``NAME`` without a unit.
+    """
+
+    kind: ClassVar[str] = "metric"
+    label: ClassVar[str] = ""
+    unit: ClassVar[str] = "mm"
+
+    @classmethod
+    def key(cls) -> str:
+        """The metric's key in results.json: ``NAME_UNIT``, or ``NAME`` without a unit."""
+        return f"{cls.name}_{cls.unit}" if cls.unit else cls.name
+
+    @abstractmethod
+    def per_segment(self, estimate: np.ndarray, truth: np.ndarray,
+                    context: MetricContext) -> np.ndarray:
+        """One value per segment, ``(N,)``, of ``estimate`` and ``truth`` ``(N, L, M, 3)``
+        in metres (NaN in the truth: a marker not captured, to be left out)."""

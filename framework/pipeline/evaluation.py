@@ -1,0 +1,66 @@
+"""Scoring a run's estimates with its metric plugins, overall and per sequence.
+
+Every metric (:class:`bayesmotion.Metric`) gives one value per test segment; here they are
+averaged over all segments and per sequence, for every estimator, into results.json's
+``metrics``: ``{estimator: {KEY: mean, ..., "per_sequence": {sequence: {KEY: mean, ...,
+"segments": n}}}}``, KEY the metric's :meth:`~bayesmotion.Metric.key` (``mpjpe_mm``).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from bayesmotion.errors import NumericalError
+from bayesmotion.finite import first_nonfinite
+from bayesmotion.interfaces import Metric, MetricContext
+from bayesmotion.pipeline.state import RunState
+
+
+def metric_summary(metrics: Sequence[Metric], estimate: np.ndarray, truth: np.ndarray,
+                   sequence: np.ndarray, context: MetricContext) -> dict:
+    """Each metric's mean over all segments and per sequence, for one estimator's
+    ``estimate`` against ``truth`` ``(N, L, M, 3)``; ``sequence (N,)`` names each segment's."""
+    values = {}
+    for metric in metrics:
+        per_segment = np.asarray(metric.per_segment(estimate, truth, context), dtype=float)
+        if per_segment.shape != (len(estimate),):
+            raise ValueError(f"metric '{metric.name}' returned shape {per_segment.shape} for "
+                             f"{len(estimate)} segments; it must give one value per segment")
+        values[metric.key()] = per_segment
+    per_sequence = {}
+    for name in dict.fromkeys(sequence.tolist()):
+        rows = sequence == name
+        entry = {key: float(v[rows].mean()) for key, v in values.items()}
+        entry["segments"] = int(rows.sum())
+        per_sequence[name] = entry
+    summary: dict = {key: float(v.mean()) for key, v in values.items()}
+    summary["per_sequence"] = per_sequence
+    return summary
+
+
+def estimator_metrics(state: RunState) -> dict:
+    """Every estimator scored by every metric of the run, over all folds and per sequence
+    (nothing where there is no truth: a user's video)."""
+    layout = state.layout
+    truth = layout.unflatten(np.concatenate([f.test.segments for f in state.folds]))
+    if not np.isfinite(truth).any():        # a user's video: nothing to score against
+        return {}
+    sequence = np.concatenate([f.test.sequence for f in state.folds])
+    names = list(state.folds[0].estimates)
+    context = MetricContext(layout, state.observation.view_direction())
+    metrics = {}
+    for name in names:
+        estimate = np.concatenate([f.estimates[name] for f in state.folds])
+        metrics[name] = metric_summary(state.metrics, layout.unflatten(estimate), truth,
+                                       sequence, context)
+        where = first_nonfinite(metrics[name])
+        if where is not None:       # finite estimates so large that their errors overflow
+            observed = np.concatenate([np.abs(f.batch.values[f.batch.mask]) for f in
+                                       state.folds])
+            raise NumericalError(
+                f"the metrics of estimate '{name}' are not finite ({where}): the estimates "
+                f"reach {np.abs(estimate).max():.3g} m, from observations that reach "
+                f"{observed.max():.3g}")
+    return metrics

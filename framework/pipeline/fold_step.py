@@ -1,0 +1,296 @@
+"""One fold of a run: fit the prior, observe the test segments, solve, analyse.
+
+Each step's result is checked where it is made (the fitted prior's parameters, the
+solution's shapes and values, every estimate), so a NaN is named at its source rather
+than found in the metrics.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from omegaconf import DictConfig
+
+from bayesmotion.data.clip import Clip
+from bayesmotion.errors import ConfigError, NumericalError, ObservationError
+from bayesmotion.finite import check_array, nonfinite_rows
+from bayesmotion.inference.composite_observation import CompositeObservation
+from bayesmotion.interfaces import (Observation, ObservationBatch, ObservationContext, Prior,
+                                    Renderer, Solution, Solver)
+from bayesmotion.pipeline.inputs import Inputs, cut, option_value, without_nan
+from bayesmotion.pipeline.posterior_analysis import analyse_posterior
+from bayesmotion.pipeline.state import PRIMARY_ESTIMATOR, FoldResult, SelectedPlugin
+from bayesmotion.pipeline.video_input import real_context, synthetic_context
+from bayesmotion.progress import progress
+from bayesmotion.segments.cutting import (SegmentLayout, SegmentSet, augment_by_rotation,
+                                          iter_segment_chunks, normalize_segments)
+from bayesmotion.segments.folds import Fold
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class FoldModels:
+    """The plugins every fold uses, made once per run (the prior is made per fold)."""
+
+    prior: SelectedPlugin
+    solver: Solver
+    camera: Observation                 # the experiment's ``observation``, analysed alone
+    observation: Observation            # with every model under ``observations`` added
+    renderer: Renderer | None = None
+    video_renderer: Renderer | None = None
+    image_renderers: str = ""           # the installed ones, for an error's hint
+    observes_images: bool = False
+    reduced: dict[str, tuple[Observation, Callable]] = field(default_factory=dict)
+
+
+def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSequence,
+             models: FoldModels, inputs: Inputs, cfg: DictConfig,
+             file_batch: ObservationBatch | None, timings: dict[str, float]) -> FoldResult:
+    """Compute one fold; ``file_batch``: its rows of ``observations_file``, if given;
+    ``timings`` gains the seconds of each step."""
+    layout = test.layout
+    fit_rng, observe_rng = (np.random.default_rng(s) for s in seed.spawn(2))
+    train_clips, test_clips = inputs.fold_clips(fold)
+    tick = time.perf_counter()
+    prior: Prior = models.prior.make()
+    n_train, dropped = fit_prior(prior, models.solver, train_clips,
+                                 [float(a) for a in cfg.segments.augment_angles_deg], cfg,
+                                 layout, fit_rng)
+    check_prior(prior, index)
+    if dropped:
+        log.info("fold %d: %d training segment(s) with missing markers left out", index + 1,
+                 dropped)
+    timings["fit_s"] += time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    context = _context(fold, models, inputs, cfg, train_clips, test_clips)
+    observation = models.observation
+    observation.bind(context)
+    if file_batch is not None:
+        batch = file_batch
+    else:
+        frames = {name: clip.n_frames for name, clip in inputs.test_pool.items()}
+        batch = observation.observe(test, observe_rng, frames)
+    batch.validate(source=f"observations of {', '.join(fold.test)}")
+    agreement = prediction_agreement(models.camera, batch, test)
+    timings["observe_s"] += time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    solver = models.solver
+    solution = solver.solve(prior, observation, batch, layout)
+    check_solution(solution, test, batch, prior.n_components, f"solver '{solver.name}'")
+    extra = {}
+    for label, (part, columns) in models.reduced.items():
+        part.bind(context)
+        reduced_batch = batch_columns(batch, columns(layout))
+        extra[label] = solver.solve(prior, part, reduced_batch, layout)
+        check_solution(extra[label], test, reduced_batch, prior.n_components,
+                       f"solver '{solver.name}' ({label})")
+    timings["solve_s"] += time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    analysis = None
+    camera, view = models.camera, observation.view_direction()
+    if "gaussian" in prior.capabilities and "linear" in camera.capabilities \
+            and view is not None:
+        analysis = analyse_posterior(
+            prior.gaussian_mixture().covariances[0], camera.matrix(layout) @ prior.basis_,
+            camera.noise_std(layout) ** 2, prior.basis_, layout, view)
+    timings["analysis_s"] += time.perf_counter() - tick
+
+    estimates = _estimates(prior, solution, extra)
+    for name, estimate in estimates.items():
+        check_rows(estimate, f"estimate '{name}' (prior '{prior.name}' decoding solver "
+                             f"'{solver.name}''s coefficients)", test, batch)
+    return FoldResult(index, fold, prior, n_train, test, batch, solution, analysis, estimates,
+                      dropped, context, extra, agreement)
+
+
+def _context(fold: Fold, models: FoldModels, inputs: Inputs, cfg: DictConfig,
+             train_clips: list[Clip], test_clips: list[Clip]) -> ObservationContext:
+    """What the observation sees in this fold: the user's video, a rendered one, or only
+    the renderer."""
+    if inputs.video_frames is not None:
+        return real_context(models.observation, inputs.test_pool[fold.test[0]],
+                            inputs.video_frames, cfg.video, models.renderer, train_clips)
+    if models.observes_images:
+        return synthetic_context(models.observation, test_clips, cfg.video, models.renderer,
+                                 models.video_renderer, models.image_renderers)
+    return ObservationContext(renderer=models.renderer)
+
+
+def _estimates(prior: Prior, solution: Solution, extra: dict[str, Solution]
+               ) -> dict[str, np.ndarray]:
+    """Every estimator's segments ``(N, D)``: the solver's primary one, its alternatives
+    (the likelihood-only estimate), and each ``compare_without`` solve."""
+    def segments(result: Solution) -> np.ndarray:
+        return np.asarray(result.segments if result.segments is not None
+                          else prior.decode(result.coeffs))
+
+    estimates = {PRIMARY_ESTIMATOR: segments(solution)}
+    estimates.update({name: prior.decode(c) for name, c in solution.alternatives.items()})
+    estimates.update({label: segments(other) for label, other in extra.items()})
+    return estimates
+
+
+def check_prior(prior: Prior, fold: int) -> None:
+    """A fitted prior's parameters must be finite: a NaN here would spread everywhere."""
+    what = f"prior '{prior.name}' fitted for fold {fold + 1}"
+    check_array(prior.mean_, f"{what}: mean_")
+    check_array(prior.basis_, f"{what}: basis_")
+    for name, values in prior.learnt_arrays().items():
+        check_array(values, f"{what}: {name}")
+    if "gaussian_mixture" in prior.capabilities:
+        mixture = prior.gaussian_mixture()
+        for name in ("weights", "means", "covariances"):
+            check_array(getattr(mixture, name), f"{what}: gaussian_mixture().{name}")
+
+
+def fit_prior(prior: Prior, solver: Solver, clips: list[Clip], angles: list[float],
+              cfg: DictConfig, layout: SegmentLayout, rng: np.random.Generator
+              ) -> tuple[int, int]:
+    """Fit a fold's prior on its training clips (turned by ``angles``, cut, normalised,
+    without the segments that miss a marker) and let the solver learn from them; returns
+    the numbers of training segments used and left out.
+
+    ``segments.fit_chunk`` null: ``prior.fit`` on the segments stacked. An integer: the
+    segments are streamed to ``prior.partial_fit`` that many at a time
+    (:func:`~bayesmotion.segments.cutting.iter_segment_chunks`), never all held, unless the solver
+    learns from them in ``prepare`` (casadi_ipopt: bone lengths, hinges, floor, the
+    residual std), which needs them stacked: they are then cut at once for it, and the
+    prior still gets them in chunks.
+    """
+    chunk_rows = cfg.segments.get("fit_chunk")
+    if chunk_rows is None:
+        train, dropped = without_nan(cut(augment_by_rotation(clips, angles), cfg))
+        prior.fit(train.segments, rng)
+        solver.prepare(train.segments, layout)
+        return len(train), dropped
+    chunk_rows = int(chunk_rows)
+    needs_train = type(solver).prepare is not Solver.prepare
+    dropped = 0
+    if needs_train:
+        log.info("solver '%s' learns from the stacked training segments (prepare), so they "
+                 "are cut at once; the prior is still fitted chunk by chunk", solver.name)
+        train, dropped = without_nan(cut(augment_by_rotation(clips, angles), cfg))
+        chunks = (train.select(slice(i, i + chunk_rows))
+                  for i in range(0, len(train), chunk_rows))
+    else:
+        mode = option_value(cfg.segments.normalize)
+
+        def complete(piece: SegmentSet) -> SegmentSet:
+            nonlocal dropped
+            normalized = normalize_segments(piece.segments, piece.layout, mode)
+            whole = np.isfinite(normalized).all(axis=1)
+            dropped += int((~whole).sum())
+            return SegmentSet(normalized, piece.sequence, piece.start,
+                              piece.layout).select(whole)
+
+        chunks = iter_segment_chunks(clips, angles, cfg.segments.length, cfg.segments.stride,
+                                     chunk_rows, complete)
+    n_train = 0
+    for chunk in progress(chunks, desc="prior: streaming", unit="chunk"):
+        try:
+            prior.partial_fit(chunk.segments, rng)
+        except ConfigError as exc:
+            more = n_train == 0 and next(chunks, None) is not None
+            if not more:
+                raise
+            raise ConfigError("segments.fit_chunk", f"prior '{prior.name}' cannot be fitted "
+                                                    f"on the first {len(chunk)} segments alone "
+                                                    f"({exc}); every chunk refits it, so make "
+                                                    f"segments.fit_chunk larger") from exc
+        n_train += len(chunk)
+    if n_train < 2:
+        raise ConfigError("segments", f"the prior needs at least 2 training segments, got "
+                                      f"{n_train}")
+    if needs_train:
+        solver.prepare(train.segments, layout)
+    return n_train, dropped
+
+
+def prediction_agreement(primary: Observation, batch: ObservationBatch,
+                         test: SegmentSet) -> dict | None:
+    """The primary observation's prediction at the true segments against the observed
+    values (its first columns): for an image observation, how well the renderer's model
+    explains the video (docs/math.md: pyrender frames against the analytic blur)."""
+    if not np.all(np.isfinite(test.segments)):
+        return None
+    predicted = primary.predict(test.segments, test.layout)
+    columns = predicted.shape[1]
+    observed, mask = batch.values[:, :columns], batch.mask[:, :columns]
+    a, b = predicted[mask], observed[mask]
+    if len(a) < 2 or np.std(a) == 0 or np.std(b) == 0:
+        return None
+    return {"correlation": float(np.corrcoef(a, b)[0, 1]),
+            "residual_rms": float(np.sqrt(np.mean((a - b) ** 2))), "values": int(len(a))}
+
+
+def reduced_observations(cfg: DictConfig, plugins: dict[str, SelectedPlugin]) -> dict:
+    """``compare_without``: per left-out observation name, the observation without it and
+    a function giving the batch columns it keeps (the parts' values sit side by side)."""
+    names = list(cfg.get("compare_without") or [])
+    if not names:
+        return {}
+    labels = [key.split(".", 1)[1] for key in plugins if key.startswith("observations.")]
+    unknown = [name for name in names if name not in labels]
+    if unknown:
+        raise ConfigError("compare_without", f"unknown observation name(s) {unknown}; the "
+                                             f"experiment's extra observations are "
+                                             f"{labels or 'none'} (under `observations`)")
+    keys = ["observation"] + [f"observations.{label}" for label in labels]
+    models = {key: plugins[key].make() for key in keys}
+
+    def columns_without(left_out: str):
+        def columns(layout: SegmentLayout) -> np.ndarray:
+            edges = np.cumsum([0] + [len(models[key].noise_std(layout)) for key in keys])
+            return np.concatenate([np.arange(edges[i], edges[i + 1])
+                                   for i, key in enumerate(keys) if key != left_out])
+        return columns
+
+    reduced = {}
+    for name in names:
+        left_out = f"observations.{name}"
+        parts = [models[key] for key in keys if key != left_out]
+        part = parts[0] if len(parts) == 1 else CompositeObservation(parts)
+        reduced[f"without_{name}"] = (part, columns_without(left_out))
+    return reduced
+
+
+def batch_columns(batch: ObservationBatch, columns: np.ndarray) -> ObservationBatch:
+    return ObservationBatch(batch.values[:, columns], batch.mask[:, columns],
+                            None if batch.noise_std is None else batch.noise_std[:, columns])
+
+
+def check_rows(values: np.ndarray, what: str, test: SegmentSet,
+                batch: ObservationBatch) -> None:
+    """Refuse per-segment results with NaN or infinite rows, naming the first segment and
+    how large its observations are (values near 1e300 overflow any solver)."""
+    bad = nonfinite_rows(values)
+    if not len(bad):
+        return
+    row = int(bad[0])
+    observed = np.abs(batch.values[row][batch.mask[row]])
+    largest = f"; its largest observed value is {observed.max():.3g}" if observed.size else ""
+    raise NumericalError(f"{what}: NaN or infinite values for {len(bad)} of {len(values)} "
+                         f"segments (first: sequence '{test.sequence[row]}', frame "
+                         f"{int(test.start[row])}{largest})")
+
+
+def check_solution(solution: Solution, test: SegmentSet, batch: ObservationBatch,
+                    n_coeffs: int, solver: str) -> None:
+    """The shapes a solver promised, and only finite numbers in them; ``solver`` names
+    it (``"solver 'scipy'"``)."""
+    n_segments = len(test)
+    for name, coeffs in [("coeffs", solution.coeffs), *solution.alternatives.items()]:
+        if np.shape(coeffs) != (n_segments, n_coeffs):
+            raise ObservationError(f"{solver} returned {name} of shape "
+                                   f"{np.shape(coeffs)}, expected ({n_segments}, {n_coeffs})")
+        check_rows(coeffs, f"{solver}: {name}", test, batch)
+    if solution.segments is not None:
+        check_rows(solution.segments, f"{solver}: segments", test, batch)

@@ -1,0 +1,207 @@
+"""The run's data: the clips of its sources (and video), the folds, the test segments.
+
+Clips are checked where they enter (only finite positions, unique names, one marker
+layout or a marker set to map them to), bones optionally rescaled to the training mean,
+and cut into normalised segments. A user's video becomes the one test sequence.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig
+
+from bayesmotion.data.bones import bone_lengths, rescale_bones
+from bayesmotion.data.clip import Clip
+from bayesmotion.data.input_files import load_npz
+from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.interfaces import ObservationBatch, Source
+from bayesmotion.pipeline.state import SelectedPlugin
+from bayesmotion.pipeline.video_input import video_clip
+from bayesmotion.plugin_manager import PluginRegistry
+from bayesmotion.segments.cutting import SegmentSet, cut_segments, normalize_segments
+from bayesmotion.segments.folds import Fold, make_folds
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Inputs:
+    """The clips a run trains and tests on, its folds, and a user's video frames."""
+
+    train_pool: dict[str, Clip]
+    test_pool: dict[str, Clip]
+    folds: list[Fold]
+    video_frames: np.ndarray | None
+    normalize_bones: bool = False
+
+    def fold_clips(self, fold: Fold) -> tuple[list[Clip], list[Clip]]:
+        """A fold's training and test clips (bones rescaled to the training mean when
+        ``markers.normalize_bones``)."""
+        train = [self.train_pool[name] for name in fold.train]
+        test = [self.test_pool[name] for name in fold.test]
+        if self.normalize_bones:
+            train, test = _normalized_bones(train, test)
+        return train, test
+
+
+def load_inputs(cfg: DictConfig, plugins: dict[str, SelectedPlugin], registry: PluginRegistry,
+                observes_images: bool, observation_name: str) -> Inputs:
+    """Load the source (and test source, or the user's video) and make the folds."""
+    train_pool = _map_markers(_load_clips(plugins["source"].make(), float(cfg.fps)), cfg,
+                              registry)
+    if "test_source" in plugins:
+        test_source: Source = plugins["test_source"].make()
+        test_pool = _map_markers(_load_clips(test_source, float(cfg.fps)), cfg, registry)
+        _check_same_markers(train_pool, test_pool)
+        unknown = [name for name in cfg.split.test if name not in test_pool]
+        if unknown:
+            raise ConfigError("split.test", f"unknown test sequence(s) {unknown}; the test "
+                                            f"source has {', '.join(test_pool)}")
+        folds = [Fold(tuple(train_pool), tuple(cfg.split.test or test_pool))]
+    else:
+        test_pool = train_pool
+        _check_same_markers(train_pool, {})
+        folds = make_folds(list(train_pool), option_value(cfg.split.mode), list(cfg.split.test))
+    video_frames = None
+    if cfg.video.source == "file":
+        if not observes_images:
+            raise ConfigError("video.path", f"observation '{observation_name}' does not "
+                                            f"observe images; choose an observation that "
+                                            f"does ({registry.providing('observation', 'images')}"
+                                            f"), or experiment=video")
+        if "test_source" in plugins:
+            raise ConfigError("video.path", "the video is the test sequence: leave out "
+                                            "test_source")
+        reference = next(iter(train_pool.values()))
+        video, video_frames = video_clip(
+            str(cfg.video.path), float(cfg.fps), reference.marker_names, reference.sticks,
+            max_frames=int(cfg.video.max_frames),
+            max_bytes=int(float(cfg.video.max_gigabytes) * 2 ** 30))
+        test_pool = {video.name: video}
+        folds = [Fold(tuple(train_pool), (video.name,))]
+    return Inputs(train_pool, test_pool, folds, video_frames, bool(cfg.markers.normalize_bones))
+
+
+def test_segments(inputs: Inputs, cfg: DictConfig) -> list[tuple[Fold, SegmentSet]]:
+    """Every fold with its cut test segments; a fold whose test sequences are shorter than
+    a segment is skipped (said in the log), and a run with none left is refused."""
+    tests = []
+    for fold in inputs.folds:
+        test = cut(inputs.fold_clips(fold)[1], cfg)
+        if len(test) == 0:
+            log.warning("test sequence(s) %s are shorter than a segment; fold skipped",
+                        ", ".join(fold.test))
+            continue
+        tests.append((fold, test))
+    if not tests:
+        raise ConfigError("segments.length", f"no test sequence is as long as a segment "
+                                             f"({cfg.segments.length} frames)")
+    return tests
+
+
+def _load_clips(source: Source, fps: float) -> dict[str, Clip]:
+    clips = source.load(fps)
+    if not clips:
+        raise ConfigError("source", f"source '{source.name}' produced no clips")
+    by_name: dict[str, Clip] = {}
+    for clip in clips:
+        _check_clip_values(clip, source.name)
+        if clip.name in by_name:
+            raise DataError(clip.origin or source.name,
+                            f"two clips are called '{clip.name}'; sequence names must be "
+                            f"unique")
+        by_name[clip.name] = clip
+    return by_name
+
+
+def _check_clip_values(clip: Clip, source: str) -> None:
+    """A clip must show something, and only finite positions (NaN is a gap)."""
+    where = clip.origin or f"source '{source}', sequence '{clip.name}'"
+    markers = np.asarray(clip.markers, dtype=np.float64)
+    if markers.size and not np.isfinite(markers).any() and not np.isinf(markers).any():
+        raise DataError(where, f"every marker is missing in every frame ({clip.n_frames} "
+                               f"frames of gaps): nothing to learn from or test on")
+    infinite = np.isinf(markers)
+    if infinite.any():
+        frame = int(np.argwhere(infinite)[0][0])
+        raise DataError(where, "holds infinite marker positions", frame=frame)
+
+
+def cut(clips: list[Clip], cfg: DictConfig) -> SegmentSet:
+    segments = cut_segments(clips, cfg.segments.length, cfg.segments.stride)
+    normalized = normalize_segments(segments.segments, segments.layout,
+                                    option_value(cfg.segments.normalize))
+    return SegmentSet(normalized, segments.sequence, segments.start, segments.layout)
+
+
+def option_value(option: Any) -> str:
+    return getattr(option, "value", option)
+
+
+def load_observations_file(path: str, n_segments: int, n_values: int) -> ObservationBatch:
+    """Observations saved by an earlier run (or by hand): ``observations (N, R)`` and an
+    optional boolean ``mask``; without a mask every value must be finite."""
+    data = load_npz(path, "observations file")
+    if "observations" not in data:
+        raise DataError(path, f"no array 'observations' (it has: {', '.join(data)})")
+    try:
+        values = np.asarray(data["observations"], dtype=np.float64)
+        mask = np.asarray(data["mask"], dtype=bool) if "mask" in data else None
+    except (TypeError, ValueError) as exc:
+        raise DataError(path, f"'observations' and 'mask' must be numbers ({exc})") from None
+    if values.shape != (n_segments, n_values):
+        raise DataError(path, f"'observations' has shape {values.shape}, but this run's "
+                              f"test segments need ({n_segments}, {n_values})")
+    if mask is None:
+        mask = np.ones(values.shape, dtype=bool)
+    elif mask.shape != values.shape:
+        raise DataError(path, f"'mask' has shape {mask.shape}, 'observations' {values.shape}")
+    batch = ObservationBatch(values, mask)
+    batch.validate(source=str(path))
+    return batch
+
+
+def _map_markers(clips: dict[str, Clip], cfg: DictConfig,
+                 registry: PluginRegistry) -> dict[str, Clip]:
+    """Every clip mapped to the configured marker set (none configured: unchanged)."""
+    if not cfg.markers.set:
+        return clips
+    marker_set = registry.marker_set(cfg.markers.set)
+    return {name: marker_set.apply(clip) for name, clip in clips.items()}
+
+
+def _check_same_markers(train: dict[str, Clip], test: dict[str, Clip]) -> None:
+    """One experiment needs one marker layout; different ones need a marker set."""
+    reference = next(iter(train.values()))
+    for clip in [*train.values(), *test.values()]:
+        if clip.marker_names != reference.marker_names:
+            raise ConfigError(
+                "markers.set", f"clip '{clip.name}' has the points "
+                f"{', '.join(clip.marker_names)} but clip '{reference.name}' has "
+                f"{', '.join(reference.marker_names)}; choose a marker set both map to, "
+                f"such as markers.set=common (`bayesmotion plugins` lists the sets)")
+
+
+def _normalized_bones(train: list[Clip], test: list[Clip]) -> tuple[list[Clip], list[Clip]]:
+    """Every clip rescaled to the mean bone lengths of the training clips."""
+    sticks = train[0].sticks
+    if not sticks:
+        raise ConfigError("markers.normalize_bones", "the clips have no sticks, so they have "
+                                                     "no bones to rescale")
+    target = np.nanmean([bone_lengths(c.markers, sticks) for c in train], axis=0)
+
+    def rescaled(clip: Clip) -> Clip:
+        return Clip(clip.name, rescale_bones(clip.markers, sticks, target), clip.fps,
+                    clip.marker_names, clip.sticks, clip.origin, clip.metadata)
+
+    return [rescaled(c) for c in train], [rescaled(c) for c in test]
+
+
+def without_nan(segments: SegmentSet) -> tuple[SegmentSet, int]:
+    """Training segments with a missing marker are left out (the prior needs whole ones)."""
+    complete = np.isfinite(segments.segments).all(axis=1)
+    return segments.select(complete), int((~complete).sum())

@@ -1,0 +1,112 @@
+"""Every command the README and the docs show runs as printed, and the numbers they quote
+are those of the runs they describe.
+
+A command is a ``$ `` line of a ``console`` block. Each page's commands run in order, in a
+fresh working folder beside a ``shared`` folder that is this repository's
+``../shared`` (so ``../shared/data/cmu/*.bvh`` is what a reader of this checkout has),
+through bash as a reader's shell would run them. A line that cannot run anywhere but on
+the reader's own files or cluster says so at its end, ``# (template: WHAT IS NEEDED)``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO, SHARED_DATA
+
+PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
+TEMPLATE = re.compile(r"#\s*\(template: ([^)]+)\)\s*$")
+
+
+def commands(page: Path) -> list[str]:
+    """The ``$`` lines of the page's ``console`` blocks, in order."""
+    found = []
+    for block in re.findall(r"```console\n(.*?)```", page.read_text(), flags=re.S):
+        found += [line.strip()[2:] for line in block.splitlines()
+                  if line.strip().startswith("$ ")]
+    return found
+
+
+def test_every_page_with_commands_is_found_and_templates_say_what_they_need():
+    counted = {page.name: len(commands(page)) for page in PAGES}
+    assert counted["README.md"] >= 6 and counted["user-guide.md"] >= 20, counted
+    templates = [c for page in PAGES for c in commands(page) if "(template" in c]
+    assert all(TEMPLATE.search(c) for c in templates), templates
+    assert len(templates) <= 3, templates        # everything else runs as printed
+
+
+def _sandbox(tmp_path: Path) -> tuple[Path, dict[str, str]]:
+    work = tmp_path / "work"
+    work.mkdir()
+    (tmp_path / "shared").mkdir()
+    (tmp_path / "shared" / "data").symlink_to(SHARED_DATA, target_is_directory=True)
+    env = dict(os.environ)
+    env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
+    env["BAYESMOTION_CACHE_DIR"] = str(tmp_path / "cache")
+    env.pop("HYDRA_FULL_ERROR", None)
+    return work, env
+
+
+@pytest.mark.slow
+@pytest.mark.needs_cmu
+@pytest.mark.parametrize("page", [p for p in PAGES if commands(p)], ids=lambda p: p.name)
+def test_every_command_of_the_page_runs_as_printed(page, tmp_path):
+    work, env = _sandbox(tmp_path)
+    ran = 0
+    for command in commands(page):
+        if TEMPLATE.search(command):
+            continue
+        done = subprocess.run(["bash", "-c", command], cwd=work, env=env, capture_output=True,
+                              text=True, timeout=600)
+        assert done.returncode == 0, (f"{page.name}: `{command}` exited {done.returncode}:\n"
+                                      f"{done.stderr[-3000:]}")
+        ran += 1
+    assert ran == len([c for c in commands(page) if not TEMPLATE.search(c)])
+
+
+def _default_run(tmp_path: Path) -> dict:
+    work, env = _sandbox(tmp_path)
+    done = subprocess.run([sys.executable, "-m", "bayesmotion", "hydra.run.dir=default"],
+                          cwd=work, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    return json.loads((work / "default" / "results.json").read_text())
+
+
+@pytest.mark.slow
+def test_the_default_run_table_quotes_the_default_run(tmp_path):
+    """The user guide's table of the default run, cell by cell, against a fresh run."""
+    results = _default_run(tmp_path)
+    text = (REPO / "docs" / "user-guide.md").read_text()
+    table = text.split("## What the default run shows", 1)[1].split("\n\n", 3)[2]
+    rows = {cells[0]: cells[1] for cells in (
+        [c.strip() for c in line.strip("|").split("|")] for line in table.splitlines()[2:])}
+    findings, metrics = results["findings"], results["metrics"]
+    first = findings["least_reduced_modes_first_fold"][0]
+    low, high = findings["log10_volume_ratio_range"]
+    expected = {
+        "modes whose variance the view reduces below a tenth of the prior's (median over "
+        "folds)": f"{findings['median_fraction_of_modes_reduced_below_tenth']:.0%}",
+        "log10 of the posterior-to-prior volume ratio (the paper: -14)":
+            f"{findings['log10_volume_ratio_mean']:.1f} (from {low:.1f} to {high:.1f})",
+        "least-reduced mode of the first fold":
+            f"mode {first['mode']}, keeps {first['reduction']:.1%} of its variance, "
+            f"{first['rigid_depth_share']:.0%} a rigid translation along the line of sight",
+        "direction the view leaves most uncertain (top eigenvector of Q)":
+            f"{findings['most_uncertain_axis_rigid_depth_share_mean']:.0%} a rigid depth "
+            f"translation, posterior std {findings['most_uncertain_axis_std_m_mean']:.2f} m",
+        "depth-aligned MPJPE, Bayesian (Eq. 5)":
+            f"{metrics['bayes']['mpjpe_depth_aligned_mm']:.0f} mm",
+        "depth-aligned MPJPE, likelihood only (Fig. 5c)":
+            f"{metrics['likelihood_only']['mpjpe_depth_aligned_mm']:.0f} mm",
+        "raw MPJPE, Bayesian / likelihood only":
+            f"{metrics['bayes']['mpjpe_mm']:.0f} mm / "
+            f"{metrics['likelihood_only']['mpjpe_mm']:.0f} mm",
+    }
+    assert rows == expected
