@@ -39,8 +39,10 @@ BUILT_IN: tuple[Capability, ...] = (
     Capability("observation", "linear", "y = P x + e with a constant matrix()"),
     Capability("observation", "gaussian_noise", "independent Gaussian noise of noise_std() "
                                                 "per observed value"),
-    Capability("observation", "gradient", "jacobian() is analytic"),
-    Capability("observation", "casadi", "casadi_predict() gives f(x) as a CasADi expression"),
+    Capability("observation", "gradient", "an analytic Jacobian: jacobian(), or the matrix "
+                                          "of a linear model"),
+    Capability("observation", "casadi", "f(x) as a CasADi expression: casadi_predict(), or "
+                                        "the matrix of a linear model"),
     Capability("observation", "images", "observes video frames, given through bind()"),
     Capability("renderer", "images", "render() draws grey images"),
     Capability("renderer", "sensors", "responses() predicts edge-sensor responses"),

@@ -67,6 +67,8 @@ from bayesmotion.hookspecs import hookimpl
 from bayesmotion.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
 from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
+from bayesmotion.inference.forms import (observation_energy_gradient, observation_jacobian,
+                                         prior_energy_gradient)
 from bayesmotion.progress import progress
 from bayesmotion.segments.cutting import SegmentLayout
 from bayesmotion.inference.solver_starts import (closed_form_estimates, depth_mirrored_starts,
@@ -217,8 +219,8 @@ class _Metric:
                 self._cache[key] = self._with_data(row, self.design)
             return self._cache[key]
         if self.kind == "gauss_newton":
-            jacobian = self.observation.jacobian(self.prior.decode(reference[None]),
-                                                 self.layout)
+            jacobian = observation_jacobian(self.observation,
+                                            self.prior.decode(reference[None]), self.layout)
             jacobian = jacobian if jacobian.ndim == 2 else jacobian[0]
             try:
                 return self._with_data(row, jacobian @ self.prior.basis_)
@@ -277,9 +279,9 @@ class _SegmentEnergy:
         segments = self.prior.decode(alpha)
         # The gradient first: a model that renders (edge sensors) then computes its
         # predictions and their Jacobian in one pass and the energy reuses the predictions.
-        gradient = (self.prior.energy_gradient(alpha)
-                    + self.observation.energy_gradient(segments, self.row, self.layout)
-                    @ self.prior.basis_)[0]
+        gradient = (prior_energy_gradient(self.prior, alpha)
+                    + observation_energy_gradient(self.observation, segments, self.row,
+                                                  self.layout) @ self.prior.basis_)[0]
         energy = (self.prior.energy(alpha)
                   + self.observation.energy(segments, self.row, self.layout))[0]
         return float(energy), gradient @ self.transform.forward     # chain rule
@@ -351,14 +353,14 @@ class ScipySolver(Solver):
     def _checked_options(self) -> tuple[str, float, dict, list[StartName], Preconditioner]:
         cfg = self.config
         try:
-            method = Method(getattr(cfg.method, "value", cfg.method)).value
+            method = Method(cfg.method).value
         except ValueError:
             raise ConfigError("solver.method", f"unknown method '{cfg.method}'; the methods "
                                                f"are {', '.join(m.value for m in Method)}"
                               ) from None
         try:
-            starts = [StartName(getattr(s, "value", s)) for s in cfg.starts]
-            mode = Preconditioner(getattr(cfg.preconditioner, "value", cfg.preconditioner))
+            starts = [StartName(s) for s in cfg.starts]
+            mode = Preconditioner(cfg.preconditioner)
         except ValueError as exc:
             raise ConfigError("solver", str(exc)) from None
         strategy(cfg.mixture)

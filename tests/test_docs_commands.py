@@ -1,11 +1,14 @@
 """Every command the README and the docs show runs as printed, and the numbers they quote
 are those of the runs they describe.
 
-A command is a ``$ `` line of a ``console`` block. Each page's commands run in order, in a
-fresh working folder beside a ``shared`` folder that is this repository's
-``../shared`` (so ``../shared/data/cmu/*.bvh`` is what a reader of this checkout has),
-through bash as a reader's shell would run them. A line that cannot run anywhere but on
-the reader's own files or cluster says so at its end, ``# (template: WHAT IS NEEDED)``.
+A command is a ``$ `` line of a ``console`` block. Each page's commands run in a fresh
+working folder beside a ``shared`` folder that is this repository's ``../shared`` (so
+``../shared/data/cmu/*.bvh`` is what a reader of this checkout has), through bash as a
+reader's shell would run them. A command that reads what an earlier one made (its
+``hydra.run.dir``, ``hydra.sweep.dir`` or converted file's folder) runs after it; the others
+run two at a time, since every run computes on one BLAS thread. A line that cannot run
+anywhere but on the reader's own files or cluster says so at its end,
+``# (template: WHAT IS NEEDED)``.
 """
 
 from __future__ import annotations
@@ -13,8 +16,10 @@ from __future__ import annotations
 import json
 import os
 import re
+import shlex
 import subprocess
 import sys
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -54,21 +59,59 @@ def _sandbox(tmp_path: Path) -> tuple[Path, dict[str, str]]:
     return work, env
 
 
+def made_by(command: str) -> set[str]:
+    """The folders a command makes that a later one may read."""
+    words = shlex.split(command, comments=True)
+    made = {w.split("=", 1)[1] for w in words
+            if w.startswith(("hydra.run.dir=", "hydra.sweep.dir="))}
+    if words[:2] == ["bayesmotion-data", "convert"] and len(words) > 3:
+        made.add(str(Path(words[3]).parent))
+    return made - {"", "."}
+
+
+def reads(command: str, folder: str) -> bool:
+    """Whether ``command`` names ``folder`` (or a path in it) other than as its own output."""
+    return any(re.search(rf"(^|[\s=\[,]){re.escape(folder)}(/|[\s\],]|$)", word)
+               for word in shlex.split(command, comments=True)) and folder not in made_by(command)
+
+
+def test_dependencies_between_commands_are_found():
+    made = made_by("bayesmotion hydra.run.dir=my_run")
+    assert made == {"my_run"}
+    assert reads("bayesmotion observations_file=my_run/estimates.npz", "my_run")
+    assert not reads("bayesmotion hydra.run.dir=my_run_2", "my_run")
+    assert made_by("bayesmotion-data convert in.bvh lab/a.c3d --markers common") == {"lab"}
+    assert reads('bayesmotion source=c3d "source.paths=[lab/]"', "lab")
+    assert reads("bayesmotion collect multirun/models  # one table", "multirun/models")
+
+
 @pytest.mark.slow
 @pytest.mark.needs_cmu
 @pytest.mark.parametrize("page", [p for p in PAGES if commands(p)], ids=lambda p: p.name)
 def test_every_command_of_the_page_runs_as_printed(page, tmp_path):
     work, env = _sandbox(tmp_path)
-    ran = 0
-    for command in commands(page):
-        if TEMPLATE.search(command):
-            continue
-        done = subprocess.run(["bash", "-c", command], cwd=work, env=env, capture_output=True,
-                              text=True, timeout=600)
+    runnable = [c for c in commands(page) if not TEMPLATE.search(c)]
+
+    def run(command: str, after: list[Future]) -> subprocess.CompletedProcess:
+        for earlier in after:
+            earlier.result()
+        return subprocess.run(["bash", "-c", command], cwd=work, env=env,
+                              capture_output=True, text=True, timeout=600)
+
+    producers: dict[str, list[Future]] = {}
+    started = []
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for command in runnable:
+            after = [f for folder, fs in producers.items() if reads(command, folder) for f in fs]
+            future = pool.submit(run, command, after)
+            for folder in made_by(command):
+                producers.setdefault(folder, []).append(future)
+            started.append((command, future))
+    for command, future in started:
+        done = future.result()
         assert done.returncode == 0, (f"{page.name}: `{command}` exited {done.returncode}:\n"
                                       f"{done.stderr[-3000:]}")
-        ran += 1
-    assert ran == len([c for c in commands(page) if not TEMPLATE.search(c)])
+    assert len(started) == len(runnable) > 0
 
 
 def _default_run(tmp_path: Path) -> dict:

@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
-from omegaconf import OmegaConf
 
 from bayesmotion.data.clip import Clip
 from bayesmotion.errors import ConfigError
@@ -208,8 +207,10 @@ class RecordingSolver(PlainSolver):
 
 
 def fit_config(fit_chunk, normalize="none"):
-    return OmegaConf.create({"segments": {"length": 10, "stride": 5, "normalize": normalize,
-                                          "fit_chunk": fit_chunk}})
+    from bayesmotion.config.schema import Normalization, SegmentsConfig
+
+    return SegmentsConfig(length=10, stride=5, normalize=Normalization(normalize),
+                          fit_chunk=fit_chunk)
 
 
 @pytest.mark.parametrize("normalize", ["none", "center"])

@@ -84,11 +84,19 @@ class AnalysisConfig:
     figures: bool = True
 
 
+class VideoSource(str, Enum):
+    """Where an image observation's video comes from: ``rendered`` from the test truth by
+    ``video_renderer``, or read from ``file`` (``video.path``)."""
+
+    rendered = "rendered"
+    file = "file"
+
+
 @dataclass
 class VideoConfig:
     # rendered: the test clips drawn by `video_renderer` (experiment=synthetic_video);
     # file: the user's video at `path` (experiment=video).
-    source: str = "rendered"
+    source: VideoSource = VideoSource.rendered
     # A video file or a folder of images, for source=file.
     path: Optional[str] = None
     # The rendered video's size in pixels (a real video has its own).

@@ -52,7 +52,8 @@ class CompositeObservation(Observation):
         return self._join([p.observe(test, rng, frames) for p in self.parts], self.parts,
                           test.layout)
 
-    def _part_batches(self, batch: ObservationBatch, layout: SegmentLayout):
+    def part_batches(self, batch: ObservationBatch, layout: SegmentLayout):
+        """Each part with its columns of ``batch``."""
         for part, columns in zip(self.parts, self._split(layout)):
             yield part, ObservationBatch(
                 batch.values[:, columns], batch.mask[:, columns],
@@ -61,12 +62,7 @@ class CompositeObservation(Observation):
     def energy(self, segments, batch, layout) -> np.ndarray:
         """The parts' energies added (each part computes its own, however it does)."""
         return sum(part.energy(segments, rows, layout)
-                   for part, rows in self._part_batches(batch, layout))
-
-    def energy_gradient(self, segments, batch, layout) -> np.ndarray:
-        """The parts' gradients added: no stacked Jacobian of every part is formed."""
-        return sum(part.energy_gradient(segments, rows, layout)
-                   for part, rows in self._part_batches(batch, layout))
+                   for part, rows in self.part_batches(batch, layout))
 
     def predict(self, segments, layout) -> np.ndarray:
         return np.hstack([p.predict(segments, layout) for p in self.parts])
@@ -76,19 +72,6 @@ class CompositeObservation(Observation):
 
     def matrix(self, layout) -> np.ndarray:
         return np.vstack([p.matrix(layout) for p in self.parts])
-
-    def jacobian(self, segments, layout) -> np.ndarray:
-        blocks = [p.jacobian(segments, layout) for p in self.parts]
-        if all(b.ndim == 2 for b in blocks):
-            return np.vstack(blocks)
-        n = len(segments)
-        return np.concatenate([np.broadcast_to(b, (n,) + b.shape) if b.ndim == 2 else b
-                               for b in blocks], axis=1)
-
-    def casadi_predict(self, segment, layout):
-        import casadi
-
-        return casadi.vertcat(*(p.casadi_predict(segment, layout) for p in self.parts))
 
     def view_direction(self):
         return self.parts[0].view_direction()

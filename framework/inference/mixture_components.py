@@ -33,6 +33,7 @@ import scipy.linalg
 from scipy.special import logsumexp
 
 from bayesmotion.errors import ConfigError
+from bayesmotion.inference.forms import observation_jacobian
 from bayesmotion.interfaces import GaussianMixture, Observation, ObservationBatch, Prior
 from bayesmotion.interfaces.solver import Solution
 from bayesmotion.segments.cutting import SegmentLayout
@@ -55,7 +56,7 @@ class MixtureStrategy(str, Enum):
 def strategy(value: object, key: str = "solver.mixture") -> MixtureStrategy:
     """The strategy named by a config value, or a :class:`ConfigError` naming ``key``."""
     try:
-        return MixtureStrategy(getattr(value, "value", value))
+        return MixtureStrategy(value)
     except ValueError:
         raise ConfigError(key, f"unknown mixture strategy '{value}'; choose from "
                                f"{', '.join(m.value for m in MixtureStrategy)}") from None
@@ -154,7 +155,7 @@ def _data_hessians(prior: Prior, observation: Observation, batch: ObservationBat
         designs = np.broadcast_to(observation.matrix(layout) @ prior.basis_,
                                   (len(batch),) + (batch.values.shape[1], prior.n_components))
     elif "gradient" in observation.capabilities:
-        jacobian = np.asarray(observation.jacobian(prior.decode(coeffs), layout))
+        jacobian = np.asarray(observation_jacobian(observation, prior.decode(coeffs), layout))
         if jacobian.ndim == 2:
             jacobian = np.broadcast_to(jacobian, (len(batch),) + jacobian.shape)
         designs = jacobian @ prior.basis_

@@ -85,9 +85,10 @@ class Observation(Plugin):
 
     Capabilities an observation model may declare: ``"linear"`` (``y = P x + e`` with a
     constant matrix from :meth:`matrix`), ``"gaussian_noise"`` (independent Gaussian noise of
-    standard deviation :meth:`noise_std` per row), ``"gradient"`` (an analytic
-    :meth:`jacobian`), ``"casadi"`` (:meth:`casadi_predict`), ``"images"`` (it observes video
-    frames, given through :meth:`bind`).
+    standard deviation :meth:`noise_std` per row), ``"images"`` (it observes video frames,
+    given through :meth:`bind`), and the forms some solvers use: ``"gradient"`` (an analytic
+    ``jacobian``) and ``"casadi"`` (``casadi_predict``), the protocols of
+    :mod:`bayesmotion.inference.forms`, which this interface does not carry.
     """
 
     kind: ClassVar[str] = "observation"
@@ -151,34 +152,3 @@ class Observation(Plugin):
                layout: SegmentLayout) -> np.ndarray:
         """Negative log likelihood up to a constant, per segment: ``|(f(x) - y)/sigma|^2 / 2``."""
         return 0.5 * np.sum(self.weighted_residuals(segments, batch, layout) ** 2, axis=1)
-
-    def jacobian(self, segments: np.ndarray, layout: SegmentLayout) -> np.ndarray:
-        """``df/dx``: ``(R, D)`` for a linear model (the same for every segment), else
-        ``(N, R, D)``. The default differentiates :meth:`predict` numerically; models with
-        an analytic Jacobian declare ``"gradient"`` and override this."""
-        if "linear" in self.capabilities:
-            return self.matrix(layout)
-        from bayesmotion.inference.numerics import numerical_jacobian
-
-        return numerical_jacobian(lambda x: self.predict(x, layout), segments)
-
-    def casadi_predict(self, segment, layout: SegmentLayout):
-        """``f(x)`` as a CasADi expression of a symbolic segment ``(D, 1)``, ``(R, 1)``.
-
-        Models that declare ``"casadi"`` provide it; a linear model has it for free.
-        """
-        if "linear" not in self.capabilities:
-            raise NotImplementedError(f"observation '{self.name}' has no CasADi form")
-        import casadi
-
-        return casadi.DM(self.matrix(layout)) @ segment
-
-    def energy_gradient(self, segments: np.ndarray, batch: ObservationBatch,
-                        layout: SegmentLayout) -> np.ndarray:
-        """``dE/dx (N, D)`` of :meth:`energy`."""
-        scaled = self.weighted_residuals(segments, batch, layout) / self.batch_noise_std(
-            batch, layout)
-        jacobian = self.jacobian(segments, layout)
-        if jacobian.ndim == 2:
-            return scaled @ jacobian
-        return np.einsum("nr,nrd->nd", scaled, jacobian)

@@ -35,7 +35,9 @@ class Prior(Plugin):
     declare: ``"gaussian"`` (one Gaussian, ``gaussian_mixture()`` has C = 1),
     ``"gaussian_mixture"`` (``gaussian_mixture()`` is exact), ``"sampling"``, ``"density"``,
     ``"partial_fit"`` (:meth:`partial_fit` learns from a stream of chunks: the runner's
-    ``segments.fit_chunk`` needs it).
+    ``segments.fit_chunk`` needs it), and the forms some solvers use: ``"gradient"`` (an
+    analytic ``energy_gradient``) and ``"casadi"`` (``casadi_energy``), the protocols of
+    :mod:`bayesmotion.inference.forms`, which this interface does not carry.
     """
 
     kind: ClassVar[str] = "prior"
@@ -73,18 +75,6 @@ class Prior(Plugin):
     def energy(self, coeffs: np.ndarray) -> np.ndarray:
         """``-log p(coeffs)`` up to a constant, per row: the prior term of paper Eq. 7."""
         return -self.log_density(coeffs)
-
-    def energy_gradient(self, coeffs: np.ndarray) -> np.ndarray:
-        """``dE/dcoeffs (N, K)``; priors that declare ``"gradient"`` give it analytically,
-        the default differentiates :meth:`energy` numerically."""
-        from bayesmotion.inference.numerics import numerical_gradient
-
-        return numerical_gradient(self.energy, np.atleast_2d(coeffs))
-
-    def casadi_energy(self, coeffs):
-        """:meth:`energy` of one symbolic coefficient vector ``(K, 1)`` as a CasADi
-        expression; priors that declare ``"casadi"`` provide it."""
-        raise NotImplementedError(f"prior '{self.name}' has no CasADi form")
 
     def gaussian_mixture(self) -> GaussianMixture:
         """The prior over coefficients as a Gaussian mixture, for exact solvers."""

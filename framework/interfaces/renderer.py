@@ -10,7 +10,7 @@ Two jobs, declared as capabilities:
     :meth:`Renderer.responses` predicts the edge-sensor responses of frames directly (the
     analytic blur of the sticks), what the edge-sensor observation uses as ``f(x)`` in
     paper Eq. 7; with ``"gradient"`` it also gives their Jacobian, with ``"casadi"`` a
-    CasADi form.
+    CasADi form (the protocols of :mod:`bayesmotion.inference.forms`).
 """
 
 from __future__ import annotations
@@ -62,24 +62,3 @@ class Renderer(Plugin):
         """Predicted sensor responses ``(T, grid.size)`` of frames ``(T, M, 3)``; renderers
         that declare ``"sensors"`` provide it."""
         raise NotImplementedError(f"renderer '{self.name}' predicts no sensor responses")
-
-    def responses_jacobian(self, markers: np.ndarray, sticks: tuple[tuple[int, int], ...],
-                           camera: ImageCamera, grid: SensorGrid) -> np.ndarray:
-        """``d responses / d markers``: ``(T, grid.size, M * 3)``, per frame (a frame's
-        responses depend on that frame's markers only); with ``"gradient"``."""
-        raise NotImplementedError(f"renderer '{self.name}' has no Jacobian")
-
-    def responses_and_jacobian(self, markers: np.ndarray,
-                               sticks: tuple[tuple[int, int], ...], camera: ImageCamera,
-                               grid: SensorGrid) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`responses` and :meth:`responses_jacobian` at once, what an iterative
-        solver asks for at every step. Renderers whose Jacobian is built from the terms of
-        the responses override this to compute both in one pass."""
-        return (self.responses(markers, sticks, camera, grid),
-                self.responses_jacobian(markers, sticks, camera, grid))
-
-    def casadi_responses(self, markers, sticks: tuple[tuple[int, int], ...],
-                         camera: ImageCamera, grid: SensorGrid):
-        """The responses ``(grid.size, 1)`` of one frame's symbolic markers ``(M * 3, 1)``
-        (x, y, z per marker) as a CasADi expression; with ``"casadi"``."""
-        raise NotImplementedError(f"renderer '{self.name}' has no CasADi form")

@@ -199,7 +199,7 @@ def build_results(state, metrics: dict) -> dict:
         "bayesmotion_version": bayesmotion.__version__,
         "plugins": {kind: sel.cls.name for kind, sel in state.plugins.items()},
         "observation_models": state.observation.name,
-        "config": OmegaConf.to_container(cfg, resolve=True, enum_to_str=True),
+        "config": OmegaConf.to_container(OmegaConf.structured(cfg), enum_to_str=True),
         "data": {
             "source": state.plugins["source"].cls.name,
             "test_source": (state.plugins["test_source"].cls.name
@@ -214,7 +214,7 @@ def build_results(state, metrics: dict) -> dict:
             "markers": list(state.layout.marker_names),
             "frames_per_segment": state.layout.n_frames,
             "stride": int(cfg.segments.stride),
-            "normalize": str(getattr(cfg.segments.normalize, "value", cfg.segments.normalize)),
+            "normalize": cfg.segments.normalize.value,
             "augment_angles_deg": [float(a) for a in cfg.segments.augment_angles_deg],
             "folds": [{"train": list(f.fold.train), "test": list(f.fold.test),
                        "train_segments": f.n_train, "test_segments": len(f.test),

@@ -13,15 +13,15 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from omegaconf import DictConfig
 
+from bayesmotion.config.schema import ExperimentConfig, SegmentsConfig
 from bayesmotion.data.clip import Clip
 from bayesmotion.errors import ConfigError, NumericalError, ObservationError
 from bayesmotion.finite import check_array, nonfinite_rows
 from bayesmotion.inference.composite_observation import CompositeObservation
 from bayesmotion.interfaces import (Observation, ObservationBatch, ObservationContext, Prior,
                                     Renderer, Solution, Solver)
-from bayesmotion.pipeline.inputs import Inputs, cut, option_value, without_nan
+from bayesmotion.pipeline.inputs import Inputs, cut, without_nan
 from bayesmotion.pipeline.posterior_analysis import analyse_posterior
 from bayesmotion.pipeline.state import PRIMARY_ESTIMATOR, FoldResult, SelectedPlugin
 from bayesmotion.pipeline.video_input import real_context, synthetic_context
@@ -49,7 +49,7 @@ class FoldModels:
 
 
 def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSequence,
-             models: FoldModels, inputs: Inputs, cfg: DictConfig,
+             models: FoldModels, inputs: Inputs, cfg: ExperimentConfig,
              file_batch: ObservationBatch | None, timings: dict[str, float]) -> FoldResult:
     """Compute one fold; ``file_batch``: its rows of ``observations_file``, if given;
     ``timings`` gains the seconds of each step."""
@@ -59,8 +59,8 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
     tick = time.perf_counter()
     prior: Prior = models.prior.make()
     n_train, dropped = fit_prior(prior, models.solver, train_clips,
-                                 [float(a) for a in cfg.segments.augment_angles_deg], cfg,
-                                 layout, fit_rng)
+                                 [float(a) for a in cfg.segments.augment_angles_deg],
+                                 cfg.segments, layout, fit_rng)
     check_prior(prior, index)
     if dropped:
         log.info("fold %d: %d training segment(s) with missing markers left out", index + 1,
@@ -111,7 +111,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
                       dropped, context, extra, agreement)
 
 
-def _context(fold: Fold, models: FoldModels, inputs: Inputs, cfg: DictConfig,
+def _context(fold: Fold, models: FoldModels, inputs: Inputs, cfg: ExperimentConfig,
              train_clips: list[Clip], test_clips: list[Clip]) -> ObservationContext:
     """What the observation sees in this fold: the user's video, a rendered one, or only
     the renderer."""
@@ -152,7 +152,7 @@ def check_prior(prior: Prior, fold: int) -> None:
 
 
 def fit_prior(prior: Prior, solver: Solver, clips: list[Clip], angles: list[float],
-              cfg: DictConfig, layout: SegmentLayout, rng: np.random.Generator
+              options: SegmentsConfig, layout: SegmentLayout, rng: np.random.Generator
               ) -> tuple[int, int]:
     """Fit a fold's prior on its training clips (turned by ``angles``, cut, normalised,
     without the segments that miss a marker) and let the solver learn from them; returns
@@ -165,9 +165,9 @@ def fit_prior(prior: Prior, solver: Solver, clips: list[Clip], angles: list[floa
     residual std), which needs them stacked: they are then cut at once for it, and the
     prior still gets them in chunks.
     """
-    chunk_rows = cfg.segments.get("fit_chunk")
+    chunk_rows = options.fit_chunk
     if chunk_rows is None:
-        train, dropped = without_nan(cut(augment_by_rotation(clips, angles), cfg))
+        train, dropped = without_nan(cut(augment_by_rotation(clips, angles), options))
         prior.fit(train.segments, rng)
         solver.prepare(train.segments, layout)
         return len(train), dropped
@@ -177,11 +177,11 @@ def fit_prior(prior: Prior, solver: Solver, clips: list[Clip], angles: list[floa
     if needs_train:
         log.info("solver '%s' learns from the stacked training segments (prepare), so they "
                  "are cut at once; the prior is still fitted chunk by chunk", solver.name)
-        train, dropped = without_nan(cut(augment_by_rotation(clips, angles), cfg))
+        train, dropped = without_nan(cut(augment_by_rotation(clips, angles), options))
         chunks = (train.select(slice(i, i + chunk_rows))
                   for i in range(0, len(train), chunk_rows))
     else:
-        mode = option_value(cfg.segments.normalize)
+        mode = options.normalize.value
 
         def complete(piece: SegmentSet) -> SegmentSet:
             nonlocal dropped
@@ -191,7 +191,7 @@ def fit_prior(prior: Prior, solver: Solver, clips: list[Clip], angles: list[floa
             return SegmentSet(normalized, piece.sequence, piece.start,
                               piece.layout).select(whole)
 
-        chunks = iter_segment_chunks(clips, angles, cfg.segments.length, cfg.segments.stride,
+        chunks = iter_segment_chunks(clips, angles, options.length, options.stride,
                                      chunk_rows, complete)
     n_train = 0
     for chunk in progress(chunks, desc="prior: streaming", unit="chunk"):
@@ -231,10 +231,10 @@ def prediction_agreement(primary: Observation, batch: ObservationBatch,
             "residual_rms": float(np.sqrt(np.mean((a - b) ** 2))), "values": int(len(a))}
 
 
-def reduced_observations(cfg: DictConfig, plugins: dict[str, SelectedPlugin]) -> dict:
+def reduced_observations(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin]) -> dict:
     """``compare_without``: per left-out observation name, the observation without it and
     a function giving the batch columns it keeps (the parts' values sit side by side)."""
-    names = list(cfg.get("compare_without") or [])
+    names = list(cfg.compare_without or [])
     if not names:
         return {}
     labels = [key.split(".", 1)[1] for key in plugins if key.startswith("observations.")]

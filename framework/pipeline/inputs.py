@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
-from omegaconf import DictConfig
 
+from bayesmotion.config.schema import ExperimentConfig, SegmentsConfig
 from bayesmotion.data.bones import bone_lengths, rescale_bones
 from bayesmotion.data.clip import Clip
 from bayesmotion.data.input_files import load_npz
@@ -48,7 +47,7 @@ class Inputs:
         return train, test
 
 
-def load_inputs(cfg: DictConfig, plugins: dict[str, SelectedPlugin], registry: PluginRegistry,
+def load_inputs(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin], registry: PluginRegistry,
                 observes_images: bool, observation_name: str) -> Inputs:
     """Load the source (and test source, or the user's video) and make the folds."""
     train_pool = _map_markers(_load_clips(plugins["source"].make(), float(cfg.fps)), cfg,
@@ -65,7 +64,7 @@ def load_inputs(cfg: DictConfig, plugins: dict[str, SelectedPlugin], registry: P
     else:
         test_pool = train_pool
         _check_same_markers(train_pool, {})
-        folds = make_folds(list(train_pool), option_value(cfg.split.mode), list(cfg.split.test))
+        folds = make_folds(list(train_pool), cfg.split.mode.value, list(cfg.split.test))
     video_frames = None
     if cfg.video.source == "file":
         if not observes_images:
@@ -86,12 +85,12 @@ def load_inputs(cfg: DictConfig, plugins: dict[str, SelectedPlugin], registry: P
     return Inputs(train_pool, test_pool, folds, video_frames, bool(cfg.markers.normalize_bones))
 
 
-def test_segments(inputs: Inputs, cfg: DictConfig) -> list[tuple[Fold, SegmentSet]]:
+def test_segments(inputs: Inputs, cfg: ExperimentConfig) -> list[tuple[Fold, SegmentSet]]:
     """Every fold with its cut test segments; a fold whose test sequences are shorter than
     a segment is skipped (said in the log), and a run with none left is refused."""
     tests = []
     for fold in inputs.folds:
-        test = cut(inputs.fold_clips(fold)[1], cfg)
+        test = cut(inputs.fold_clips(fold)[1], cfg.segments)
         if len(test) == 0:
             log.warning("test sequence(s) %s are shorter than a segment; fold skipped",
                         ", ".join(fold.test))
@@ -131,15 +130,13 @@ def _check_clip_values(clip: Clip, source: str) -> None:
         raise DataError(where, "holds infinite marker positions", frame=frame)
 
 
-def cut(clips: list[Clip], cfg: DictConfig) -> SegmentSet:
-    segments = cut_segments(clips, cfg.segments.length, cfg.segments.stride)
+def cut(clips: list[Clip], options: SegmentsConfig) -> SegmentSet:
+    """The clips cut into segments and normalised as ``segments`` says."""
+    segments = cut_segments(clips, options.length, options.stride)
     normalized = normalize_segments(segments.segments, segments.layout,
-                                    option_value(cfg.segments.normalize))
+                                    options.normalize.value)
     return SegmentSet(normalized, segments.sequence, segments.start, segments.layout)
 
-
-def option_value(option: Any) -> str:
-    return getattr(option, "value", option)
 
 
 def load_observations_file(path: str, n_segments: int, n_values: int) -> ObservationBatch:
@@ -165,7 +162,7 @@ def load_observations_file(path: str, n_segments: int, n_values: int) -> Observa
     return batch
 
 
-def _map_markers(clips: dict[str, Clip], cfg: DictConfig,
+def _map_markers(clips: dict[str, Clip], cfg: ExperimentConfig,
                  registry: PluginRegistry) -> dict[str, Clip]:
     """Every clip mapped to the configured marker set (none configured: unchanged)."""
     if not cfg.markers.set:

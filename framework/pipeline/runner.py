@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig
 
+from bayesmotion.config.schema import ExperimentConfig
 from bayesmotion.errors import ConfigError
 from bayesmotion.finite import check_results
 from bayesmotion.inference.composite_observation import CompositeObservation
@@ -53,7 +54,12 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
         log.warning("%d installed plugin(s) are broken and left out: %s (`bayesmotion "
                     "plugins` says why)", len(registry.broken),
                     ", ".join(b.name for b in registry.broken))
-    check_config(cfg, registry)
+    config = check_config(cfg, registry)     # from here on, the schema's typed objects
+    return _run_folds(config, registry, started, timings)
+
+
+def _run_folds(cfg: ExperimentConfig, registry: PluginRegistry, started: float,
+               timings: dict[str, float]) -> RunState:
     plugins = select_plugins(cfg, registry)
     metrics = listed_plugins(cfg, registry, "metric", "metrics", "metric_options")
     if not metrics:
@@ -86,7 +92,8 @@ def run_folds(cfg: DictConfig, registry: PluginRegistry) -> RunState:
                     [e.make() for e in exporters])
 
 
-def _fold_models(cfg: DictConfig, plugins: dict, registry: PluginRegistry) -> FoldModels:
+def _fold_models(cfg: ExperimentConfig, plugins: dict, registry: PluginRegistry
+                 ) -> FoldModels:
     """The run's plugins made once: the observation models (one, or their sum), the
     solver and the renderers."""
     parts = observation_parts(plugins)
@@ -102,7 +109,7 @@ def _fold_models(cfg: DictConfig, plugins: dict, registry: PluginRegistry) -> Fo
         reduced=reduced_observations(cfg, plugins))
 
 
-def _file_batches(cfg: DictConfig, models: FoldModels, tests: list) -> list:
+def _file_batches(cfg: ExperimentConfig, models: FoldModels, tests: list) -> list:
     """Per fold, its rows of ``observations_file`` (None for every fold without one)."""
     if not cfg.observations_file:
         return [None] * len(tests)

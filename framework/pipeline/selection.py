@@ -18,8 +18,9 @@ from omegaconf.errors import OmegaConfBaseException
 
 from bayesmotion.capabilities import check_combination
 from bayesmotion.config.checks import check_known_keys, check_values, closest, hydra_error
+from bayesmotion.config.schema import ExperimentConfig
 from bayesmotion.errors import ConfigError, PluginError
-from bayesmotion.interfaces import Observation, Plugin
+from bayesmotion.interfaces import Observation, Plugin, PluginConfig
 from bayesmotion.pipeline.state import SelectedPlugin
 from bayesmotion.plugin_manager import PluginRegistry
 
@@ -43,28 +44,33 @@ def plugin_config(kind: str, node: Any, cls: type[Plugin]) -> Any:
     raise ConfigError(kind, f"expected the config of plugin '{cls.name}', got {obj!r}")
 
 
-def check_config(cfg: DictConfig, registry: PluginRegistry) -> None:
-    """Refuse a key that no config dataclass has (``+prior.n_componets=30``) and any
-    number that is not finite or lies outside its declared bounds, naming the key."""
+def check_config(cfg: DictConfig, registry: PluginRegistry) -> ExperimentConfig:
+    """The composed config as the typed objects of its schema, the one form the pipeline
+    passes on: a key that no config dataclass has (``+prior.n_componets=30``) and any number
+    that is not finite or lies outside its declared bounds are refused, naming the key."""
     names = {info.cls.Config: f"{info.kind} '{info.name}'" for info in registry}
     check_known_keys(cfg, names=names)
     try:
         values = OmegaConf.to_object(cfg)
     except OmegaConfBaseException as exc:
         raise hydra_error(exc) from None
-    if dataclasses.is_dataclass(values):
-        check_values(values)
+    if not isinstance(values, ExperimentConfig):
+        raise ConfigError("config", "the experiment's config must be composed on its schema "
+                                    "(the defaults list's experiment_schema)")
+    check_values(values)
+    return values
 
 
-def select_plugins(cfg: DictConfig, registry: PluginRegistry) -> dict[str, SelectedPlugin]:
+def select_plugins(cfg: ExperimentConfig, registry: PluginRegistry
+                   ) -> dict[str, SelectedPlugin]:
     """The plugin class and config of every kind in ``cfg``; an impossible combination is
     refused here, before any data is touched."""
     selected = {}
     for kind in PLUGIN_KINDS:
-        node = cfg.get(kind)
+        node = getattr(cfg, kind)
         if node is None:
             continue
-        name = node.get("plugin") if isinstance(node, DictConfig) else None
+        name = _plugin_name(node)
         plugin_kind = GROUP_KIND.get(kind, kind)
         if not name:
             raise ConfigError(kind, f"no plugin selected; choose one with {kind}=NAME "
@@ -77,8 +83,8 @@ def select_plugins(cfg: DictConfig, registry: PluginRegistry) -> dict[str, Selec
                                     f"{kind}=NAME (available: {', '.join(registry.names(kind))})")
     classes = {kind: s.cls for kind, s in selected.items()}
     check_combination(classes)
-    for label, node in (cfg.get("observations") or {}).items():
-        name = node.get("plugin") if isinstance(node, DictConfig) else None
+    for label, node in (cfg.observations or {}).items():
+        name = _plugin_name(node)
         key = f"observations.{label}"
         if not name:
             raise ConfigError(key, "no plugin selected; add one with "
@@ -96,16 +102,31 @@ def observation_parts(plugins: dict[str, SelectedPlugin]) -> list[Observation]:
         if key.startswith("observations.")]
 
 
-def listed_plugins(cfg: DictConfig, registry: PluginRegistry, kind: str, key: str,
+def _plugin_name(node: Any) -> str | None:
+    """The plugin a config node selects: its dataclass's ``plugin``, or a dict's."""
+    if isinstance(node, PluginConfig):
+        return node.plugin
+    return node.get("plugin") if isinstance(node, dict) else None
+
+
+def _at(cfg: ExperimentConfig, key: str) -> Any:
+    """The value at a dotted ``key`` of the typed config."""
+    value: Any = cfg
+    for part in key.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def listed_plugins(cfg: ExperimentConfig, registry: PluginRegistry, kind: str, key: str,
                    options_key: str) -> list[SelectedPlugin]:
     """The plugins of ``kind`` named by the list at ``key`` (``metrics``,
     ``outputs.formats``), in order, each with its config: the defaults, updated by
     ``options_key.NAME`` (``metric_options.NAME.OPTION=value``), type- and range-checked."""
-    names = [str(name) for name in OmegaConf.select(cfg, key, default=None) or []]
+    names = [str(name) for name in _at(cfg, key) or []]
     repeated = sorted({name for name in names if names.count(name) > 1})
     if repeated:
         raise ConfigError(key, f"names {', '.join(repeated)} more than once")
-    options = OmegaConf.select(cfg, options_key, default=None) or {}
+    options = _at(cfg, options_key) or {}
     stray = [name for name in options if name not in names]
     if stray:
         raise ConfigError(f"{options_key}.{stray[0]}", f"options for {kind} '{stray[0]}', "
@@ -140,7 +161,7 @@ def listed_plugins(cfg: DictConfig, registry: PluginRegistry, kind: str, key: st
     return selected
 
 
-def check_run_options(cfg: DictConfig, plugins: dict[str, SelectedPlugin],
+def check_run_options(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin],
                       registry: PluginRegistry) -> None:
     """The options that depend on each other: segments, the video, streaming the fit."""
     if cfg.segments.length < 2:
@@ -153,21 +174,18 @@ def check_run_options(cfg: DictConfig, plugins: dict[str, SelectedPlugin],
                           "needs at least one angle (0 keeps the data as it is)")
     if not cfg.fps > 0:
         raise ConfigError("fps", f"must be positive, got {cfg.fps}")
-    if cfg.video.source not in ("rendered", "file"):
-        raise ConfigError("video.source", f"must be rendered or file, got "
-                                          f"'{cfg.video.source}'")
     if cfg.video.source == "file" and not cfg.video.path:
         raise ConfigError("video.path", "give the video to observe: video.path=FILE (a "
                                         "video file or a folder of images)")
     _check_fit_chunk(cfg, plugins, registry)
 
 
-def _check_fit_chunk(cfg: DictConfig, plugins: dict[str, SelectedPlugin],
+def _check_fit_chunk(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin],
                      registry: PluginRegistry) -> None:
     """``segments.fit_chunk`` streams the training segments to ``prior.partial_fit``: the
     prior must declare ``"partial_fit"``, and a chunk must be able to fit it (more
     segments than a fixed K), since every call leaves a fitted prior."""
-    chunk = cfg.segments.get("fit_chunk")
+    chunk = cfg.segments.fit_chunk
     if chunk is None:
         return
     prior = plugins["prior"]

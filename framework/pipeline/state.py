@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from omegaconf import DictConfig
 
+from bayesmotion.config.schema import ExperimentConfig
 from bayesmotion.data.clip import Clip
 from bayesmotion.interfaces import (Exporter, Metric, Observation, ObservationBatch,
                                     ObservationContext, Plugin, Prior, Solution)
@@ -60,7 +60,7 @@ class FoldResult:
 class RunState:
     """What the outputs are made from."""
 
-    cfg: DictConfig
+    cfg: ExperimentConfig           # the composed config, as the schema's typed objects
     plugins: dict[str, SelectedPlugin]
     observation: Observation
     clips: dict[str, Clip]          # the training source's clips

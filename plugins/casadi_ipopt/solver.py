@@ -62,6 +62,7 @@ from bayesmotion.errors import ConfigError
 from bayesmotion.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
                                   Solution, Solver)
 from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
+from bayesmotion.inference.forms import observation_casadi_predict, prior_casadi_energy
 from bayesmotion.progress import progress
 from bayesmotion.segments.cutting import SegmentLayout
 from bayesmotion.plugins.casadi_ipopt.constraints import (CONSTRAINT_KINDS, LearntConstraints,
@@ -493,7 +494,7 @@ def _build(kind, prior: Prior, observation: Observation, layout: SegmentLayout,
     # evaluate.
     segment = kind.sym("x", dim)
     variables = [alpha, segment]
-    energy = prior.casadi_energy(alpha)
+    energy = prior_casadi_energy(prior, alpha)
     tie = segment - mean - casadi.mtimes(basis, alpha)
     if formulation == Formulation.segment.value:
         residual = kind.sym("r", dim)
@@ -504,7 +505,7 @@ def _build(kind, prior: Prior, observation: Observation, layout: SegmentLayout,
     if estimated:
         squared = kind.sym("l2", n_sticks)
         variables.append(squared)
-    predicted = observation.casadi_predict(segment, layout)
+    predicted = observation_casadi_predict(observation, segment, layout)
     if predicted.shape != (n_values, 1):
         raise ConfigError("observation", f"observation '{observation.name}' predicts "
                                          f"{predicted.shape} values, the batch has {n_values}")

@@ -33,6 +33,9 @@ from bayesmotion.errors import ConfigError, ObservationError
 from bayesmotion.hookspecs import hookimpl
 from bayesmotion.interfaces import (Observation, ObservationBatch, ObservationContext,
                                   PluginConfig, SensorGrid)
+from bayesmotion.inference.forms import (renderer_casadi_responses,
+                                         renderer_responses_and_jacobian,
+                                         renderer_responses_jacobian)
 from bayesmotion.segments.cutting import SegmentLayout, SegmentSet
 from bayesmotion.plugins.edge_sensors.pipeline import PipelineOptions, sensor_responses
 
@@ -96,8 +99,7 @@ class EdgeSensorsObservation(Observation):
 
     def _normalization(self) -> Normalization:
         try:
-            return Normalization(getattr(self.config.normalize, "value",
-                                         self.config.normalize))
+            return Normalization(self.config.normalize)
         except ValueError:
             raise ConfigError("observation.normalize",
                               f"unknown '{self.config.normalize}'; choose from "
@@ -164,10 +166,11 @@ class EdgeSensorsObservation(Observation):
             raw, blocks = self.renderer.responses(frames, layout.sticks, camera, grid), None
         elif same:   # the responses are known: only the Jacobian is missing
             raw = self._last[1]
-            blocks = self.renderer.responses_jacobian(frames, layout.sticks, camera, grid)
+            blocks = renderer_responses_jacobian(self.renderer, frames, layout.sticks, camera,
+                                                 grid)
         else:
-            raw, blocks = self.renderer.responses_and_jacobian(frames, layout.sticks, camera,
-                                                               grid)
+            raw, blocks = renderer_responses_and_jacobian(self.renderer, frames, layout.sticks,
+                                                          camera, grid)
         self._last = (key, raw, blocks)
         return raw, blocks
 
@@ -224,7 +227,7 @@ class EdgeSensorsObservation(Observation):
         if getattr(self, "_casadi_key", None) != key:
             per_frame = layout.n_markers * 3
             markers = casadi.SX.sym("markers", per_frame)
-            raw = self.renderer.casadi_responses(markers, layout.sticks, camera, grid)
+            raw = renderer_casadi_responses(self.renderer, markers, layout.sticks, camera, grid)
             if self._normalization() is Normalization.none:
                 out = raw * float(self.config.gain)
             else:
