@@ -20,11 +20,11 @@ import tracemalloc
 import numpy as np
 
 from bayesmotion.interfaces import ObservationBatch
-from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 from bayesmotion.plugins.closed_form import ClosedFormConfig, ClosedFormSolver
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
 from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 
 DRAW_CHUNK = 50_000
 

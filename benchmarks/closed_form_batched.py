@@ -17,11 +17,11 @@ import time
 
 import numpy as np
 
-from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 from bayesmotion.plugins.closed_form import ClosedFormConfig, ClosedFormSolver
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
 from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 
 
 def real_segments(count: int):

@@ -17,8 +17,8 @@ import time
 import numpy as np
 
 from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.inference.composite_observation import CompositeObservation
 from bayesmotion.interfaces import ObservationContext
-from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 from bayesmotion.plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.plugins.edge_sensors import EdgeSensorsConfig, EdgeSensorsObservation
@@ -26,7 +26,7 @@ from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 from bayesmotion.plugins.pyrender_renderer import PyrenderRenderer
 from bayesmotion.plugins.scipy_solver import ScipyConfig, ScipySolver
 from bayesmotion.plugins.springs import SpringsConfig, SpringsObservation
-from bayesmotion.inference.composite_observation import CompositeObservation
+from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 
 
 def timed(function, repeat: int = 3) -> tuple[float, object]:

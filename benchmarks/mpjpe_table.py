@@ -17,9 +17,9 @@ from pathlib import Path
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 
-from bayesmotion.plugin_manager import discover
-from bayesmotion.pipeline.runner import run_experiment
 from bayesmotion.config.schema import store_schema
+from bayesmotion.pipeline.runner import run_experiment
+from bayesmotion.plugin_manager import discover
 
 COMBINATIONS = {
     "pca + closed form": ["prior=pca_gaussian", "solver=closed_form"],

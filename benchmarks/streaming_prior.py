@@ -26,9 +26,9 @@ import tracemalloc
 
 import numpy as np
 
-from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 
 ANGLES = [0.0, 90.0]
 NOISE_M = 0.002

@@ -87,9 +87,13 @@ def bayesmotion_marker_namings() -> list:
 
 
 @hookspec
-def bayesmotion_run_complete(run_dir: Path, results: dict[str, Any]) -> None:
+def bayesmotion_run_complete(run_dir: Path, results: dict[str, Any], state: Any) -> None:
     """Called after a run has written its outputs into ``run_dir``.
 
-    ``results`` is the content of ``results.json``. A plugin may add files of its own to
-    ``run_dir`` (an export, a notification); it must not change the files already there.
+    ``results`` is the content of ``results.json``; ``state`` the run's typed state
+    (:class:`bayesmotion.pipeline.state.RunState`: the plugins, the clips, every fold's
+    prior, observations, solution and estimates), or None for a sweep job, which computed
+    in a process of its own. A plugin may add files of its own to ``run_dir`` (an export,
+    a notification); it must not change the files already there. An implementation takes
+    the arguments it needs, by name.
     """

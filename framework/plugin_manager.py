@@ -17,17 +17,17 @@ import importlib
 import importlib.metadata
 import logging
 import os
-from dataclasses import dataclass
 from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import pluggy
 
 from bayesmotion import hookspecs
 from bayesmotion.capabilities import Vocabulary
-from bayesmotion.errors import ConfigError, PluginError
-from bayesmotion.interfaces import KINDS, Plugin, PluginConfig
 from bayesmotion.data.marker_selection import MarkerNaming, MarkerSet
+from bayesmotion.errors import ConfigError, PluginError
+from bayesmotion.interfaces import CONFIG_GROUPS, KINDS, Plugin, PluginConfig
 
 log = logging.getLogger(__name__)
 
@@ -179,7 +179,8 @@ class PluginRegistry:
                 yield self._plugins[kind][name]
 
     def store_configs(self) -> None:
-        """Store every plugin's config dataclass in Hydra's ConfigStore under its kind."""
+        """Store every plugin's config dataclass in Hydra's ConfigStore under each config
+        group that selects its kind (:data:`~bayesmotion.interfaces.CONFIG_GROUPS`)."""
         from hydra.core.config_store import ConfigStore
         from omegaconf import OmegaConf
 
@@ -187,17 +188,10 @@ class PluginRegistry:
         for info in self:
             node = OmegaConf.structured(info.cls.Config)
             node.plugin = info.name
-            store.store(group=info.kind, name=info.name, node=node,
-                        provider=info.distribution)
-            for alias in ALIASES.get(info.kind, ()):   # the same plugin in another role
-                store.store(group=alias, name=info.name, node=node,
-                            provider=info.distribution)
-
-
-#: Config groups that select a plugin of another kind: any source can also be the test
-#: source, any renderer the one that draws the synthetic video.
-ALIASES: dict[str, tuple[str, ...]] = {"source": ("test_source",),
-                                       "renderer": ("video_renderer",)}
+            for group, kind in CONFIG_GROUPS.items():
+                if kind == info.kind:
+                    store.store(group=group, name=info.name, node=node,
+                                provider=info.distribution)
 
 
 def new_manager() -> pluggy.PluginManager:

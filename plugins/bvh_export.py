@@ -55,15 +55,14 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
 import re
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from scipy.spatial.transform import Rotation
-
-from typing import ClassVar
 
 from bayesmotion import Exporter, MarkerTrack, PluginConfig, hookimpl, number
 from bayesmotion.data.axes import Y_UP_TO_Z_UP

@@ -25,12 +25,19 @@ import numpy as np
 from scipy.special import logsumexp
 
 from bayesmotion.config.checks import number
-from bayesmotion.inference import linear_gaussian
 from bayesmotion.hookspecs import hookimpl
-from bayesmotion.interfaces import (GaussianMixture, Observation, ObservationBatch,
-                                  PluginConfig, Prior, Solution, Solver)
+from bayesmotion.inference import linear_gaussian
 from bayesmotion.inference.linear_gaussian import mask_patterns
 from bayesmotion.inference.mixture_components import mixture_estimate
+from bayesmotion.interfaces import (
+    GaussianMixture,
+    Observation,
+    ObservationBatch,
+    PluginConfig,
+    Prior,
+    Solution,
+    Solver,
+)
 from bayesmotion.progress import progress_bar
 from bayesmotion.segments.cutting import SegmentLayout
 

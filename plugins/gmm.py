@@ -41,8 +41,15 @@ import numpy as np
 from scipy.linalg import solve_triangular
 from scipy.special import logsumexp
 
-from bayesmotion import (ConfigError, GaussianMixture, PcaBasis, PluginConfig, Prior, hookimpl,
-                         number)
+from bayesmotion import (
+    ConfigError,
+    GaussianMixture,
+    PcaBasis,
+    PluginConfig,
+    Prior,
+    hookimpl,
+    number,
+)
 
 log = logging.getLogger(__name__)
 

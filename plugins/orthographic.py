@@ -13,8 +13,17 @@ from typing import ClassVar
 
 import numpy as np
 
-from bayesmotion import (ConfigError, Observation, ObservationBatch, PluginConfig, SegmentLayout,
-                         camera_axes, hookimpl, number, projection_matrix)
+from bayesmotion import (
+    ConfigError,
+    Observation,
+    ObservationBatch,
+    PluginConfig,
+    SegmentLayout,
+    camera_axes,
+    hookimpl,
+    number,
+    projection_matrix,
+)
 
 
 @dataclass

@@ -55,7 +55,7 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import ClassVar, Optional
+from typing import Callable, ClassVar, Optional
 
 import numpy as np
 import scipy.linalg
@@ -64,15 +64,27 @@ import scipy.optimize
 from bayesmotion.config.checks import items, number
 from bayesmotion.errors import ConfigError
 from bayesmotion.hookspecs import hookimpl
-from bayesmotion.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
-                                  Solution, Solver)
+from bayesmotion.inference.forms import (
+    observation_energy_gradient,
+    observation_jacobian,
+    prior_energy_gradient,
+)
 from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
-from bayesmotion.inference.forms import (observation_energy_gradient, observation_jacobian,
-                                         prior_energy_gradient)
+from bayesmotion.inference.solver_starts import (
+    closed_form_estimates,
+    depth_mirrored_starts,
+    moment_matched,
+)
+from bayesmotion.interfaces import (
+    Observation,
+    ObservationBatch,
+    PluginConfig,
+    Prior,
+    Solution,
+    Solver,
+)
 from bayesmotion.progress import progress
 from bayesmotion.segments.cutting import SegmentLayout
-from bayesmotion.inference.solver_starts import (closed_form_estimates, depth_mirrored_starts,
-                                                 moment_matched)
 
 log = logging.getLogger(__name__)
 
@@ -401,41 +413,27 @@ class ScipySolver(Solver):
         coeffs = np.tile(prior_mean, (n, 1))
         converged = np.zeros(n, dtype=bool)
         tally = _Tally()
-        cap = self.config.max_starts
         for i in progress(range(n), desc="scipy", unit="segment"):
             energy = _SegmentEnergy(prior, observation, batch.select(slice(i, i + 1)), layout,
                                     metric.transform(i, prior_mean), analytic)
-            best: _Run | None = None
-            done: list[np.ndarray] = []
-            for name in start_names:
+
+            def starts_of(name: StartName, best: _Run | None) -> list[np.ndarray]:
                 if name is StartName.prior_mean:
-                    starts = [prior_mean]
-                elif name is StartName.closed_form:
-                    starts = [] if closed is None else [closed[i]]
-                elif name is StartName.warm:
-                    starts = [] if i == 0 else [coeffs[i - 1]]
-                elif mirrored_closed is not None:
-                    starts = [m[i] for m in mirrored_closed]
-                elif best is not None:         # mirror the best result so far
+                    return [prior_mean]
+                if name is StartName.closed_form:
+                    return [] if closed is None else [closed[i]]
+                if name is StartName.warm:
+                    return [] if i == 0 else [coeffs[i - 1]]
+                if mirrored_closed is not None:
+                    return [m[i] for m in mirrored_closed]
+                if best is not None:         # mirror the best result so far
                     source = prior.decode(energy.to_alpha(best.z)[None])
-                    starts = [prior.encode(m)[0]
-                              for m in depth_mirrored_starts(source, layout, view)]
-                else:
-                    starts = []
-                for start in starts:
-                    if cap is not None and len(done) >= cap:
-                        break
-                    if any(np.array_equal(start, d) for d in done):
-                        continue        # e.g. warm == closed form: the same path again
-                    done.append(start)
-                    run = self._minimise(energy, name.value, start, method, tolerance,
-                                         options, tally)
-                    if _better(run, best, tolerance):
-                        best = run
-            if not done:      # no requested start exists for this segment
-                run = self._minimise(energy, StartName.prior_mean.value, prior_mean, method,
-                                     tolerance, options, tally)
-                best = run if _better(run, None, tolerance) else None
+                    return [prior.encode(m)[0]
+                            for m in depth_mirrored_starts(source, layout, view)]
+                return []
+
+            best = self._best_run(energy, start_names, starts_of, prior_mean, method,
+                                  tolerance, options, tally)
             tally.evaluations += energy.evaluations
             if best is None:
                 log.warning("scipy: segment %d: every start ended at a non-finite energy; "
@@ -474,6 +472,33 @@ class ScipySolver(Solver):
         log.info("scipy: %d segment(s), %.1f starts each, %d iterations, %d not converged, "
                  "%.3g s", n, info["starts_per_segment"], tally.iterations, failures, seconds)
         return Solution(coeffs, {}, converged, info)
+
+    def _best_run(self, energy: _SegmentEnergy, start_names: list[StartName],
+                  starts_of: Callable[[StartName, "_Run | None"], list[np.ndarray]],
+                  prior_mean: np.ndarray, method: str, tolerance: float, options: dict,
+                  tally: _Tally) -> "_Run | None":
+        """One segment: minimise from each start of each kind in order (at most
+        ``max_starts``, none twice) and keep the lowest finite energy; from the prior mean
+        when no requested start exists for it. None when every run ended non-finite."""
+        cap = self.config.max_starts
+        best: _Run | None = None
+        done: list[np.ndarray] = []
+        for name in start_names:
+            for start in starts_of(name, best):
+                if cap is not None and len(done) >= cap:
+                    break
+                if any(np.array_equal(start, d) for d in done):
+                    continue        # e.g. warm == closed form: the same path again
+                done.append(start)
+                run = self._minimise(energy, name.value, start, method, tolerance, options,
+                                     tally)
+                if _better(run, best, tolerance):
+                    best = run
+        if not done:      # no requested start exists for this segment
+            run = self._minimise(energy, StartName.prior_mean.value, prior_mean, method,
+                                 tolerance, options, tally)
+            best = run if _better(run, None, tolerance) else None
+        return best
 
     @staticmethod
     def _minimise(energy: _SegmentEnergy, name: str, start: np.ndarray, method: str,

@@ -23,9 +23,20 @@ from typing import ClassVar, Mapping, Optional
 
 import numpy as np
 
-from bayesmotion import (ConfigError, DataError, Observation, ObservationBatch, PluginConfig,
-                         SegmentLayout, SegmentSet, camera_axes, hookimpl, input_files, number,
-                         projection_matrix)
+from bayesmotion import (
+    ConfigError,
+    DataError,
+    Observation,
+    ObservationBatch,
+    PluginConfig,
+    SegmentLayout,
+    SegmentSet,
+    camera_axes,
+    hookimpl,
+    input_files,
+    number,
+    projection_matrix,
+)
 
 log = logging.getLogger(__name__)
 

@@ -10,9 +10,9 @@ import pytest
 
 from bayesmotion.inference import linear_gaussian
 from bayesmotion.pipeline.posterior_analysis import analyse_posterior, rigid_depth_share
-from bayesmotion.segments.cutting import SegmentLayout
 from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
 from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.segments.cutting import SegmentLayout
 
 LAYOUT = SegmentLayout(3, ("a", "b"))
 

@@ -14,8 +14,8 @@ import casadi
 import numpy as np
 import pytest
 
-from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.errors import ConfigError
+from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.interfaces import SensorGrid
 from bayesmotion.plugin_manager import _class_problem
 from bayesmotion.plugins.analytic_blur import (

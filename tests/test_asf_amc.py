@@ -17,11 +17,12 @@ import pytest
 from bayesmotion.data.axes import y_up_to_z_up
 from bayesmotion.errors import ConfigError, DataError
 from bayesmotion.plugins.asf_amc import AsfAmcConfig, AsfAmcSource, bayesmotion_plugins
-from conftest import CMU
 from bayesmotion.plugins.asf_amc.amc import parse_amc, parse_amc_bytes
 from bayesmotion.plugins.asf_amc.asf import parse_asf, parse_asf_bytes
 from bayesmotion.plugins.asf_amc.cmu import BVH_TO_ASF
 from bayesmotion.plugins.asf_amc.kinematics import euler_matrix
+
+from conftest import CMU
 
 DATA = CMU
 ASF = DATA / "01.asf"

@@ -19,9 +19,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import CMU
 from bayesmotion.errors import DataError
 from bayesmotion.plugins.asf_amc import AsfAmcConfig, AsfAmcSource
+
+from conftest import CMU
 
 DATA = CMU
 ASF = DATA / "01.asf"

@@ -6,9 +6,9 @@ from __future__ import annotations
 import pytest
 from threadpoolctl import threadpool_info, threadpool_limits
 
+from bayesmotion.config.schema import ExperimentConfig
 from bayesmotion.errors import ConfigError
 from bayesmotion.pipeline.runner import blas_threads
-from bayesmotion.config.schema import ExperimentConfig
 
 
 def blas_counts() -> list[int]:

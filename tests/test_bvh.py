@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from conftest import CMU, require
 from bayesmotion.errors import ConfigError, DataError
 from bayesmotion.plugins.bvh import CMU_SCALE, BvhConfig, BvhSource, bayesmotion_plugins
 from bayesmotion.plugins.bvh.kinematics import forward_kinematics, local_rotation
 from bayesmotion.plugins.bvh.parser import parse_bvh, read_bvh
+
+from conftest import CMU, require
 
 CMU_FILES = ("01_01", "131_01", "131_02", "131_03")
 #: The bvhio comparison covers each whole file at this many frames at most (every k-th

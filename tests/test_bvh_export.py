@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from bayesmotion.data.axes import y_up_to_z_up
-from bayesmotion.plugins.bvh_export import bvh_text, file_rotations, write_bvh
 from bayesmotion.data.clip import Clip
 from bayesmotion.outputs.body_fit import FigureModel, FittedFigure, fit_clip, fit_figure
 from bayesmotion.plugins.bvh.parser import read_bvh
 from bayesmotion.plugins.bvh.source import BvhConfig, BvhSource
+from bayesmotion.plugins.bvh_export import bvh_text, file_rotations, write_bvh
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 
 #: The issue's requirement: "BVH export then import within 1 mm per joint".

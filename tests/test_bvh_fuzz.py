@@ -16,10 +16,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import CMU
-from bayesmotion.errors import DataError
 from bayesmotion.data.file_source import ParsedMotion
+from bayesmotion.errors import DataError
 from bayesmotion.plugins.bvh import BvhConfig, BvhSource
+
+from conftest import CMU
 
 pytestmark = pytest.mark.slow
 

@@ -15,16 +15,24 @@ import pytest
 
 from bayesmotion.errors import ConfigError
 from bayesmotion.interfaces import ObservationBatch
-from bayesmotion.plugins.mpjpe import per_segment_mpjpe, remove_depth_offset
-from bayesmotion.segments.cutting import (SegmentLayout, augment_by_rotation, cut_segments,
-                                normalize_segments)
-from bayesmotion.plugins.casadi_ipopt import (CasadiIpoptConfig, CasadiIpoptSolver,
-                                              ConstrainedSolution, bayesmotion_plugins)
+from bayesmotion.plugins.casadi_ipopt import (
+    CasadiIpoptConfig,
+    CasadiIpoptSolver,
+    ConstrainedSolution,
+    bayesmotion_plugins,
+)
 from bayesmotion.plugins.casadi_ipopt.constraints import hinge_values, learn_constraints
 from bayesmotion.plugins.closed_form import ClosedFormSolver
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.mpjpe import per_segment_mpjpe, remove_depth_offset
 from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
 from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.segments.cutting import (
+    SegmentLayout,
+    augment_by_rotation,
+    cut_segments,
+    normalize_segments,
+)
 
 log = logging.getLogger(__name__)
 

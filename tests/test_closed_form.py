@@ -9,10 +9,10 @@ import pytest
 
 from bayesmotion.errors import ConfigError, ObservationError
 from bayesmotion.interfaces import ObservationBatch
-from bayesmotion.segments.cutting import SegmentLayout, augment_by_rotation, cut_segments
 from bayesmotion.plugins.closed_form import ClosedFormConfig, ClosedFormSolver, GainForm
 from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
 from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.segments.cutting import SegmentLayout, augment_by_rotation, cut_segments
 
 LAYOUT = SegmentLayout(4, ("pelvis", "knee", "ankle"))
 # Two exact formulas evaluated in float64 on problems of size <= 100 with condition numbers

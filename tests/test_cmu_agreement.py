@@ -12,11 +12,12 @@ import os
 
 import numpy as np
 import pytest
-from conftest import SHARED_DATA
 
 from bayesmotion.plugins.asf_amc.cmu import BVH_TO_ASF
 from bayesmotion.plugins.asf_amc.source import AsfAmcConfig, AsfAmcSource
 from bayesmotion.plugins.bvh.source import BvhConfig, BvhSource
+
+from conftest import SHARED_DATA
 
 CMU = SHARED_DATA / "cmu"
 pytestmark = pytest.mark.needs_cmu

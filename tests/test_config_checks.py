@@ -14,11 +14,18 @@ from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig
 
-from bayesmotion.config.checks import (BOUNDS, Bounds, check_known_keys, check_values, hydra_error,
-                                     items, number)
+from bayesmotion.config.checks import (
+    BOUNDS,
+    Bounds,
+    check_known_keys,
+    check_values,
+    hydra_error,
+    items,
+    number,
+)
+from bayesmotion.config.schema import ExperimentConfig, store_schema
 from bayesmotion.errors import ConfigError
 from bayesmotion.plugin_manager import discover
-from bayesmotion.config.schema import ExperimentConfig, store_schema
 
 REGISTRY = discover(os.environ)
 

@@ -8,15 +8,15 @@ import casadi
 import numpy as np
 import pytest
 
-from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.errors import ConfigError, ObservationError
-from bayesmotion.interfaces import ObservationContext, SensorGrid
+from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.inference.numerics import numerical_jacobian
-from bayesmotion.segments.cutting import cut_segments
+from bayesmotion.interfaces import ObservationContext, SensorGrid
 from bayesmotion.plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.plugins.edge_sensors import EdgeSensorsConfig, EdgeSensorsObservation
 from bayesmotion.plugins.edge_sensors.pipeline import PipelineOptions, sensor_responses
+from bayesmotion.segments.cutting import cut_segments
 
 
 @pytest.fixture(scope="module")

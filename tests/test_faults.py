@@ -25,6 +25,7 @@ from typing import Callable
 
 import numpy as np
 import pytest
+
 from conftest import HELPER_PLUGINS
 
 NO_FIGURES = ["analysis.figures=false"]

@@ -6,8 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bayesmotion.outputs.body_fit import (FigureModel, choose_root, fill_gaps, fit_clip,
-                                          fit_figure, kabsch, swing)
+from bayesmotion.outputs.body_fit import (
+    FigureModel,
+    choose_root,
+    fill_gaps,
+    fit_clip,
+    fit_figure,
+    kabsch,
+    swing,
+)
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 
 

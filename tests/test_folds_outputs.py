@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from bayesmotion.errors import ConfigError
-from bayesmotion.segments.folds import Fold, make_folds
 from bayesmotion.outputs.atomic import atomic_write, write_json, write_npz, write_text
+from bayesmotion.segments.folds import Fold, make_folds
 
 SEQUENCES = ["jump", "run", "walk"]
 

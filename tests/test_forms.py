@@ -10,9 +10,13 @@ import pytest
 
 from bayesmotion import CapabilityError, SegmentLayout
 from bayesmotion.inference.composite_observation import CompositeObservation
-from bayesmotion.inference.forms import (observation_casadi_predict,
-                                         observation_energy_gradient, observation_jacobian,
-                                         prior_casadi_energy, prior_energy_gradient)
+from bayesmotion.inference.forms import (
+    observation_casadi_predict,
+    observation_energy_gradient,
+    observation_jacobian,
+    prior_casadi_energy,
+    prior_energy_gradient,
+)
 from bayesmotion.interfaces import ObservationBatch
 from bayesmotion.plugins.orthographic import OrthographicObservation
 from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior

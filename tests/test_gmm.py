@@ -16,8 +16,13 @@ from sklearn.mixture import GaussianMixture as SkGaussianMixture
 
 from bayesmotion.errors import ConfigError
 from bayesmotion.interfaces import GaussianMixture
-from bayesmotion.plugins.gmm import (CovarianceType, GmmConfig, GmmPrior, MixtureEstimate,
-                                     bayesmotion_plugins)
+from bayesmotion.plugins.gmm import (
+    CovarianceType,
+    GmmConfig,
+    GmmPrior,
+    MixtureEstimate,
+    bayesmotion_plugins,
+)
 from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 
 DIM = 6
@@ -84,8 +89,8 @@ def probe_points(p: GmmPrior, segments: np.ndarray, seed=3) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def deepmimic_segments():
-    from bayesmotion.segments.cutting import cut_segments
     from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+    from bayesmotion.segments.cutting import cut_segments
 
     clips = DeepMimicSource(DeepMimicConfig(plugin="deepmimic")).load(20.0)
     return cut_segments(clips, 10, 5).segments

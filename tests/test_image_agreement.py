@@ -10,11 +10,11 @@ import pytest
 
 from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.interfaces import ObservationContext
-from bayesmotion.segments.cutting import cut_segments
 from bayesmotion.plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.plugins.edge_sensors import EdgeSensorsConfig, EdgeSensorsObservation
 from bayesmotion.plugins.pyrender_renderer import PyrenderRenderer
+from bayesmotion.segments.cutting import cut_segments
 
 pytestmark = pytest.mark.needs_opengl
 CLIPS = ["walk", "backflip", "punch", "crawl"]

@@ -10,9 +10,15 @@ import zipfile
 import numpy as np
 import pytest
 
+from bayesmotion.data.input_files import (
+    load_json,
+    load_npz,
+    parse_json,
+    read_bytes,
+    read_text,
+    regular_file,
+)
 from bayesmotion.errors import DataError
-from bayesmotion.data.input_files import (load_json, load_npz, parse_json, read_bytes, read_text,
-                                   regular_file)
 
 
 def test_only_regular_files_are_read(tmp_path):

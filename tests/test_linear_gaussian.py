@@ -8,8 +8,12 @@ import numpy as np
 import pytest
 
 from bayesmotion.inference import linear_gaussian
-from bayesmotion.inference.linear_gaussian import (choose_form, likelihood_only,
-                                                   log10_volume_ratio, posterior)
+from bayesmotion.inference.linear_gaussian import (
+    choose_form,
+    likelihood_only,
+    log10_volume_ratio,
+    posterior,
+)
 
 # Relative tolerance between two exact formulas in float64 on well-conditioned problems of
 # size ~ 10-100: rounding is ~1e-16 times the condition number (< 1e4 here), so 1e-10 is far

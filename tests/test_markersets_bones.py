@@ -9,11 +9,11 @@ import pytest
 
 from bayesmotion.data.bones import bone_lengths, rescale_bones, stick_tree
 from bayesmotion.data.clip import Clip
-from bayesmotion.errors import ConfigError
 from bayesmotion.data.marker_selection import MarkerSet
+from bayesmotion.errors import ConfigError
 from bayesmotion.plugin_manager import discover
-from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.plugins.bvh.cmu import CMU_HIP, CMU_UPLEG
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.plugins.marker_sets import COMMON_MARKERS
 
 TOY = MarkerSet("toy", ("a", "b", "mid"), (("a", "b"), ("b", "mid")),

@@ -12,11 +12,11 @@ from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 
 from bayesmotion.capabilities import compatibility_matrix, fitting_renderer
+from bayesmotion.config.schema import store_schema
 from bayesmotion.errors import CapabilityError
-from bayesmotion.plugin_manager import discover
 from bayesmotion.pipeline.evaluation import estimator_metrics
 from bayesmotion.pipeline.runner import run_folds
-from bayesmotion.config.schema import store_schema
+from bayesmotion.plugin_manager import discover
 
 REGISTRY = discover(os.environ)
 BUILTIN = [row for row in compatibility_matrix(REGISTRY)

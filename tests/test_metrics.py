@@ -8,8 +8,12 @@ import pytest
 
 from bayesmotion import MetricContext, SegmentLayout
 from bayesmotion.pipeline.evaluation import metric_summary
-from bayesmotion.plugins.mpjpe import (DepthAlignedMpjpe, Mpjpe, per_segment_mpjpe,
-                                       remove_depth_offset)
+from bayesmotion.plugins.mpjpe import (
+    DepthAlignedMpjpe,
+    Mpjpe,
+    per_segment_mpjpe,
+    remove_depth_offset,
+)
 
 
 def mpjpe_summary(estimate, truth, sequence, view):

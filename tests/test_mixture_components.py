@@ -14,17 +14,21 @@ import numpy as np
 import pytest
 from scipy.special import logsumexp
 
-from bayesmotion.inference import linear_gaussian
 from bayesmotion.errors import ConfigError
-from bayesmotion.inference.mixture_components import (ComponentPrior, laplace_log_weights,
-                                                      mixture_of, solve_by_component)
+from bayesmotion.inference import linear_gaussian
+from bayesmotion.inference.mixture_components import (
+    ComponentPrior,
+    laplace_log_weights,
+    mixture_of,
+    solve_by_component,
+)
 from bayesmotion.inference.numerics import numerical_gradient
-from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 from bayesmotion.plugins.closed_form import ClosedFormSolver
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.plugins.gmm import GmmConfig, GmmPrior
 from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
 from bayesmotion.plugins.scipy_solver import ScipyConfig, ScipySolver
+from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 
 HELD_OUT = "jump"
 

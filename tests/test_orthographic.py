@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from bayesmotion.errors import ConfigError, ObservationError
-from bayesmotion.interfaces import ObservationBatch
-from bayesmotion.segments.cutting import SegmentLayout
 from bayesmotion.imaging.camera import camera_axes
+from bayesmotion.interfaces import ObservationBatch
 from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
+from bayesmotion.segments.cutting import SegmentLayout
 
 LAYOUT = SegmentLayout(4, ("pelvis", "knee", "ankle"))
 

@@ -8,8 +8,8 @@ import pytest
 import scipy.stats
 
 from bayesmotion.errors import ConfigError
-from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 
 
 def prior(**options) -> PcaGaussianPrior:

@@ -267,16 +267,16 @@ def test_the_least_reduced_modes_figure_draws_those_modes_at_both_extremes(monke
     prior variance, computed here from the analysis), each drawn as mean - s * mode in blue
     and mean + s * mode in red with s = 2 prior standard deviations, so that every red
     stick minus its blue twin is 2 s times the mode's projected displacement."""
-    from matplotlib.collections import LineCollection
     from hydra import compose, initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
+    from matplotlib.collections import LineCollection
 
-    from bayesmotion.outputs import run_plots as figures
+    from bayesmotion.config.schema import store_schema
     from bayesmotion.outputs import results as run_outputs
-    from bayesmotion.plugin_manager import discover
+    from bayesmotion.outputs import run_plots as figures
     from bayesmotion.pipeline.evaluation import estimator_metrics
     from bayesmotion.pipeline.runner import run_folds
-    from bayesmotion.config.schema import store_schema
+    from bayesmotion.plugin_manager import discover
 
     registry = discover({"BAYESMOTION_DISABLE_PLUGIN_AUTOLOAD": "1"})
     store_schema()

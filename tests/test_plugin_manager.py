@@ -6,15 +6,16 @@ import os
 import sys
 
 import pytest
-from conftest import HELPER_PLUGINS
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 
 from bayesmotion.capabilities import check_combination, combination_problems
+from bayesmotion.config.schema import store_schema
 from bayesmotion.errors import CapabilityError, PluginError
 from bayesmotion.interfaces import KINDS
 from bayesmotion.plugin_manager import discover
-from bayesmotion.config.schema import store_schema
+
+from conftest import HELPER_PLUGINS
 
 BUILTINS = {("source", "deepmimic"), ("prior", "pca_gaussian"),
             ("observation", "orthographic"), ("solver", "closed_form")}
@@ -174,3 +175,18 @@ def test_capabilities_come_from_one_vocabulary(helper_path):
         if info.distribution.startswith("bayesmotion "):
             assert registry.vocabulary.problem(info.cls) is None, info.name
     assert all(registry.vocabulary.words(kind).values() for kind in KINDS)
+
+
+def test_run_complete_gets_the_typed_run_state(cli):
+    """``bayesmotion_run_complete`` sees the finished run directory, results.json's content
+    and the typed state the outputs were made from."""
+    import json
+
+    result = cli(["experiment=quick", "analysis.figures=false", "outputs.sequences=false"],
+                 plugins="run_complete_plugin")
+    assert result.returncode == 0, result.output
+    reported = json.loads((result.run_dir / "reported.json").read_text())
+    results = json.loads((result.run_dir / "results.json").read_text())
+    assert reported == {"folds": 4, "prior_k": [20] * 4,
+                        "metrics": ["mpjpe_depth_aligned", "mpjpe"], "fps": 20.0,
+                        "mpjpe": results["metrics"]["bayes"]["mpjpe_mm"]}

@@ -7,21 +7,24 @@ drawing tests are skipped with the renderer's own message and the rest still run
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
 
-import importlib.util
-
 import numpy as np
 import pytest
 
-from conftest import REPO, opengl_problem, require
-from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.errors import ConfigError, DataError
-from bayesmotion.plugins.pyrender_renderer import (PyrenderConfig, PyrenderRenderer,
-                                                   bayesmotion_plugins)
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.plugins.pyrender_renderer import (
+    PyrenderConfig,
+    PyrenderRenderer,
+    bayesmotion_plugins,
+)
 from bayesmotion.plugins.pyrender_renderer.renderer import stick_matrices
+
+from conftest import REPO, opengl_problem, require
 
 # Found, not imported: importing pyrender loads OpenGL, which must come after the plugin
 # has chosen the headless platform.

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from bayesmotion.data import parse_cache as cache
-from bayesmotion.errors import ConfigError, DataError
 from bayesmotion.data.file_source import FileSource, FileSourceConfig, ParsedMotion
 from bayesmotion.data.resample import resample_positions, sample_times, trim
+from bayesmotion.errors import ConfigError, DataError
 
 
 def test_integer_decimation_copies_frames_exactly():

@@ -13,9 +13,17 @@ import pytest
 
 from bayesmotion.errors import ConfigError
 from bayesmotion.outputs.atomic import write_json, write_text
-from bayesmotion.outputs.run_directory import (FAILURE_FILE, LOCK_NAME, RESULTS_FILE, RunDirectory,
-                                     RunDirectoryError, Terminated, claim_new_directory,
-                                     failure_record, transaction)
+from bayesmotion.outputs.run_directory import (
+    FAILURE_FILE,
+    LOCK_NAME,
+    RESULTS_FILE,
+    RunDirectory,
+    RunDirectoryError,
+    Terminated,
+    claim_new_directory,
+    failure_record,
+    transaction,
+)
 
 
 def finished(folder: Path, note: str = "old") -> Path:

@@ -17,13 +17,18 @@ from omegaconf.errors import ValidationError
 
 from bayesmotion.errors import ConfigError
 from bayesmotion.interfaces import ObservationBatch
-from bayesmotion.segments.cutting import SegmentLayout, augment_by_rotation, cut_segments
 from bayesmotion.plugins.closed_form import ClosedFormSolver
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
 from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
-from bayesmotion.plugins.scipy_solver import (Method, ScipyConfig, ScipySolver, StartName,
-                                  bayesmotion_plugins)
+from bayesmotion.plugins.scipy_solver import (
+    Method,
+    ScipyConfig,
+    ScipySolver,
+    StartName,
+    bayesmotion_plugins,
+)
+from bayesmotion.segments.cutting import SegmentLayout, augment_by_rotation, cut_segments
 
 # The closed form and the minimiser agree to ~1e-11 relative with analytic gradients and
 # ~1e-8 with finite differences (measured); the promise is 1e-6.

@@ -7,9 +7,16 @@ import numpy as np
 import pytest
 
 from bayesmotion.data.clip import Clip
-from bayesmotion.segments.cutting import (SegmentLayout, augment_by_rotation, blend_segments,
-                                cut_segments, normalize_segments, rotate_clip,
-                                rotation_about_vertical, segment_starts)
+from bayesmotion.segments.cutting import (
+    SegmentLayout,
+    augment_by_rotation,
+    blend_segments,
+    cut_segments,
+    normalize_segments,
+    rotate_clip,
+    rotation_about_vertical,
+    segment_starts,
+)
 
 NAMES = ("a", "b", "c")
 

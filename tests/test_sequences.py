@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from bayesmotion.imaging.camera import camera_axes
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.segments.cutting import SegmentLayout, blend_segments, cut_segments
 from bayesmotion.segments.sequences import assemble_all, assemble_sequence, depth_offset
-from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 
 LENGTH, STRIDE = 10, 5
 

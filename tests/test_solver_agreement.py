@@ -10,9 +10,9 @@ import pytest
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 
-from bayesmotion.plugin_manager import discover
-from bayesmotion.pipeline.runner import run_folds
 from bayesmotion.config.schema import store_schema
+from bayesmotion.pipeline.runner import run_folds
+from bayesmotion.plugin_manager import discover
 
 REGISTRY = discover(os.environ)
 ITERATIVE = [n for n in ("scipy", "casadi_ipopt") if n in REGISTRY.names("solver")]

@@ -7,17 +7,17 @@ import json
 import numpy as np
 import pytest
 
+from bayesmotion.errors import DataError
 from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.inference.composite_observation import CompositeObservation
-from bayesmotion.errors import DataError
 from bayesmotion.interfaces import ObservationContext
-from bayesmotion.plugins.mpjpe import per_segment_mpjpe, remove_depth_offset
-from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 from bayesmotion.plugins.closed_form import ClosedFormConfig, ClosedFormSolver
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.mpjpe import per_segment_mpjpe, remove_depth_offset
 from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
 from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 from bayesmotion.plugins.springs import SpringsConfig, SpringsObservation, read_springs
+from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 
 
 @pytest.fixture(scope="module")

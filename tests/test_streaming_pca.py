@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 from bayesmotion.inference.streaming_pca import ScatterAccumulator
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 
 K = 50
 

@@ -14,22 +14,22 @@ import pytest
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 
+from bayesmotion.config.schema import store_schema
 from bayesmotion.data.clip import Clip
 from bayesmotion.errors import ConfigError
 from bayesmotion.interfaces import Solver
-from bayesmotion.plugin_manager import discover
 from bayesmotion.pipeline.fold_step import fit_prior
 from bayesmotion.pipeline.runner import run_experiment, run_folds
-from bayesmotion.config.schema import store_schema
+from bayesmotion.plugin_manager import discover
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.plugins.gmm import GmmPrior
+from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 from bayesmotion.segments.cutting import (
     augment_by_rotation,
     concatenate_segment_sets,
     cut_segments,
     iter_segment_chunks,
 )
-from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from bayesmotion.plugins.gmm import GmmPrior
-from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 
 K = 50
 ANGLES = [0.0, 90.0]

@@ -15,13 +15,14 @@ from itertools import product
 from pathlib import Path
 
 import pytest
-from conftest import HELPER_PLUGINS
 from omegaconf import OmegaConf
 
-from bayesmotion.pipeline import sweeps
 from bayesmotion.cli.main import main
 from bayesmotion.outputs.atomic import write_json
 from bayesmotion.outputs.run_directory import failure_record
+from bayesmotion.pipeline import sweeps
+
+from conftest import HELPER_PLUGINS
 
 # The fastest real experiment: four clips, K = 20, no figures, no per-sequence files.
 FAST = ["experiment=quick", "analysis.figures=false", "outputs.sequences=false"]
@@ -266,8 +267,8 @@ def _compose(overrides: list[str]):
     from hydra import compose, initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
 
-    from bayesmotion.plugin_manager import discover
     from bayesmotion.config.schema import store_schema
+    from bayesmotion.plugin_manager import discover
 
     store_schema()
     discover(os.environ).store_configs()

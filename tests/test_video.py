@@ -11,10 +11,14 @@ import pytest
 
 cv2 = pytest.importorskip("cv2")
 
-from bayesmotion.imaging import video_files as video  # noqa: E402
 from bayesmotion.errors import DataError  # noqa: E402
+from bayesmotion.imaging import video_files as video  # noqa: E402
 from bayesmotion.imaging.video_files import (  # noqa: E402
-    read_frames, read_image, write_frames, write_video)
+    read_frames,
+    read_image,
+    write_frames,
+    write_video,
+)
 
 
 def moving_bar(n: int = 8, height: int = 48, width: int = 64) -> np.ndarray:

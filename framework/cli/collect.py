@@ -36,8 +36,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from bayesmotion.errors import DataError
 from bayesmotion.data.input_files import load_json, regular_file
+from bayesmotion.errors import DataError
 from bayesmotion.outputs.atomic import write_text
 from bayesmotion.outputs.run_directory import FAILURE_FILE, RESULTS_FILE, WORK_PREFIX
 

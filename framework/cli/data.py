@@ -21,14 +21,14 @@ from pathlib import Path
 import numpy as np
 
 from bayesmotion.cli import console
-from bayesmotion.data.clip import Clip
 from bayesmotion.cli.console import printable
-from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.data.clip import Clip
 from bayesmotion.data.input_files import regular_file
+from bayesmotion.errors import ConfigError, DataError
 from bayesmotion.interfaces import Source
+from bayesmotion.outputs.run_directory import terminate_on_sigterm
 from bayesmotion.pipeline.logs import EscapingFormatter
 from bayesmotion.plugin_manager import PluginRegistry, discover
-from bayesmotion.outputs.run_directory import terminate_on_sigterm
 
 log = logging.getLogger(__name__)
 PROGRAM = "bayesmotion-data"

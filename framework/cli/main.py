@@ -172,11 +172,11 @@ def _run_hydra(registry: PluginRegistry) -> int:
     from omegaconf import DictConfig
     from omegaconf.errors import OmegaConfBaseException
 
-    from bayesmotion.pipeline import sweeps
     from bayesmotion.config.checks import hydra_error
-    from bayesmotion.outputs.run_directory import register_resolvers
-    from bayesmotion.pipeline.runner import run_experiment
     from bayesmotion.config.schema import store_schema
+    from bayesmotion.outputs.run_directory import register_resolvers
+    from bayesmotion.pipeline import sweeps
+    from bayesmotion.pipeline.runner import run_experiment
 
     # Python's warnings (numpy's overflow warnings among them) go to the run's log, not as
     # extra lines on stderr: a failure stays one line.
@@ -241,14 +241,9 @@ def _announce(results: dict | None, run_dir: Path) -> float | None:
 
 
 def _group_options(registry: PluginRegistry) -> dict[str, list[str]]:
-    from bayesmotion.plugin_manager import ALIASES
+    from bayesmotion.interfaces import CONFIG_GROUPS
 
-    options = {kind: registry.names(kind) for kind in ("source", "prior", "observation",
-                                                       "solver", "renderer")}
-    for kind, aliases in ALIASES.items():
-        for alias in aliases:
-            options[alias] = options.get(kind, [])
-    return options
+    return {group: registry.names(kind) for group, kind in CONFIG_GROUPS.items()}
 
 
 def plugin_modules(registry: PluginRegistry | None) -> dict[str, str]:

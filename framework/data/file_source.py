@@ -18,13 +18,13 @@ from typing import Any, ClassVar, Optional
 import numpy as np
 
 from bayesmotion.config.checks import number
-from bayesmotion.data.parse_cache import cached_arrays
 from bayesmotion.data.clip import Clip
+from bayesmotion.data.parse_cache import cached_arrays
+from bayesmotion.data.resample import MAX_FRAMES, resample_positions, resampled_count, trim
 from bayesmotion.errors import ConfigError, DataError
 from bayesmotion.interfaces.base import PluginConfig
 from bayesmotion.interfaces.source import Source
 from bayesmotion.progress import progress
-from bayesmotion.data.resample import MAX_FRAMES, resample_positions, resampled_count, trim
 
 log = logging.getLogger(__name__)
 

@@ -19,8 +19,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from bayesmotion.errors import DataError
 from bayesmotion.data.input_files import load_npz
+from bayesmotion.errors import DataError
 from bayesmotion.outputs.atomic import write_npz
 
 log = logging.getLogger(__name__)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-
 #: The most frames a resampled clip may have (about 14 hours at 20 fps): a file whose
 #: frame time is far longer than the experiment's would otherwise ask for any number.
 MAX_FRAMES = 1_000_000

@@ -21,8 +21,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from bayesmotion.errors import DataError
 from bayesmotion.data.input_files import read_bytes, regular_file
+from bayesmotion.errors import DataError
 from bayesmotion.outputs.atomic import atomic_path_write, atomic_write
 from bayesmotion.progress import progress
 

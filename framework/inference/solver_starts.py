@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from bayesmotion.inference import linear_gaussian
-from bayesmotion.interfaces import Observation, ObservationBatch, Prior
 from bayesmotion.inference.linear_gaussian import mask_patterns
+from bayesmotion.interfaces import Observation, ObservationBatch, Prior
 from bayesmotion.segments.cutting import SegmentLayout
 
 

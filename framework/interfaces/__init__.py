@@ -19,7 +19,15 @@ KINDS: dict[str, type[Plugin]] = {
     "exporter": Exporter,
 }
 
-__all__ = ["KINDS", "Exporter", "GaussianMixture", "MarkerTrack", "Metric", "MetricContext",
-           "Observation", "ObservationBatch",
-           "ObservationContext", "SensorGrid", "Plugin",
-           "PluginConfig", "Prior", "Renderer", "Solution", "Solver", "Source"]
+#: The config groups that select one plugin each, and the kind each selects: every kind but
+#: those chosen by lists (``metrics``, ``outputs.formats``) under its own name, and sources
+#: and renderers in a second role (the test source, the renderer of the synthetic video).
+CONFIG_GROUPS: dict[str, str] = {
+    "source": "source", "test_source": "source", "prior": "prior",
+    "observation": "observation", "solver": "solver", "renderer": "renderer",
+    "video_renderer": "renderer",
+}
+
+__all__ = ["CONFIG_GROUPS", "KINDS", "Exporter", "GaussianMixture", "MarkerTrack", "Metric",
+           "MetricContext", "Observation", "ObservationBatch", "ObservationContext", "Plugin",
+           "PluginConfig", "Prior", "Renderer", "SensorGrid", "Solution", "Solver", "Source"]

@@ -45,12 +45,9 @@ frame is placed by the figure. Every stick must be seen with both ends in at lea
 
 Speed. Frames share only the lengths, so the Jacobian is block-diagonal plus a few columns.
 Handed to ``least_squares`` as a plain sparse matrix, LSMR needed hundreds of inner
-iterations per step (about 100 s for 531 frames with noise). It gets instead a linear
-operator in unknowns preconditioned by the exact block Cholesky factor of the starting
-Gauss-Newton matrix (:class:`_Preconditioner`), and then needs a few per step. Measured on
-DeepMimic "spin" (the longest clip; a machine with 2 busy cores): 89 frames at 20 fps, exact
-markers 0.03 s, with 1 cm noise 0.2 s; 1061 frames at 240 fps, exact 0.3 s, with 1 cm noise
-about 3 s, and with 5% of the markers missing as well about 14 s.
+iterations per step. It gets instead a linear operator in unknowns preconditioned by the
+exact block Cholesky factor of the starting Gauss-Newton matrix (:class:`_Preconditioner`),
+and then needs a few per step (benchmarks/README.md, "Design measurements", has the times).
 """
 
 from __future__ import annotations

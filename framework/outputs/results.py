@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from omegaconf import OmegaConf
@@ -18,6 +19,9 @@ import bayesmotion
 from bayesmotion.inference.pca_basis import explained_variance_ratio
 from bayesmotion.outputs import report
 from bayesmotion.outputs.atomic import write_json, write_npz, write_text
+
+if TYPE_CHECKING:
+    from bayesmotion.pipeline.state import RunState
 
 log = logging.getLogger(__name__)
 
@@ -32,7 +36,7 @@ def _padded(rows: list[np.ndarray], width: int) -> np.ndarray:
     return out
 
 
-def prior_arrays(state) -> dict[str, np.ndarray]:
+def prior_arrays(state: RunState) -> dict[str, np.ndarray]:
     """prior.npz: ``mean (F, D)``, ``basis (F, D, K)``, ``variances (F, K)`` and more.
 
     With K differing between folds, basis and variances are zero-padded to the largest K
@@ -66,7 +70,7 @@ def prior_arrays(state) -> dict[str, np.ndarray]:
     return arrays
 
 
-def estimate_arrays(state) -> dict[str, np.ndarray]:
+def estimate_arrays(state: RunState) -> dict[str, np.ndarray]:
     """estimates.npz: per test segment the observation, coefficients, estimate, truth."""
     folds = state.folds
     k_max = max(f.prior.n_components for f in folds)
@@ -168,7 +172,7 @@ def _cameras(folds) -> list[dict]:
     return cameras
 
 
-def build_results(state, metrics: dict) -> dict:
+def build_results(state: RunState, metrics: dict) -> dict:
     """The content of results.json (docs/file-formats.md)."""
     cfg = state.cfg
     folds = state.folds
@@ -252,7 +256,7 @@ def build_results(state, metrics: dict) -> dict:
     }
 
 
-def write_outputs(state, results: dict, run_dir: Path) -> None:
+def write_outputs(state: RunState, results: dict, run_dir: Path) -> None:
     """Write figures, arrays and the report, then results.json last, each atomically."""
     run_dir.mkdir(parents=True, exist_ok=True)
     figures = []

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -12,6 +13,9 @@ from bayesmotion.inference.pca_basis import explained_variance_ratio
 from bayesmotion.outputs import plotting as plots
 from bayesmotion.outputs.results import headline
 from bayesmotion.segments.cutting import blend_segments
+
+if TYPE_CHECKING:
+    from bayesmotion.pipeline.state import RunState
 
 log = logging.getLogger(__name__)
 
@@ -23,7 +27,7 @@ def _camera_azimuth(view_direction: np.ndarray | None) -> float:
     return float(np.rad2deg(np.arctan2(-view_direction[0], view_direction[1])))
 
 
-def _figure_fold(state):
+def _figure_fold(state: RunState):
     wanted = state.cfg.analysis.sequence
     if wanted is None:
         return state.folds[0], state.folds[0].fold.test[0]
@@ -44,7 +48,7 @@ def _blended(fold, sequence: str, name: str, count: int, layout) -> np.ndarray:
     return blend_segments(layout.unflatten(source[rows]), starts, n_frames)
 
 
-def write_figures(state, results: dict, folder: Path) -> list[Path]:
+def write_figures(state: RunState, results: dict, folder: Path) -> list[Path]:
     """Write the PNGs of a run into ``folder``; return their paths."""
     layout = state.layout
     sticks = layout.sticks

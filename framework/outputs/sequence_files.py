@@ -18,12 +18,15 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from bayesmotion.interfaces import MarkerTrack
 from bayesmotion.progress import progress
+
+if TYPE_CHECKING:
+    from bayesmotion.pipeline.state import RunState
 
 log = logging.getLogger(__name__)
 
@@ -49,7 +52,7 @@ def _depth_aligned_error_mm(estimate: np.ndarray, truth: np.ndarray,
     return raw, aligned
 
 
-def sequence_tracks(state, name: str = "bayes") -> dict[str, tuple[np.ndarray, Any]]:
+def sequence_tracks(state: RunState, name: str = "bayes") -> dict[str, tuple[np.ndarray, Any]]:
     """Per test sequence, the blended track ``(T, M, 3)`` of estimator ``name`` and its fold."""
     from bayesmotion.segments.sequences import assemble_all
 
@@ -65,7 +68,7 @@ def sequence_tracks(state, name: str = "bayes") -> dict[str, tuple[np.ndarray, A
     return tracks
 
 
-def write_sequence_outputs(state, run_dir: Path) -> tuple[dict, list[Path]]:
+def write_sequence_outputs(state: RunState, run_dir: Path) -> tuple[dict, list[Path]]:
     """Write every test sequence's track, figure and (for video) Fig. 7 and MP4; return the
     numbers for results.json and the figure files written."""
     from bayesmotion.outputs.body_fit import FigureModel, fit_figure
@@ -111,7 +114,7 @@ def write_sequence_outputs(state, run_dir: Path) -> tuple[dict, list[Path]]:
     return summary, figures
 
 
-def _video_figures(state, run_dir: Path, sequence: str, context, track: np.ndarray,
+def _video_figures(state: RunState, run_dir: Path, sequence: str, context, track: np.ndarray,
                    figure_markers: np.ndarray | None, truth: np.ndarray) -> list[Path]:
     from bayesmotion.outputs import video_panels as video_figures
 

@@ -19,15 +19,27 @@ from bayesmotion.data.clip import Clip
 from bayesmotion.errors import ConfigError, NumericalError, ObservationError
 from bayesmotion.finite import check_array, nonfinite_rows
 from bayesmotion.inference.composite_observation import CompositeObservation
-from bayesmotion.interfaces import (Observation, ObservationBatch, ObservationContext, Prior,
-                                    Renderer, Solution, Solver)
+from bayesmotion.interfaces import (
+    Observation,
+    ObservationBatch,
+    ObservationContext,
+    Prior,
+    Renderer,
+    Solution,
+    Solver,
+)
 from bayesmotion.pipeline.inputs import Inputs, cut, without_nan
 from bayesmotion.pipeline.posterior_analysis import analyse_posterior
 from bayesmotion.pipeline.state import PRIMARY_ESTIMATOR, FoldResult, SelectedPlugin
 from bayesmotion.pipeline.video_input import real_context, synthetic_context
 from bayesmotion.progress import progress
-from bayesmotion.segments.cutting import (SegmentLayout, SegmentSet, augment_by_rotation,
-                                          iter_segment_chunks, normalize_segments)
+from bayesmotion.segments.cutting import (
+    SegmentLayout,
+    SegmentSet,
+    augment_by_rotation,
+    iter_segment_chunks,
+    normalize_segments,
+)
 from bayesmotion.segments.folds import Fold
 
 log = logging.getLogger(__name__)

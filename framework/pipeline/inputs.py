@@ -47,8 +47,9 @@ class Inputs:
         return train, test
 
 
-def load_inputs(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin], registry: PluginRegistry,
-                observes_images: bool, observation_name: str) -> Inputs:
+def load_inputs(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin],
+                registry: PluginRegistry, observes_images: bool,
+                observation_name: str) -> Inputs:
     """Load the source (and test source, or the user's video) and make the folds."""
     train_pool = _map_markers(_load_clips(plugins["source"].make(), float(cfg.fps)), cfg,
                               registry)

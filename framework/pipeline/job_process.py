@@ -15,9 +15,9 @@ import sys
 from pathlib import Path
 
 from bayesmotion.cli import console
-from bayesmotion.pipeline.logs import RUN_LOG, EscapingFormatter, configure_console, log_tail
 from bayesmotion.outputs.atomic import write_json
 from bayesmotion.outputs.run_directory import failure_record, terminate_on_sigterm
+from bayesmotion.pipeline.logs import RUN_LOG, EscapingFormatter, configure_console, log_tail
 
 log = logging.getLogger("bayesmotion.pipeline.job_process")
 
@@ -35,8 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     logging.getLogger().addHandler(handler)
     with log_tail() as tail, terminate_on_sigterm():
         try:
-            from bayesmotion.plugin_manager import discover
             from bayesmotion.pipeline.runner import write_run
+            from bayesmotion.plugin_manager import discover
 
             apply_launcher_threads(job)
             write_run(cfg, discover(), staging)

@@ -31,8 +31,14 @@ from bayesmotion.pipeline.evaluation import estimator_metrics
 from bayesmotion.pipeline.fold_step import FoldModels, reduced_observations, run_fold
 from bayesmotion.pipeline.inputs import load_inputs, load_observations_file, test_segments
 from bayesmotion.pipeline.logs import log_tail
-from bayesmotion.pipeline.selection import (check_config, check_exporters, check_run_options,
-                                            listed_plugins, observation_parts, select_plugins)
+from bayesmotion.pipeline.selection import (
+    check_config,
+    check_exporters,
+    check_run_options,
+    listed_plugins,
+    observation_parts,
+    select_plugins,
+)
 from bayesmotion.pipeline.state import FoldResult, RunState
 from bayesmotion.pipeline.video_input import needs_images
 from bayesmotion.plugin_manager import PluginRegistry
@@ -127,9 +133,8 @@ def blas_threads(threads: int | None):
     """Run with at most ``threads`` BLAS/OpenMP threads (None: the library's own count).
 
     A fold's problems are small (a few hundred segments of a few hundred values), where a
-    multi-threaded BLAS loses more to waking and spinning its threads than it gains: on 2
-    cores the default run computes in 0.73 s with one thread and 2.25 s with two
-    (benchmarks/README.md)."""
+    multi-threaded BLAS loses more to waking and spinning its threads than it gains
+    (benchmarks/README.md has the figures)."""
     if threads is None:
         yield
         return
@@ -142,10 +147,11 @@ def blas_threads(threads: int | None):
         yield
 
 
-def write_run(cfg: DictConfig, registry: PluginRegistry, directory: Path) -> dict:
+def write_run(cfg: DictConfig, registry: PluginRegistry, directory: Path
+              ) -> tuple[dict, RunState]:
     """Compute the experiment of ``cfg`` and write its outputs into ``directory``; returns
-    the content of results.json. Nothing is written until every number is computed and
-    checked to be finite (:func:`bayesmotion.finite.check_results`)."""
+    the content of results.json and the run's state. Nothing is written until every number
+    is computed and checked to be finite (:func:`bayesmotion.finite.check_results`)."""
     from bayesmotion.outputs import results as run_outputs
 
     started = time.perf_counter()
@@ -156,14 +162,16 @@ def write_run(cfg: DictConfig, registry: PluginRegistry, directory: Path) -> dic
         results["timings"]["total_s"] = time.perf_counter() - started
         check_results(results)
         run_outputs.write_outputs(state, results, Path(directory))
-    return results
+    return results, state
 
 
-def run_complete(registry: PluginRegistry, run_dir: Path, results: dict) -> None:
+def run_complete(registry: PluginRegistry, run_dir: Path, results: dict,
+                 state: RunState | None = None) -> None:
     """Tell the plugins that a run finished (``bayesmotion_run_complete``); a reporting
     plugin that fails, even by ``sys.exit``, is logged and does not undo the run."""
     try:
-        registry.manager.hook.bayesmotion_run_complete(run_dir=Path(run_dir), results=results)
+        registry.manager.hook.bayesmotion_run_complete(run_dir=Path(run_dir), results=results,
+                                                       state=state)
     except (KeyboardInterrupt, Terminated):
         raise
     except BaseException:
@@ -189,9 +197,9 @@ def run_experiment(cfg: DictConfig, registry: PluginRegistry, run_dir: Path, *,
         with transaction(run_dir, describe) as staging:
             if setup is not None:
                 setup(staging)
-            results = write_run(cfg, registry, staging)
+            results, state = write_run(cfg, registry, staging)
     log.info("wrote %s", run_dir)
-    run_complete(registry, run_dir, results)
+    run_complete(registry, run_dir, results, state)
     return results
 
 

@@ -20,15 +20,9 @@ from bayesmotion.capabilities import check_combination
 from bayesmotion.config.checks import check_known_keys, check_values, closest, hydra_error
 from bayesmotion.config.schema import ExperimentConfig
 from bayesmotion.errors import ConfigError, PluginError
-from bayesmotion.interfaces import Observation, Plugin, PluginConfig
+from bayesmotion.interfaces import CONFIG_GROUPS, Observation, Plugin, PluginConfig
 from bayesmotion.pipeline.state import SelectedPlugin
 from bayesmotion.plugin_manager import PluginRegistry
-
-#: The config groups that select one plugin each.
-PLUGIN_KINDS = ("source", "test_source", "prior", "observation", "solver", "renderer",
-                "video_renderer")
-#: Config groups that select a plugin of another kind (see plugin_manager.ALIASES).
-GROUP_KIND = {"test_source": "source", "video_renderer": "renderer"}
 
 
 def plugin_config(kind: str, node: Any, cls: type[Plugin]) -> Any:
@@ -66,12 +60,11 @@ def select_plugins(cfg: ExperimentConfig, registry: PluginRegistry
     """The plugin class and config of every kind in ``cfg``; an impossible combination is
     refused here, before any data is touched."""
     selected = {}
-    for kind in PLUGIN_KINDS:
+    for kind, plugin_kind in CONFIG_GROUPS.items():
         node = getattr(cfg, kind)
         if node is None:
             continue
         name = _plugin_name(node)
-        plugin_kind = GROUP_KIND.get(kind, kind)
         if not name:
             raise ConfigError(kind, f"no plugin selected; choose one with {kind}=NAME "
                                     f"(available: {', '.join(registry.names(plugin_kind))})")

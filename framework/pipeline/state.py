@@ -14,8 +14,16 @@ import numpy as np
 
 from bayesmotion.config.schema import ExperimentConfig
 from bayesmotion.data.clip import Clip
-from bayesmotion.interfaces import (Exporter, Metric, Observation, ObservationBatch,
-                                    ObservationContext, Plugin, Prior, Solution)
+from bayesmotion.interfaces import (
+    Exporter,
+    Metric,
+    Observation,
+    ObservationBatch,
+    ObservationContext,
+    Plugin,
+    Prior,
+    Solution,
+)
 from bayesmotion.pipeline.posterior_analysis import PosteriorAnalysis
 from bayesmotion.segments.cutting import SegmentLayout, SegmentSet
 from bayesmotion.segments.folds import Fold

@@ -17,10 +17,9 @@ the failed jobs and a non-zero exit.
 Threads: the joblib launcher runs jobs in loky worker processes, and loky sets
 ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` (and the other BLAS
 variables) to ``max(cores // n_jobs, 1)`` in each worker's environment, which a job's own
-process inherits before it imports numpy, so jobs do not oversubscribe the cores (README
-"Sweeps": on 2 cores, 23 s for four jobs against 42 s with every job at 2 threads, 217 s
-while other processes used the cores). Ray sets ``OMP_NUM_THREADS`` to a task's CPUs. Each
-job applies the launcher's variable with threadpoolctl as well
+process inherits before it imports numpy, so jobs do not oversubscribe the cores
+(``benchmarks/sweep_joblib.py`` measures what that is worth). Ray sets ``OMP_NUM_THREADS``
+to a task's CPUs. Each job applies the launcher's variable with threadpoolctl as well
 (:func:`apply_launcher_threads`, a no-op where it already holds) and logs the BLAS thread
 count it runs with, which the tests check.
 """
@@ -44,10 +43,17 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 
+from bayesmotion.outputs.run_directory import (
+    FAILURE_FILE,
+    RESULTS_FILE,
+    WORK_PREFIX,
+    RunDirectoryError,
+    Terminated,
+    failure_record,
+    is_locked,
+    transaction,
+)
 from bayesmotion.pipeline.logs import RUN_LOG, log_tail
-from bayesmotion.outputs.run_directory import (FAILURE_FILE, RESULTS_FILE, WORK_PREFIX,
-                                     RunDirectoryError, Terminated, failure_record,
-                                     is_locked, transaction)
 
 log = logging.getLogger(__name__)
 

@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.data.clip import Clip
 from bayesmotion.errors import ConfigError
+from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.interfaces import Observation, ObservationContext
 
 log = logging.getLogger(__name__)

@@ -27,7 +27,6 @@ import math
 import numpy as np
 
 from bayesmotion.data.rotations import axis_rotation
-
 from bayesmotion.plugins.asf_amc.amc import Motion
 from bayesmotion.plugins.asf_amc.asf import Skeleton
 

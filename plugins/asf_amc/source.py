@@ -19,9 +19,9 @@ import numpy as np
 
 from bayesmotion.config.checks import number
 from bayesmotion.data.axes import y_up_to_z_up
+from bayesmotion.data.file_source import FileSource, FileSourceConfig, ParsedMotion
 from bayesmotion.data.parse_cache import file_digest
 from bayesmotion.errors import ConfigError, DataError
-from bayesmotion.data.file_source import FileSource, FileSourceConfig, ParsedMotion
 from bayesmotion.plugins.asf_amc.amc import parse_amc
 from bayesmotion.plugins.asf_amc.asf import Skeleton, parse_asf
 from bayesmotion.plugins.asf_amc.kinematics import forward_kinematics

@@ -26,7 +26,6 @@ from __future__ import annotations
 import numpy as np
 
 from bayesmotion.data import rotations
-
 from bayesmotion.errors import DataError
 from bayesmotion.plugins.bvh.parser import BvhFile
 

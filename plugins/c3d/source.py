@@ -21,8 +21,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from bayesmotion.data.axes import y_up_to_z_up
-from bayesmotion.errors import ConfigError, DataError
 from bayesmotion.data.file_source import FileSource, FileSourceConfig, ParsedMotion
+from bayesmotion.errors import ConfigError, DataError
 from bayesmotion.plugins.c3d.structure import check_structure
 
 log = logging.getLogger(__name__)

@@ -33,8 +33,8 @@ the processor type, the parameter entries (each inside the file, a known type, s
 fit, the chain moving forward and ending), the mandatory parameters (right type, not
 empty), the point, analog and rotation counts and ratios, the frame range, the data start
 block, and that the file holds all the declared data. Anything wrong is a
-:class:`DataError` naming the file and the field, before ezc3d runs. The check costs
-about 0.5 ms a file.
+:class:`DataError` naming the file and the field, before ezc3d runs. The check reads the
+header and the parameter section only, a small fraction of the cost of reading the file.
 
 It is stricter than ezc3d in a few ways, all signs of a damaged file: the parameter
 section must fit in the file as declared, entries must follow each other without gaps
@@ -246,8 +246,49 @@ def _count(groups: dict[str, dict[str, Parameter]], group: str, name: str) -> in
 
 
 def check_structure(path: Path | str) -> C3dStructure:
-    """Check ``path``'s C3D structure as described in the module docstring."""
+    """Check ``path``'s C3D structure as described in the module docstring: the header and
+    the parameter section, then the counts ezc3d derives from them (points, frames, analog
+    channels) against what the file holds, then the optional rotations."""
     path = input_files.regular_file(path, "C3D file")
+    size, header, section, pointer = _read_sections(path)
+    processor, first_byte = _section_processor(path, section, pointer, size)
+    start = (pointer - 1) * BLOCK
+    reader = _Reader(path, section, start, processor)
+    first_entry = start + 3 + (first_byte if first_byte else 1)
+    groups = _by_name(_parse_parameters(path, reader, first_entry))
+
+    head = _Reader(path, header, 0, processor)
+    words = struct.unpack_from("<12H", header)              # header words 1-12, 1-based
+    header_scale = head.float32(header[12:16])
+    data_start = words[8]
+    header_rate = head.float32(header[20:24])
+
+    n_points, point_rate = _points(path, groups)
+    n_frames = _frames(path, groups, words[3], words[4])
+    analog_channels, analog_per_frame = _analog(path, groups, point_rate, words[9], n_frames,
+                                                size)
+    float_data = header_scale < 0
+    element = 4 if float_data else 2
+    per_frame = n_points * 4 * element + analog_channels * analog_per_frame * element
+    if data_start < 2 or data_start < pointer:
+        raise DataError(path, f"the header's data start block {data_start} is not after the "
+                              f"header and parameter section (block {pointer})")
+    data_offset = (data_start - 1) * BLOCK
+    needed = n_frames * per_frame
+    if data_offset + needed > size:
+        raise DataError(path, f"truncated or inconsistent: {n_frames} frames of {n_points} "
+                              f"points and {analog_channels} analog channels need {needed} "
+                              f"bytes from block {data_start} (byte {data_offset}), but the "
+                              f"file has {max(size - data_offset, 0)}")
+    if "ROTATION" in groups:
+        _check_rotations(path, groups, point_rate or header_rate, n_frames, size)
+    return C3dStructure(size, processor, pointer, data_start, float_data, n_points, n_frames,
+                        point_rate, analog_channels, analog_per_frame, groups)
+
+
+def _read_sections(path: Path) -> tuple[int, bytes, bytes, int]:
+    """The file's size, its 512-byte header, the bytes of its parameter section (at most
+    :data:`MAX_PARAMETER_BLOCKS` blocks) and the section's block number."""
     try:
         size = os.stat(path).st_size
         with open(path, "rb") as stream:
@@ -270,7 +311,12 @@ def check_structure(path: Path | str) -> C3dStructure:
             section = stream.read(MAX_PARAMETER_BLOCKS * BLOCK)
     except OSError as error:
         raise DataError(path, f"cannot read: {error}") from None
+    return size, header, section, pointer
 
+
+def _section_processor(path: Path, section: bytes, pointer: int, size: int
+                       ) -> tuple[str, int]:
+    """The parameter section's processor (byte order) and its first byte, checked."""
     first_byte, section_key, n_blocks, processor_id = section[:4]
     if section_key != KEY and not (section_key == 0 and first_byte == 0):
         raise DataError(path, f"the parameter section (block {pointer}) does not start with "
@@ -281,30 +327,22 @@ def check_structure(path: Path | str) -> C3dStructure:
                               f"section (84 Intel, 85 DEC, 86 MIPS)")
     if processor == "mips":
         raise DataError(path, "big-endian (MIPS/SGI) C3D files are not supported by ezc3d")
-    if start + n_blocks * BLOCK > size:
+    if (pointer - 1) * BLOCK + n_blocks * BLOCK > size:
         raise DataError(path, f"the parameter section declares {n_blocks} blocks from block "
                               f"{pointer}, past the end of the {size}-byte file")
-    reader = _Reader(path, section, start, processor)
-    first_entry = start + 3 + (first_byte if first_byte else 1)
-    groups = _by_name(_parse_parameters(path, reader, first_entry))
+    return processor, first_byte
 
-    head = _Reader(path, header, 0, processor)
-    words = struct.unpack_from("<12H", header)              # header words 1-12, 1-based
-    header_first, header_last = words[3], words[4]
-    header_scale = head.float32(header[12:16])
-    data_start = words[8]
-    header_analog_per_frame = words[9]
-    header_rate = head.float32(header[20:24])
 
-    # The counts as ezc3d derives them (ezc3d::c3d::updateHeader): parameters win.
+def _points(path: Path, groups: dict) -> tuple[int, float]:
+    """POINT:USED and POINT:RATE, as ezc3d derives the counts (parameters win over the
+    header), with the labels and scale they need."""
     n_points = _scalar(path, groups, "POINT", "USED", (INT,), 0)
     if n_points <= 0:
         raise DataError(path, f"no 3-D points: POINT:USED is {n_points}")
     point_rate = float(_scalar(path, groups, "POINT", "RATE", (FLOAT,), 0.0))
     if point_rate < 0:
         raise DataError(path, f"POINT:RATE is negative ({point_rate})")
-    frames_param = _scalar(path, groups, "POINT", "FRAMES", (INT, FLOAT), 0)
-    if n_points and "POINT" in groups and "SCALE" in groups["POINT"]:
+    if "POINT" in groups and "SCALE" in groups["POINT"]:
         _scalar(path, groups, "POINT", "SCALE", (FLOAT,), -1.0)
     if "POINT" in groups and "LABELS" in groups["POINT"] \
             and groups["POINT"]["LABELS"].type != CHAR:
@@ -313,7 +351,13 @@ def check_structure(path: Path | str) -> C3dStructure:
     if n_labels < n_points:
         raise DataError(path, f"POINT:USED is {n_points} but POINT:LABELS names only "
                               f"{n_labels} points")
+    return n_points, point_rate
 
+
+def _frames(path: Path, groups: dict, header_first: int, header_last: int) -> int:
+    """The number of frames: the header's range, unless POINT:FRAMES says otherwise (read
+    as ezc3d does, unsigned when it is an INT)."""
+    frames_param = _scalar(path, groups, "POINT", "FRAMES", (INT, FLOAT), 0)
     first = header_first - 1 if header_first else 0
     last = header_last - 1 if (header_last and header_first) else header_last
     n_frames = last - first + 1
@@ -328,70 +372,62 @@ def check_structure(path: Path | str) -> C3dStructure:
     if n_frames <= 0:
         raise DataError(path, f"no frames: the header's frames run from {header_first} to "
                               f"{header_last} and POINT:FRAMES is {frames_param}")
+    return n_frames
 
+
+def _analog(path: Path, groups: dict, point_rate: float, header_per_frame: int,
+            n_frames: int, size: int) -> tuple[int, int]:
+    """The analog channels and samples per frame ezc3d will read, with the scales and
+    offsets each channel needs."""
     analog_used = _scalar(path, groups, "ANALOG", "USED", (INT,), 0)
     analog_rate = float(_scalar(path, groups, "ANALOG", "RATE", (FLOAT,), 0.0))
     _scalar(path, groups, "ANALOG", "GEN_SCALE", (FLOAT,), 1.0)
     if analog_used < 0 or analog_rate < 0:
         raise DataError(path, f"ANALOG:USED ({analog_used}) or ANALOG:RATE ({analog_rate}) is "
                               f"negative")
-    analog_per_frame = header_analog_per_frame
-    if int(point_rate) != 0 and int(analog_rate / point_rate) != analog_per_frame:
-        if not (analog_per_frame == 1 and "SHADOW" in groups):
-            analog_per_frame = int(analog_rate / point_rate)
-    if analog_per_frame * n_frames > size:
-        raise DataError(path, f"{analog_per_frame} analog samples per frame over {n_frames} "
+    per_frame = header_per_frame
+    if int(point_rate) != 0 and int(analog_rate / point_rate) != per_frame:
+        if not (per_frame == 1 and "SHADOW" in groups):
+            per_frame = int(analog_rate / point_rate)
+    if per_frame * n_frames > size:
+        raise DataError(path, f"{per_frame} analog samples per frame over {n_frames} "
                               f"frames cannot be in a {size}-byte file")
-    analog_channels = analog_used if analog_per_frame else 0
-    if analog_channels:
+    channels = analog_used if per_frame else 0
+    if channels:
         for name in ("SCALE", "OFFSET"):
             have = _count(groups, "ANALOG", name)
             param = groups.get("ANALOG", {}).get(name)
-            if have < analog_channels or (param is not None and param.type == CHAR):
-                raise DataError(path, f"ANALOG:USED is {analog_channels} but ANALOG:{name} "
+            if have < channels or (param is not None and param.type == CHAR):
+                raise DataError(path, f"ANALOG:USED is {channels} but ANALOG:{name} "
                                       f"has {have} numeric values")
+    return channels, per_frame
 
-    float_data = header_scale < 0
-    element = 4 if float_data else 2
-    per_frame = n_points * 4 * element + analog_channels * analog_per_frame * element
-    if data_start < 2 or data_start < pointer:
-        raise DataError(path, f"the header's data start block {data_start} is not after the "
-                              f"header and parameter section (block {pointer})")
-    data_offset = (data_start - 1) * BLOCK
-    needed = n_frames * per_frame
-    if data_offset + needed > size:
-        raise DataError(path, f"truncated or inconsistent: {n_frames} frames of {n_points} "
-                              f"points and {analog_channels} analog channels need {needed} "
-                              f"bytes from block {data_start} (byte {data_offset}), but the "
-                              f"file has {max(size - data_offset, 0)}")
 
-    if "ROTATION" in groups:
-        used = _scalar(path, groups, "ROTATION", "USED", (INT,), None)
-        rotation_start = _scalar(path, groups, "ROTATION", "DATA_START", (INT,), None)
-        if used is None or rotation_start is None:
-            raise DataError(path, "group ROTATION lacks USED or DATA_START")
-        if "RATIO" in groups["ROTATION"]:
-            ratio = _scalar(path, groups, "ROTATION", "RATIO", (INT,), None)
-        else:
-            rate = _scalar(path, groups, "ROTATION", "RATE", (FLOAT,), None)
-            if rate is None:
-                raise DataError(path, "group ROTATION lacks RATIO and RATE")
-            frame_rate = point_rate if point_rate else header_rate
-            if not (math.isfinite(frame_rate) and frame_rate > 0):
-                raise DataError(path, "ROTATION:RATE with no valid point rate")
-            ratio = rate / frame_rate
-            if not math.isfinite(ratio):
-                raise DataError(path, f"ROTATION:RATE {rate} over the point rate "
-                                      f"{frame_rate} is not a finite ratio")
-            ratio = int(ratio)
-        if used < 0 or ratio < 0 or ratio * n_frames > size:
-            raise DataError(path, f"ROTATION:USED ({used}) or its ratio ({ratio}) is "
-                                  f"invalid")
-        if used and ratio:
-            rotation_bytes = n_frames * ratio * used * 16 * 4
-            if rotation_start < 2 or (rotation_start - 1) * BLOCK + rotation_bytes > size:
-                raise DataError(path, f"{used} rotations at {ratio} per frame from block "
-                                      f"{rotation_start} do not fit in the {size}-byte file")
-
-    return C3dStructure(size, processor, pointer, data_start, float_data, n_points, n_frames,
-                        point_rate, analog_channels, analog_per_frame, groups)
+def _check_rotations(path: Path, groups: dict, frame_rate: float, n_frames: int,
+                     size: int) -> None:
+    """The optional ROTATION group: its count, its ratio to the frame rate, and that its
+    data fit in the file."""
+    used = _scalar(path, groups, "ROTATION", "USED", (INT,), None)
+    rotation_start = _scalar(path, groups, "ROTATION", "DATA_START", (INT,), None)
+    if used is None or rotation_start is None:
+        raise DataError(path, "group ROTATION lacks USED or DATA_START")
+    if "RATIO" in groups["ROTATION"]:
+        ratio = _scalar(path, groups, "ROTATION", "RATIO", (INT,), None)
+    else:
+        rate = _scalar(path, groups, "ROTATION", "RATE", (FLOAT,), None)
+        if rate is None:
+            raise DataError(path, "group ROTATION lacks RATIO and RATE")
+        if not (math.isfinite(frame_rate) and frame_rate > 0):
+            raise DataError(path, "ROTATION:RATE with no valid point rate")
+        ratio = rate / frame_rate
+        if not math.isfinite(ratio):
+            raise DataError(path, f"ROTATION:RATE {rate} over the point rate "
+                                  f"{frame_rate} is not a finite ratio")
+        ratio = int(ratio)
+    if used < 0 or ratio < 0 or ratio * n_frames > size:
+        raise DataError(path, f"ROTATION:USED ({used}) or its ratio ({ratio}) is invalid")
+    if used and ratio:
+        rotation_bytes = n_frames * ratio * used * 16 * 4
+        if rotation_start < 2 or (rotation_start - 1) * BLOCK + rotation_bytes > size:
+            raise DataError(path, f"{used} rotations at {ratio} per frame from block "
+                                  f"{rotation_start} do not fit in the {size}-byte file")

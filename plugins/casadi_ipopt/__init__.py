@@ -9,8 +9,13 @@ and the plugin class).
 from __future__ import annotations
 
 from bayesmotion.hookspecs import hookimpl
-from bayesmotion.plugins.casadi_ipopt.solver import (BoneLengthSource, CasadiIpoptConfig,
-                                         CasadiIpoptSolver, ConstrainedSolution, Formulation)
+from bayesmotion.plugins.casadi_ipopt.solver import (
+    BoneLengthSource,
+    CasadiIpoptConfig,
+    CasadiIpoptSolver,
+    ConstrainedSolution,
+    Formulation,
+)
 
 __all__ = ["BoneLengthSource", "CasadiIpoptConfig", "CasadiIpoptSolver",
            "ConstrainedSolution", "Formulation", "bayesmotion_plugins"]

@@ -13,10 +13,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from bayesmotion.inference.solver_starts import (
+    closed_form_estimates,
+    depth_mirrored_starts,
+    limbs,
+    moment_matched,
+)
 from bayesmotion.interfaces import Observation, ObservationBatch, Prior
 from bayesmotion.segments.cutting import SegmentLayout
-from bayesmotion.inference.solver_starts import (closed_form_estimates, depth_mirrored_starts,
-                                                 limbs, moment_matched)
 
 #: The start kinds a user can choose, in the order they are tried.
 START_KINDS = ("prior_mean", "closed_form", "mirror_figure", "mirror_limbs")

@@ -34,13 +34,12 @@ lengths when they are estimated) as variables, the observations ``y`` and weight
 of a batch, and every later batch of the same fold. ``x`` is a variable in both formulations,
 tied to alpha by linear equalities whose constant Jacobian ``[-U, I]`` is written out: that
 keeps every Hessian sparse and the build short (with ``x = m + U alpha`` expanded into the
-objective, building the all-constraints NLP took 7.9 s instead of 0.8 s and solving was 5
-times slower).
+objective the build and the solves were several times slower: benchmarks/README.md,
+"Design measurements").
 
 ``m`` and ``U`` are constants, not parameters. The prior's CasADi energy embeds the fold's
-variances as constants, so a new fold needs a new NLP whatever else is a parameter; measured
-on the DeepMimic data (K = 50, 10 frames, all constraints, two-core machine), the build took
-0.75 s either way and the solves were 5% slower with ``m, U`` as parameters. The cache key
+variances as constants, so a new fold needs a new NLP whatever else is a parameter, and the
+solves were slower with ``m, U`` as parameters (benchmarks/README.md). The cache key
 is the problem's shape, its constraints and a fingerprint of the fold (the prior, what
 ``prepare`` learnt, the observation model); :attr:`CasadiIpoptSolver.builds_` counts builds.
 """
@@ -59,16 +58,27 @@ import numpy as np
 
 from bayesmotion.config.checks import items, number
 from bayesmotion.errors import ConfigError
-from bayesmotion.interfaces import (Observation, ObservationBatch, PluginConfig, Prior,
-                                  Solution, Solver)
-from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
 from bayesmotion.inference.forms import observation_casadi_predict, prior_casadi_energy
+from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
+from bayesmotion.interfaces import (
+    Observation,
+    ObservationBatch,
+    PluginConfig,
+    Prior,
+    Solution,
+    Solver,
+)
+from bayesmotion.plugins.casadi_ipopt.constraints import (
+    CONSTRAINT_KINDS,
+    LearntConstraints,
+    bone_length_rows,
+    foot_height_indices,
+    hinge_rows,
+    learn_constraints,
+)
+from bayesmotion.plugins.casadi_ipopt.ipopt_starts import START_KINDS, starting_segments
 from bayesmotion.progress import progress
 from bayesmotion.segments.cutting import SegmentLayout
-from bayesmotion.plugins.casadi_ipopt.constraints import (CONSTRAINT_KINDS, LearntConstraints,
-                                              bone_length_rows, foot_height_indices,
-                                              hinge_rows, learn_constraints)
-from bayesmotion.plugins.casadi_ipopt.ipopt_starts import START_KINDS, starting_segments
 
 log = logging.getLogger(__name__)
 

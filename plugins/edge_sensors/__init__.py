@@ -1,7 +1,9 @@
 """The ``edge_sensors`` observation: the paper's image pipeline and its energy term."""
 
-from bayesmotion.plugins.edge_sensors.observation import (EdgeSensorsConfig,
+from bayesmotion.plugins.edge_sensors.observation import (
+                                                          EdgeSensorsConfig,
                                                           EdgeSensorsObservation,
-                                                          bayesmotion_plugins)
+                                                          bayesmotion_plugins,
+)
 
 __all__ = ["EdgeSensorsConfig", "EdgeSensorsObservation", "bayesmotion_plugins"]

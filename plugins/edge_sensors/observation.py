@@ -28,16 +28,23 @@ from typing import ClassVar
 import numpy as np
 
 from bayesmotion.config.checks import number
-from bayesmotion.imaging.camera import ImageCamera, camera_axes
 from bayesmotion.errors import ConfigError, ObservationError
 from bayesmotion.hookspecs import hookimpl
-from bayesmotion.interfaces import (Observation, ObservationBatch, ObservationContext,
-                                  PluginConfig, SensorGrid)
-from bayesmotion.inference.forms import (renderer_casadi_responses,
-                                         renderer_responses_and_jacobian,
-                                         renderer_responses_jacobian)
-from bayesmotion.segments.cutting import SegmentLayout, SegmentSet
+from bayesmotion.imaging.camera import ImageCamera, camera_axes
+from bayesmotion.inference.forms import (
+    renderer_casadi_responses,
+    renderer_responses_and_jacobian,
+    renderer_responses_jacobian,
+)
+from bayesmotion.interfaces import (
+    Observation,
+    ObservationBatch,
+    ObservationContext,
+    PluginConfig,
+    SensorGrid,
+)
 from bayesmotion.plugins.edge_sensors.pipeline import PipelineOptions, sensor_responses
+from bayesmotion.segments.cutting import SegmentLayout, SegmentSet
 
 log = logging.getLogger(__name__)
 

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.errors import ObservationError
+from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.interfaces.renderer import SensorGrid
 
 

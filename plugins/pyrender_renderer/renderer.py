@@ -35,11 +35,11 @@ from typing import Any, ClassVar, Optional
 import numpy as np
 
 from bayesmotion.config.checks import check_values, number
-from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.errors import ConfigError
+from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.interfaces import PluginConfig, Renderer
-from bayesmotion.progress import progress
 from bayesmotion.plugins.pyrender_renderer import gl
+from bayesmotion.progress import progress
 
 log = logging.getLogger(__name__)
 
