@@ -187,6 +187,38 @@ def prior_fingerprint(prior: Prior) -> str:
                         text=f"{type(prior).__qualname__}:{prior.config!r}")
 
 
+def _best_start(problem, i: int, params: np.ndarray, start_coeffs: list, q0,
+                statuses: Counter, failures: list[dict]) -> tuple[tuple | None, int]:
+    """IPOPT on segment ``i`` from every start; the best run as ``(not converged, energy,
+    start, z, iterations)`` (a converged run beats one that is not, then the lower finite
+    energy), or None where every start failed, and the iterations spent. Every run's
+    status is counted in ``statuses``; failures are listed in ``failures``."""
+    best = None
+    spent = 0
+    for name, alpha0, seg0 in start_coeffs:
+        z0 = problem.initial(alpha0[i], seg0[i], q0)
+        try:
+            result = problem.nlp(x0=z0, p=params, lbx=problem.lbx, ubx=problem.ubx,
+                                 lbg=problem.lbg, ubg=problem.ubg)
+            stats = problem.nlp.stats()
+        except RuntimeError as error:  # an evaluation error IPOPT could not handle
+            failures.append({"segment": i, "start": name, "status": str(error)[:200]})
+            statuses["exception"] += 1
+            continue
+        status = str(stats.get("return_status", "unknown"))
+        statuses[status] += 1
+        spent += int(stats.get("iter_count", 0))
+        ok = status in CONVERGED_STATUSES
+        if not ok:
+            failures.append({"segment": i, "start": name, "status": status})
+        z = np.asarray(result["x"]).ravel()
+        f = float(result["f"])
+        candidate = (not ok, f, name, z, int(stats.get("iter_count", 0)))
+        if np.isfinite(f) and (best is None or candidate[:2] < best[:2]):
+            best = candidate
+    return best, spent
+
+
 class CasadiIpoptSolver(Solver):
     """Multi-start IPOPT on paper Eq. 7 with bone-length, hinge and floor constraints."""
 
@@ -377,33 +409,13 @@ class CasadiIpoptSolver(Solver):
         failures: list[dict] = []
         total_iterations = 0
         start_coeffs = [(name, prior.encode(seg), seg) for name, seg in starts]
+        q0 = None
+        if problem.n_lengths:
+            q0 = lengths_sq if lengths_sq is not None else np.ones(problem.n_lengths)
         for i in progress(range(n), desc="casadi_ipopt", unit="segment"):
             params = np.concatenate([values[i], weights[i], problem.fixed_params])
-            best = None
-            for name, alpha0, seg0 in start_coeffs:
-                q0 = None
-                if problem.n_lengths:
-                    q0 = lengths_sq if lengths_sq is not None else np.ones(problem.n_lengths)
-                z0 = problem.initial(alpha0[i], seg0[i], q0)
-                try:
-                    result = problem.nlp(x0=z0, p=params, lbx=problem.lbx, ubx=problem.ubx,
-                                         lbg=problem.lbg, ubg=problem.ubg)
-                    stats = problem.nlp.stats()
-                except RuntimeError as error:  # an evaluation error IPOPT could not handle
-                    failures.append({"segment": i, "start": name, "status": str(error)[:200]})
-                    statuses["exception"] += 1
-                    continue
-                status = str(stats.get("return_status", "unknown"))
-                statuses[status] += 1
-                total_iterations += int(stats.get("iter_count", 0))
-                ok = status in CONVERGED_STATUSES
-                if not ok:
-                    failures.append({"segment": i, "start": name, "status": status})
-                z = np.asarray(result["x"]).ravel()
-                f = float(result["f"])
-                candidate = (not ok, f, name, z, int(stats.get("iter_count", 0)))
-                if np.isfinite(f) and (best is None or candidate[:2] < best[:2]):
-                    best = candidate
+            best, spent = _best_start(problem, i, params, start_coeffs, q0, statuses, failures)
+            total_iterations += spent
             if best is None:
                 coeffs[i] = start_coeffs[0][1][i]
                 segments[i] = start_coeffs[0][2][i]
