@@ -6,8 +6,10 @@ working folder beside a ``shared`` folder that is this repository's ``../shared`
 ``../shared/data/cmu/*.bvh`` is what a reader of this checkout has), through bash as a
 reader's shell would run them. A command that reads what an earlier one made (its
 ``hydra.run.dir``, ``hydra.sweep.dir`` or converted file's folder) runs after it; the others
-run two at a time, since every run computes on one BLAS thread. A line that cannot run
-anywhere but on the reader's own files or cluster says so at its end,
+run two at a time, since every run computes on one BLAS thread. The reader's own files the
+docs name (``clicks.csv``, a video ``my_walk.mp4`` and its clicks ``my_clicks.csv``) are
+made in the working folder first, as a reader would bring them. A line that cannot run
+anywhere but on the reader's own machines says so at its end,
 ``# (template: WHAT IS NEEDED)``.
 """
 
@@ -44,7 +46,26 @@ def test_every_page_with_commands_is_found_and_templates_say_what_they_need():
     assert counted["README.md"] >= 6 and counted["user-guide.md"] >= 20, counted
     templates = [c for page in PAGES for c in commands(page) if "(template" in c]
     assert all(TEMPLATE.search(c) for c in templates), templates
-    assert len(templates) <= 3, templates        # everything else runs as printed
+    assert len(templates) <= 1, templates        # everything else runs as printed
+
+
+def _readers_files(work: Path) -> None:
+    """What the docs' commands read from the reader: springs in metres on the default data
+    (``clicks.csv``), and a video with the points clicked on its first frame in pixels."""
+    from test_video_experiments import user_video
+
+    from bayesmotion.imaging.camera import camera_axes
+    from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+
+    walk = DeepMimicSource(DeepMimicConfig(plugin="deepmimic", clips=["walk"])).load(20.0)[0]
+    user_video(work, walk)                       # my_walk.mp4 and its clicks.csv, in pixels
+    (work / "clicks.csv").rename(work / "my_clicks.csv")
+    right, _, up = camera_axes(0.0)
+    rows = ["sequence,frame,marker,x,z"]
+    for name in ("left_hand", "right_hand", "left_ankle", "right_ankle"):
+        point = walk.markers[0, walk.marker_names.index(name)]
+        rows.append(f"walk,0,{name},{point @ right:.4f},{point @ up:.4f}")
+    (work / "clicks.csv").write_text("\n".join(rows) + "\n")
 
 
 def _sandbox(tmp_path: Path) -> tuple[Path, dict[str, str]]:
@@ -87,9 +108,11 @@ def test_dependencies_between_commands_are_found():
 
 @pytest.mark.slow
 @pytest.mark.needs_cmu
+@pytest.mark.needs_opengl
 @pytest.mark.parametrize("page", [p for p in PAGES if commands(p)], ids=lambda p: p.name)
 def test_every_command_of_the_page_runs_as_printed(page, tmp_path):
     work, env = _sandbox(tmp_path)
+    _readers_files(work)
     runnable = [c for c in commands(page) if not TEMPLATE.search(c)]
 
     def run(command: str, after: list[Future]) -> subprocess.CompletedProcess:
