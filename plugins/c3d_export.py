@@ -22,7 +22,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from bayesmotion import ConfigError, Exporter, MarkerTrack, PluginConfig, hookimpl
+from bayesmotion import ConfigError, Exporter, MarkerTrack, hookimpl
 from bayesmotion.outputs.atomic import atomic_path_write
 
 #: Millimetres per metre: C3D files are written in mm, the common lab unit.
@@ -79,7 +79,6 @@ def write_c3d(path: Path, markers: np.ndarray, names: tuple[str, ...], fps: floa
 
 class C3dExporter(Exporter):
     name: ClassVar[str] = "c3d"
-    Config: ClassVar[type] = PluginConfig
     extension: ClassVar[str] = ".c3d"
     capabilities: ClassVar[frozenset[str]] = frozenset({"markers"})
 

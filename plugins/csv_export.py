@@ -16,7 +16,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from bayesmotion import Exporter, MarkerTrack, PluginConfig, hookimpl
+from bayesmotion import Exporter, MarkerTrack, hookimpl
 from bayesmotion.outputs.atomic import atomic_write
 
 
@@ -38,7 +38,6 @@ def write_csv(path: Path, markers: np.ndarray, names: tuple[str, ...], fps: floa
 
 class CsvExporter(Exporter):
     name: ClassVar[str] = "csv"
-    Config: ClassVar[type] = PluginConfig
     extension: ClassVar[str] = ".csv"
     capabilities: ClassVar[frozenset[str]] = frozenset({"markers"})
 

@@ -13,7 +13,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from bayesmotion import Metric, MetricContext, PluginConfig, hookimpl
+from bayesmotion import Metric, MetricContext, hookimpl
 
 
 def per_segment_mpjpe(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
@@ -41,7 +41,6 @@ class Mpjpe(Metric):
 
     name: ClassVar[str] = "mpjpe"
     label: ClassVar[str] = "MPJPE"
-    Config: ClassVar[type] = PluginConfig
 
     def per_segment(self, estimate: np.ndarray, truth: np.ndarray,
                     context: MetricContext) -> np.ndarray:
@@ -54,7 +53,6 @@ class DepthAlignedMpjpe(Metric):
 
     name: ClassVar[str] = "mpjpe_depth_aligned"
     label: ClassVar[str] = "depth-aligned MPJPE"
-    Config: ClassVar[type] = PluginConfig
     capabilities: ClassVar[frozenset[str]] = frozenset({"depth_aligned"})
 
     def per_segment(self, estimate: np.ndarray, truth: np.ndarray,

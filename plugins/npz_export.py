@@ -11,13 +11,12 @@ from typing import ClassVar
 
 import numpy as np
 
-from bayesmotion import Exporter, MarkerTrack, PluginConfig, hookimpl
+from bayesmotion import Exporter, MarkerTrack, hookimpl
 from bayesmotion.outputs.atomic import write_npz
 
 
 class NpzExporter(Exporter):
     name: ClassVar[str] = "npz"
-    Config: ClassVar[type] = PluginConfig
     extension: ClassVar[str] = ".npz"
     capabilities: ClassVar[frozenset[str]] = frozenset({"markers"})
 

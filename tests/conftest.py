@@ -124,3 +124,26 @@ def cli(tmp_path):
         return run_cli(list(args), tmp_path / f"run{next(counter)}", **kwargs)
 
     return call
+
+
+def user_video(tmp_path, walk):
+    """The walk clip as a user's MP4 (``my_walk.mp4``, drawn by pyrender), and springs in
+    pixels on its first frame for every marker (``clicks.csv``, where a user would click
+    them), 2 px apart from the truth at most: what a user brings to ``experiment=video``."""
+    import numpy as np
+
+    from bayesmotion.imaging.camera import ImageCamera
+    from bayesmotion.imaging.video_files import write_video
+    from bayesmotion.plugins.pyrender_renderer import PyrenderRenderer
+
+    camera = ImageCamera.framing(walk.markers, 0.0, 160, 128)
+    frames = PyrenderRenderer().render(walk.markers, walk.sticks, camera)
+    video = write_video(tmp_path / "my_walk.mp4", frames, 20.0)
+    pixels = camera.to_pixels(walk.markers[0])
+    rng = np.random.default_rng(0)
+    rows = ["sequence,frame,marker,x,z"] + [
+        f"my_walk,0,{name},{u + rng.uniform(-1, 1):.2f},{v + rng.uniform(-1, 1):.2f}"
+        for name, (u, v) in zip(walk.marker_names, pixels)]
+    clicks = tmp_path / "clicks.csv"
+    clicks.write_text("\n".join(rows) + "\n")
+    return video, clicks

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, SHARED_DATA
+from conftest import REPO, SHARED_DATA, user_video
 
 PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 TEMPLATE = re.compile(r"#\s*\(template: ([^)]+)\)\s*$")
@@ -52,8 +52,6 @@ def test_every_page_with_commands_is_found_and_templates_say_what_they_need():
 def _readers_files(work: Path) -> None:
     """What the docs' commands read from the reader: springs in metres on the default data
     (``clicks.csv``), and a video with the points clicked on its first frame in pixels."""
-    from test_video_experiments import user_video
-
     from bayesmotion.imaging.camera import camera_axes
     from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 
@@ -112,7 +110,9 @@ def test_dependencies_between_commands_are_found():
 @pytest.mark.parametrize("page", [p for p in PAGES if commands(p)], ids=lambda p: p.name)
 def test_every_command_of_the_page_runs_as_printed(page, tmp_path):
     work, env = _sandbox(tmp_path)
-    _readers_files(work)
+    if any(name in command for command in commands(page)
+           for name in ("clicks.csv", "my_walk.mp4")):
+        _readers_files(work)
     runnable = [c for c in commands(page) if not TEMPLATE.search(c)]
 
     def run(command: str, after: list[Future]) -> subprocess.CompletedProcess:

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from bayesmotion.imaging.camera import ImageCamera
-from bayesmotion.imaging.video_files import write_video
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
-from bayesmotion.plugins.pyrender_renderer import PyrenderRenderer
+
+from conftest import user_video
 
 FAST = ["solver.max_starts=2", "segments.augment_angles_deg=[0]"]
 
@@ -45,22 +45,6 @@ def test_synthetic_video_reports_both_estimates_and_leaves_fig7_and_the_video(cl
         assert (result.run_dir / "sequences" / f"walk.{extension}").is_file()
     walk = results["sequences"]["walk"]
     assert walk["frames"] == 26 and walk["figure_fit_rms_mm"] < 50
-
-
-def user_video(tmp_path, walk):
-    """The walk clip as a user's MP4, and springs in pixels on its first frame for every
-    marker (where a user would click them), 2 px apart from the truth at most."""
-    camera = ImageCamera.framing(walk.markers, 0.0, 160, 128)
-    frames = PyrenderRenderer().render(walk.markers, walk.sticks, camera)
-    video = write_video(tmp_path / "my_walk.mp4", frames, 20.0)
-    pixels = camera.to_pixels(walk.markers[0])
-    rng = np.random.default_rng(0)
-    rows = ["sequence,frame,marker,x,z"] + [
-        f"my_walk,0,{name},{u + rng.uniform(-1, 1):.2f},{v + rng.uniform(-1, 1):.2f}"
-        for name, (u, v) in zip(walk.marker_names, pixels)]
-    clicks = tmp_path / "clicks.csv"
-    clicks.write_text("\n".join(rows) + "\n")
-    return video, clicks
 
 
 @pytest.mark.slow

@@ -101,6 +101,13 @@ def _methods(protocol: type) -> list[str]:
     return [name for name in vars(protocol) if not name.startswith("_")]
 
 
+def _require(model: Any, capability: str, protocol: type, what: str) -> None:
+    """Refuse a model that does not declare ``capability``, naming ``what`` it lacks."""
+    if not _declared(model, capability, protocol):
+        raise CapabilityError(f"{model.kind} '{model.name}' has no {what}: it does not "
+                              f"declare '{capability}'")
+
+
 def prior_energy_gradient(prior: Prior, coeffs: np.ndarray) -> np.ndarray:
     """``dE/dcoeffs (N, K)``: the prior's own (``"gradient"``), else central differences."""
     coeffs = np.atleast_2d(coeffs)
@@ -113,9 +120,7 @@ def prior_energy_gradient(prior: Prior, coeffs: np.ndarray) -> np.ndarray:
 
 def prior_casadi_energy(prior: Prior, coeffs: Any) -> Any:
     """The prior's energy as a CasADi expression; it must declare ``"casadi"``."""
-    if not _declared(prior, "casadi", CasadiPrior):
-        raise CapabilityError(f"prior '{prior.name}' has no CasADi form: it does not "
-                              f"declare 'casadi'")
+    _require(prior, "casadi", CasadiPrior, "CasADi form")
     return prior.casadi_energy(coeffs)
 
 
@@ -184,18 +189,14 @@ def observation_casadi_predict(observation: Observation, segment: Any,
 def renderer_responses_and_jacobian(renderer: Renderer, markers: np.ndarray, sticks: Any,
                                     camera: Any, grid: Any) -> tuple[np.ndarray, np.ndarray]:
     """The sensor responses and their Jacobian; the renderer must declare ``"gradient"``."""
-    if not _declared(renderer, "gradient", GradientRenderer):
-        raise CapabilityError(f"renderer '{renderer.name}' has no Jacobian: it does not "
-                              f"declare 'gradient'")
+    _require(renderer, "gradient", GradientRenderer, "Jacobian")
     return renderer.responses_and_jacobian(markers, sticks, camera, grid)
 
 
 def renderer_responses_jacobian(renderer: Renderer, markers: np.ndarray, sticks: Any,
                                 camera: Any, grid: Any) -> np.ndarray:
     """The Jacobian of the sensor responses; the renderer must declare ``"gradient"``."""
-    if not _declared(renderer, "gradient", GradientRenderer):
-        raise CapabilityError(f"renderer '{renderer.name}' has no Jacobian: it does not "
-                              f"declare 'gradient'")
+    _require(renderer, "gradient", GradientRenderer, "Jacobian")
     return renderer.responses_jacobian(markers, sticks, camera, grid)
 
 
@@ -203,7 +204,5 @@ def renderer_casadi_responses(renderer: Renderer, markers: Any, sticks: Any, cam
                               grid: Any) -> Any:
     """The sensor responses as a CasADi expression; the renderer must declare
     ``"casadi"``."""
-    if not _declared(renderer, "casadi", CasadiRenderer):
-        raise CapabilityError(f"renderer '{renderer.name}' has no CasADi form: it does not "
-                              f"declare 'casadi'")
+    _require(renderer, "casadi", CasadiRenderer, "CasADi form")
     return renderer.casadi_responses(markers, sticks, camera, grid)

@@ -128,7 +128,7 @@ class PcaBasis:
                                           f"same; a prior needs varied motion")
         self.mean_ = mean
         self.singular_values_ = singular_values
-        self.explained_variance_ratio_ = variances / variances.sum()
+        self.explained_variance_ratio_ = explained_variance_ratio(singular_values)
         rank = int(np.sum(variances > RANK_TOLERANCE * variances[0]))
         k = self._choose_k(rank, n_samples, dim)
         self.basis_ = axes[:, :k].copy()

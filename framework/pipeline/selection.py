@@ -26,8 +26,9 @@ from bayesmotion.plugin_manager import PluginRegistry
 
 
 def plugin_config(kind: str, node: Any, cls: type[Plugin]) -> Any:
-    """The plugin's dataclass config from the composed config node."""
-    obj = OmegaConf.to_object(node) if isinstance(node, DictConfig) else node
+    """The plugin's dataclass config from a node of the typed config (its dataclass, or a
+    dict where a node was given without one)."""
+    obj = node
     if isinstance(obj, cls.Config):
         return obj
     if isinstance(obj, dict):
