@@ -54,6 +54,9 @@ BUILT_IN: tuple[Capability, ...] = (
     Capability("solver", "constraints", "honours constraints (bone lengths, joint limits)"),
     Capability("solver", "batched", "solves all segments in one batched computation"),
     Capability("solver", "exact", "the exact posterior, not an approximation"),
+    Capability("solver", "warm_start", "solve(..., initial=coeffs) also starts from the "
+                                       "caller's coefficients (an interactive session's "
+                                       "last solution)"),
     Capability("metric", "depth_aligned", "leaves out the rigid offset along the line of "
                                           "sight, which a single view cannot see"),
     Capability("exporter", "markers", "writes the marker track"),

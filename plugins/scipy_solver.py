@@ -95,6 +95,9 @@ Method = Enum("Method", {name: name for name in ("L-BFGS-B", "BFGS", "CG", "TNC"
               type=str, module=__name__)
 Method.__doc__ = "A scipy.optimize.minimize method, in scipy's spelling."
 
+#: The methods whose callback cannot stop a run (scipy.optimize.minimize's documentation).
+_NO_STOP_CALLBACK = frozenset({"TNC", "SLSQP"})
+
 #: The option each method reads its iteration limit from (TNC counts function evaluations).
 _ITERATION_OPTION = {"L-BFGS-B": "maxiter", "BFGS": "maxiter", "CG": "maxiter",
                      "TNC": "maxfun", "SLSQP": "maxiter"}
@@ -139,6 +142,10 @@ class ScipyConfig(PluginConfig):
     starts: list[StartName] = items(lambda: list(StartName), max_items=16)
     # At most this many starts per segment, taken in order (each mirrored copy counts).
     max_starts: Optional[int] = number(None, ge=1, le=1000)
+    # The time budget per segment (seconds): a run still going when the segment's budget is
+    # spent stops there (scipy's callback), later starts are skipped, and the segment is
+    # reported as not converged. None: no budget.
+    max_seconds: Optional[float] = number(None, gt=0, le=1e6)
     # The change of variables the optimiser works in (module docstring).
     preconditioner: Preconditioner = Preconditioner.gauss_newton
     # A prior with several Gaussian components: components (one problem per component,
@@ -335,6 +342,7 @@ class _Tally:
     evaluations: int = 0
     start_failures: int = 0
     rounding_floor_stops: int = 0
+    out_of_time: int = 0
     wins: Counter = field(default_factory=Counter)
 
 
@@ -412,8 +420,13 @@ class ScipySolver(Solver):
 
         coeffs = np.tile(prior_mean, (n, 1))
         converged = np.zeros(n, dtype=bool)
+        iterations = np.zeros(n, dtype=np.int64)
+        seconds = np.zeros(n)
+        won = ["none"] * n
         tally = _Tally()
         for i in progress(range(n), desc="scipy", unit="segment"):
+            segment_started = time.perf_counter()
+            iterations_before = tally.iterations
             energy = _SegmentEnergy(prior, observation, batch.select(slice(i, i + 1)), layout,
                                     metric.transform(i, prior_mean), analytic)
 
@@ -432,9 +445,13 @@ class ScipySolver(Solver):
                             for m in depth_mirrored_starts(source, layout, view)]
                 return []
 
+            deadline = (None if self.config.max_seconds is None
+                        else segment_started + float(self.config.max_seconds))
             best = self._best_run(energy, start_names, starts_of, prior_mean, method,
-                                  tolerance, options, tally)
+                                  tolerance, options, tally, deadline)
             tally.evaluations += energy.evaluations
+            iterations[i] = tally.iterations - iterations_before
+            seconds[i] = time.perf_counter() - segment_started
             if best is None:
                 log.warning("scipy: segment %d: every start ended at a non-finite energy; "
                             "the prior mean is returned", i)
@@ -442,6 +459,7 @@ class ScipySolver(Solver):
                 continue
             coeffs[i] = energy.to_alpha(best.z)
             converged[i] = best.converged
+            won[i] = best.start
             tally.wins[best.start] += 1
             if not best.converged:
                 log.debug("scipy: segment %d: the best start (%s) did not converge: %s",
@@ -452,7 +470,7 @@ class ScipySolver(Solver):
             log.warning("scipy: %d of %d segment(s) did not converge (%s, tolerance %g, "
                         "max_iterations %d)", failures, n, method, tolerance,
                         self.config.max_iterations)
-        seconds = time.perf_counter() - started
+        elapsed = time.perf_counter() - started
         info = {
             "method": method,
             "gradient": "analytic" if analytic else "finite_differences",
@@ -467,19 +485,25 @@ class ScipySolver(Solver):
             "rounding_floor_stops": tally.rounding_floor_stops,
             "wins": dict(sorted(tally.wins.items())),
             "closed_form_gains": gains,
-            "seconds": seconds,
+            "out_of_time": tally.out_of_time,
+            "seconds": elapsed,
+            "seconds_per_segment": elapsed / n if n else 0.0,
+            "per_segment": {"iterations": iterations.tolist(),
+                            "seconds": [float(t) for t in seconds],
+                            "converged": converged.tolist(), "start": won},
         }
         log.info("scipy: %d segment(s), %.1f starts each, %d iterations, %d not converged, "
-                 "%.3g s", n, info["starts_per_segment"], tally.iterations, failures, seconds)
+                 "%.3g s", n, info["starts_per_segment"], tally.iterations, failures, elapsed)
         return Solution(coeffs, {}, converged, info)
 
     def _best_run(self, energy: _SegmentEnergy, start_names: list[StartName],
                   starts_of: Callable[[StartName, "_Run | None"], list[np.ndarray]],
                   prior_mean: np.ndarray, method: str, tolerance: float, options: dict,
-                  tally: _Tally) -> "_Run | None":
+                  tally: _Tally, deadline: float | None = None) -> "_Run | None":
         """One segment: minimise from each start of each kind in order (at most
-        ``max_starts``, none twice) and keep the lowest finite energy; from the prior mean
-        when no requested start exists for it. None when every run ended non-finite."""
+        ``max_starts``, none twice, none after ``deadline``) and keep the lowest finite
+        energy; from the prior mean when no requested start exists for it. None when every
+        run ended non-finite."""
         cap = self.config.max_starts
         best: _Run | None = None
         done: list[np.ndarray] = []
@@ -487,11 +511,13 @@ class ScipySolver(Solver):
             for start in starts_of(name, best):
                 if cap is not None and len(done) >= cap:
                     break
+                if deadline is not None and done and time.perf_counter() > deadline:
+                    break
                 if any(np.array_equal(start, d) for d in done):
                     continue        # e.g. warm == closed form: the same path again
                 done.append(start)
                 run = self._minimise(energy, name.value, start, method, tolerance, options,
-                                     tally)
+                                     tally, deadline)
                 if _better(run, best, tolerance):
                     best = run
         if not done:      # no requested start exists for this segment
@@ -502,7 +528,8 @@ class ScipySolver(Solver):
 
     @staticmethod
     def _minimise(energy: _SegmentEnergy, name: str, start: np.ndarray, method: str,
-                  tolerance: float, options: dict, tally: _Tally) -> _Run:
+                  tolerance: float, options: dict, tally: _Tally,
+                  deadline: float | None = None) -> _Run:
         """Minimise from ``start``; a stop at E's rounding floor counts as converged.
 
         With an absolute gradient tolerance, a segment of large energy (a motion the prior
@@ -512,11 +539,24 @@ class ScipySolver(Solver):
         gradient is already below ``sqrt(tolerance)`` (then no step changes E beyond
         rounding); it is counted apart, as ``rounding_floor_stops``.
         """
+        stopped = []
+
+        def out_of_time(intermediate_result=None) -> None:
+            if deadline is not None and time.perf_counter() > deadline:
+                stopped.append(True)
+                raise StopIteration
+
+        # scipy stops a run whose callback raises StopIteration, except for TNC and SLSQP:
+        # for those the budget is checked between starts only.
+        callback = (out_of_time if deadline is not None and method not in _NO_STOP_CALLBACK
+                    else None)
         result = scipy.optimize.minimize(energy, energy.to_z(np.asarray(start, np.float64)),
                                          jac=True, method=method, tol=tolerance,
-                                         options=options)
-        success = bool(result.success)
-        if (not success and result.status == _PRECISION_LOSS_STATUS.get(method)
+                                         options=options, callback=callback)
+        success = bool(result.success) and not stopped
+        tally.out_of_time += int(bool(stopped))
+        if (not success and not stopped
+                and result.status == _PRECISION_LOSS_STATUS.get(method)
                 and np.isfinite(result.fun) and getattr(result, "jac", None) is not None
                 and np.max(np.abs(result.jac)) <= np.sqrt(tolerance)):
             success = True

@@ -152,6 +152,12 @@ class SpringsObservation(Observation):
         super().__init__(config)
         self._springs: list[Spring] | None = None
 
+    def set_springs(self, springs: list[Spring]) -> None:
+        """Use these springs from now on instead of the file's or drawn ones (an
+        interactive session's, :class:`bayesmotion.pipeline.session.Session`)."""
+        self._springs = list(springs)
+        self._given = True
+
     def springs(self) -> list[Spring]:
         if self._springs is None:
             self._springs = (read_springs(self.config.path, self.config.std)
@@ -225,7 +231,7 @@ class SpringsObservation(Observation):
     def observe(self, test: SegmentSet, rng: np.random.Generator,
                 frames: Mapping[str, int]) -> ObservationBatch:
         """The file's springs on the test segments (drawn ones without a file)."""
-        if not self.config.path:
+        if not self.config.path and not getattr(self, "_given", False):
             return self.simulate(test.segments, test.layout, rng)
         layout = test.layout
         springs = self.springs()

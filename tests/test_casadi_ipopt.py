@@ -22,6 +22,7 @@ from bayesmotion.plugins.casadi_ipopt import (
     bayesmotion_plugins,
 )
 from bayesmotion.plugins.casadi_ipopt.constraints import hinge_values, learn_constraints
+from bayesmotion.plugins.casadi_ipopt.ipopt_starts import START_KINDS
 from bayesmotion.plugins.closed_form import ClosedFormSolver
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.plugins.mpjpe import per_segment_mpjpe, remove_depth_offset
@@ -137,7 +138,7 @@ def test_unconstrained_agrees_with_closed_form(walk50):
 
 def test_unconstrained_every_start_agrees(walk20):
     """The energy is a strictly convex quadratic: every start ends at the same minimum."""
-    solution = walk20.solve(solver(constraints=[]))
+    solution = walk20.solve(solver(constraints=[], starts=list(START_KINDS[:4])))
     exact = walk20.closed_form()
     np.testing.assert_allclose(solution.coeffs, exact, rtol=AGREEMENT,
                                atol=AGREEMENT * np.abs(exact).max())

@@ -8,7 +8,8 @@ reader's shell would run them. A command that reads what an earlier one made (it
 ``hydra.run.dir``, ``hydra.sweep.dir`` or converted file's folder) runs after it; the others
 run two at a time, since every run computes on one BLAS thread. The reader's own files the
 docs name (``clicks.csv``, a video ``my_walk.mp4`` and its clicks ``my_clicks.csv``) are
-made in the working folder first, as a reader would bring them. A line that cannot run
+made in the working folder first, as a reader would bring them, and the checkout's
+``examples/`` is there as in the repository's root. A line that cannot run
 anywhere but on the reader's own machines says so at its end,
 ``# (template: WHAT IS NEEDED)``.
 """
@@ -71,6 +72,8 @@ def _sandbox(tmp_path: Path) -> tuple[Path, dict[str, str]]:
     work.mkdir()
     (tmp_path / "shared").mkdir()
     (tmp_path / "shared" / "data").symlink_to(SHARED_DATA, target_is_directory=True)
+    # The checkout's examples, which a reader runs from the repository's root.
+    (work / "examples").symlink_to(REPO / "examples", target_is_directory=True)
     env = dict(os.environ)
     env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
     env["BAYESMOTION_CACHE_DIR"] = str(tmp_path / "cache")

@@ -304,7 +304,8 @@ def test_same_inputs_give_the_same_numbers(embedded, pca_prior):
     second = scipy_solver().solve(pca_prior, obs, batch, test.layout)
     np.testing.assert_array_equal(first.coeffs, second.coeffs)
     np.testing.assert_array_equal(first.converged, second.converged)
-    first.info.pop("seconds"), second.info.pop("seconds")
+    for info in (first.info, second.info):        # the clock's numbers differ, nothing else
+        info.pop("seconds"), info.pop("seconds_per_segment"), info["per_segment"].pop("seconds")
     assert first.info == second.info
 
 

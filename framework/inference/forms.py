@@ -56,6 +56,16 @@ class EnergyGradientObservation(Protocol):
 
 
 @runtime_checkable
+class FrameJacobianObservation(Protocol):
+    """An observation declaring ``"gradient"`` whose values are frame-major, the same number
+    per frame, each depending on its own frame's markers only (edge sensors): its Jacobian
+    as the diagonal blocks, without the zeros between them."""
+
+    def frame_jacobians(self, segments: np.ndarray, layout: SegmentLayout) -> np.ndarray:
+        """``(N, L, R / L, M * 3)``: each frame's values by that frame's markers."""
+
+
+@runtime_checkable
 class CasadiObservation(Protocol):
     """An observation declaring ``"casadi"``: the prediction as a CasADi expression."""
 
@@ -116,6 +126,45 @@ def prior_energy_gradient(prior: Prior, coeffs: np.ndarray) -> np.ndarray:
     from bayesmotion.inference.numerics import numerical_gradient
 
     return numerical_gradient(prior.energy, coeffs)
+
+
+def prior_curvature(prior: Prior, coeffs: np.ndarray) -> np.ndarray:
+    """``(N, K, K)``: the Hessian of the prior's energy at coefficients ``(N, K)``, or a
+    positive definite stand-in where the exact one is not.
+
+    A single Gaussian (``"gaussian"``): its precision, exact. A mixture
+    (``"gaussian_mixture"``): the components' precisions weighted by their responsibilities
+    at ``coeffs``, the Gauss-Newton part of the log-sum-exp's Hessian (the rest, the spread
+    of the components' gradients, can make it indefinite). Otherwise central differences of
+    the gradient, symmetrised, with negative eigenvalues clipped to zero.
+    """
+    coeffs = np.atleast_2d(np.asarray(coeffs, dtype=np.float64))
+    n, k = coeffs.shape
+    mixture = None
+    if {"gaussian", "gaussian_mixture"} & prior.capabilities:
+        try:
+            mixture = prior.gaussian_mixture()
+        except NotImplementedError:
+            mixture = None
+    if mixture is not None:
+        precisions = np.linalg.inv(np.asarray(mixture.covariances, dtype=np.float64))
+        if len(precisions) == 1 or "gaussian" in prior.capabilities:
+            return np.broadcast_to(precisions[0], (n, k, k))
+        log_weights = np.log(np.asarray(mixture.weights, dtype=np.float64))
+        centred = coeffs[:, None, :] - np.asarray(mixture.means)[None]         # (N, C, K)
+        maha = np.einsum("nci,cij,ncj->nc", centred, precisions, centred)
+        _, logdet = np.linalg.slogdet(precisions)
+        log_r = log_weights + 0.5 * logdet - 0.5 * maha
+        log_r -= log_r.max(axis=1, keepdims=True)
+        r = np.exp(log_r)
+        r /= r.sum(axis=1, keepdims=True)
+        return np.einsum("nc,cij->nij", r, precisions)
+    from bayesmotion.inference.numerics import numerical_jacobian
+
+    hessian = numerical_jacobian(lambda a: prior_energy_gradient(prior, a), coeffs)
+    hessian = 0.5 * (hessian + np.swapaxes(hessian, 1, 2))
+    values, vectors = np.linalg.eigh(hessian)
+    return np.einsum("nij,nj,nkj->nik", vectors, np.maximum(values, 0.0), vectors)
 
 
 def prior_casadi_energy(prior: Prior, coeffs: Any) -> Any:

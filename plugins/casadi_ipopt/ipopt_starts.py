@@ -23,7 +23,7 @@ from bayesmotion.interfaces import Observation, ObservationBatch, Prior
 from bayesmotion.segments.cutting import SegmentLayout
 
 #: The start kinds a user can choose, in the order they are tried.
-START_KINDS = ("prior_mean", "closed_form", "mirror_figure", "mirror_limbs")
+START_KINDS = ("prior_mean", "closed_form", "mirror_figure", "mirror_limbs", "gauss_newton")
 
 
 def starting_segments(kinds: list[str], prior: Prior, observation: Observation,

@@ -57,9 +57,14 @@ from typing import ClassVar, Optional
 import numpy as np
 
 from bayesmotion.config.checks import items, number
-from bayesmotion.errors import ConfigError
+from bayesmotion.errors import CapabilityError, ConfigError
 from bayesmotion.inference.forms import observation_casadi_predict, prior_casadi_energy
+from bayesmotion.inference.gauss_newton import Options
+from bayesmotion.inference.gauss_newton_starts import START_KINDS as GAUSS_NEWTON_STARTS
+from bayesmotion.inference.gauss_newton_starts import make_plan, solve_from_starts
+from bayesmotion.inference.kinematic_constraints import PenaltyWeights
 from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
+from bayesmotion.inference.segment_prior import subspace_residual_std
 from bayesmotion.interfaces import (
     Observation,
     ObservationBatch,
@@ -86,6 +91,11 @@ log = logging.getLogger(__name__)
 CONVERGED_STATUSES = frozenset({"Solve_Succeeded", "Solved_To_Acceptable_Level"})
 #: How many built NLPs the solver keeps (one per fold and constraint set in use).
 CACHE_SIZE = 4
+#: The Gauss-Newton pre-solve of the ``gauss_newton`` start: it only has to pick each
+#: segment's fold, IPOPT polishes it. Measured on jump and spin held out (K = 50, every
+#: constraint): 25 iterations at tolerance 1e-4, pruning after 5, against 200 at 1e-6
+#: pruning after 15: the same energies on jump, MPJPE within 2 mm on spin, 0.6 of the time.
+GAUSS_NEWTON_OPTIONS = Options(max_iterations=25, tolerance=1e-4, prune_after=5)
 
 
 class Formulation(str, Enum):
@@ -119,8 +129,16 @@ class CasadiIpoptConfig(PluginConfig):
     # The floor: this percentile of the training foot heights, minus a margin (metres).
     floor_percentile: float = number(0.5, ge=0, le=100)
     floor_margin: float = number(0.0, ge=-10, le=10)
-    # Starting points: prior_mean, closed_form, mirror_figure, mirror_limbs.
-    starts: list[str] = items(lambda: list(START_KINDS), max_items=16)
+    # Starting points: prior_mean, closed_form, mirror_figure, mirror_limbs, gauss_newton
+    # (the best gauss_newton_candidates results of the batched Gauss-Newton solver from its
+    # own starts, with the constraints as penalties and bone lengths held by retraction:
+    # IPOPT then only polishes them to the exact constraints).
+    # The default, gauss_newton alone: on the default experiment with every constraint it
+    # is 10 times faster than the four classic starts and finds lower energies
+    # (benchmarks/constrained.py); where Gauss-Newton does not apply (an observation
+    # without a Jacobian) the prior mean is the start.
+    starts: list[str] = items(lambda: ["gauss_newton"], max_items=16)
+    gauss_newton_candidates: int = number(1, ge=1, le=100)
     # IPOPT's tol; 1e-10 makes the unconstrained solve agree with closed_form to ~1e-9.
     tolerance: float = number(1e-10, gt=0, le=1)
     max_iterations: int = number(3000, ge=1, le=10_000_000)
@@ -128,10 +146,15 @@ class CasadiIpoptConfig(PluginConfig):
     # Laplace-weighted; the closed form's estimator) or energy (the mixture's log-sum-exp
     # energy, whose minimum is the posterior mode). See bayesmotion.inference.mixture_components.
     mixture: MixtureStrategy = MixtureStrategy.components
-    # IPOPT's Hessian: exact (CasADi's second derivatives) or limited_memory (L-BFGS), far
+    # IPOPT's Hessian: exact (CasADi's second derivatives), limited_memory (L-BFGS), far
     # cheaper where the observation's expression is large (edge sensors: an erf per
-    # stick, sensor and frame).
-    hessian: str = "exact"
+    # stick, sensor and frame), or auto: exact for a linear observation, limited_memory
+    # otherwise (benchmarks/interactive.py measures both on edge sensors).
+    hessian: str = "auto"
+    # The time budget per segment (seconds): each IPOPT run stops after at most this long
+    # (IPOPT's max_wall_time; the run then counts as not converged) and no further start
+    # is tried once the segment's budget is spent. None: no budget.
+    max_seconds: Optional[float] = number(None, gt=0, le=1e6)
 
 
 #: Kept as a name for the solver's results; ``Solution`` itself carries ``segments``.
@@ -188,7 +211,8 @@ def prior_fingerprint(prior: Prior) -> str:
 
 
 def _best_start(problem, i: int, params: np.ndarray, start_coeffs: list, q0,
-                statuses: Counter, failures: list[dict]) -> tuple[tuple | None, int]:
+                statuses: Counter, failures: list[dict], deadline: float | None = None
+                ) -> tuple[tuple | None, int]:
     """IPOPT on segment ``i`` from every start; the best run as ``(not converged, energy,
     start, z, iterations)`` (a converged run beats one that is not, then the lower finite
     energy), or None where every start failed, and the iterations spent. Every run's
@@ -196,6 +220,11 @@ def _best_start(problem, i: int, params: np.ndarray, start_coeffs: list, q0,
     best = None
     spent = 0
     for name, alpha0, seg0 in start_coeffs:
+        if not np.all(np.isfinite(seg0[i])):
+            continue                 # a start this segment does not have
+        if deadline is not None and best is not None and time.perf_counter() > deadline:
+            statuses["skipped_out_of_time"] += 1
+            break
         z0 = problem.initial(alpha0[i], seg0[i], q0)
         try:
             result = problem.nlp(x0=z0, p=params, lbx=problem.lbx, ubx=problem.ubx,
@@ -254,8 +283,8 @@ class CasadiIpoptSolver(Solver):
         Formulation(cfg.formulation)
         BoneLengthSource(cfg.bone_lengths)
         strategy(cfg.mixture)
-        if cfg.hessian not in ("exact", "limited_memory"):
-            raise ConfigError("solver.hessian", f"must be exact or limited_memory, got "
+        if cfg.hessian not in ("auto", "exact", "limited_memory"):
+            raise ConfigError("solver.hessian", f"must be auto, exact or limited_memory, got "
                                                 f"'{cfg.hessian}'")
 
     def formulation(self) -> str:
@@ -291,11 +320,7 @@ class CasadiIpoptSolver(Solver):
         if self.train_ is None:
             raise ConfigError("solver.residual_std", "the segment formulation needs the "
                               "training data (call prepare) or solver.residual_std")
-        centred = self.train_ - prior.mean_
-        basis = prior.basis_
-        residual = centred - (centred @ np.linalg.pinv(basis).T) @ basis.T
-        dof = (len(centred) - 1) * max(basis.shape[0] - basis.shape[1], 1)
-        return float(np.sqrt(max(np.sum(residual ** 2) / dof, 1e-12)))
+        return subspace_residual_std(self.train_, prior)
 
     # ---------------------------------------------------------------- building
     def _constraint_plan(self, layout: SegmentLayout) -> tuple[list[str], dict[str, str]]:
@@ -354,7 +379,7 @@ class CasadiIpoptSolver(Solver):
                     else None)
         key = (prior.n_components, layout.dim, n_values, tuple(used), formulation, estimated,
                residual, float(self.config.floor_margin), float(self.config.tolerance),
-               str(self.config.hessian),
+               hessian_choice(self.config.hessian, observation), self.config.max_seconds,
                int(self.config.max_iterations), prior_fingerprint(prior),
                self.learnt_.fingerprint() if used else None,
                type(observation).__qualname__,
@@ -371,6 +396,30 @@ class CasadiIpoptSolver(Solver):
         while len(self._cache) > CACHE_SIZE:
             self._cache.popitem(last=False)
         return problem
+
+    def _gauss_newton_starts(self, prior: Prior, observation: Observation,
+                             batch: ObservationBatch, layout: SegmentLayout, used: list[str],
+                             residual_std: float | None) -> list[tuple[str, np.ndarray]]:
+        """The best few Gauss-Newton results per segment as starts (NaN where a segment
+        has fewer distinct ones): the batched solver finds the promising folds in a
+        fraction of IPOPT's time, and IPOPT, started at each, converges in a few
+        iterations to the exact constraints (and away from the saddles a positive definite
+        Gauss-Newton model can stop at)."""
+        segment_space = self.formulation() == Formulation.segment.value
+        if segment_space and residual_std is None:
+            residual_std = self.residual_std(prior)
+        plan = make_plan(prior, observation, batch, layout, self.learnt_, used,
+                         PenaltyWeights(), float(self.config.floor_margin), segment_space,
+                         residual_std)
+        keep = int(self.config.gauss_newton_candidates)
+        found = solve_from_starts(plan, prior, observation, batch, layout,
+                                  list(GAUSS_NEWTON_STARTS), GAUSS_NEWTON_OPTIONS, keep=keep)
+        out = []
+        for c in range(keep):
+            segments = plan.to_segments(prior, found.theta[:, c])
+            segments[~np.isfinite(found.energy[:, c])] = np.nan
+            out.append((f"gauss_newton_{c + 1}", segments))
+        return out
 
     # ---------------------------------------------------------------- solving
     def solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
@@ -392,6 +441,18 @@ class CasadiIpoptSolver(Solver):
         problem = self._problem(prior, observation, layout, n_values, used)
         starts = starting_segments(list(self.config.starts), prior, observation, batch,
                                    layout, skipped)
+        gauss_newton_seconds = 0.0
+        if "gauss_newton" in self.config.starts:
+            tick = time.perf_counter()
+            try:
+                starts += self._gauss_newton_starts(prior, observation, batch, layout, used,
+                                                    problem.residual_std)
+            except CapabilityError as error:
+                skipped["start gauss_newton"] = str(error)
+            gauss_newton_seconds = time.perf_counter() - tick
+        if not starts:
+            starts = starting_segments(["prior_mean"], prior, observation, batch, layout,
+                                       skipped)
         sigma = observation.batch_noise_std(batch, layout)
         weights = np.where(batch.mask, 1.0 / sigma ** 2, 0.0)
         values = np.where(batch.mask, batch.values, 0.0)
@@ -412,10 +473,17 @@ class CasadiIpoptSolver(Solver):
         q0 = None
         if problem.n_lengths:
             q0 = lengths_sq if lengths_sq is not None else np.ones(problem.n_lengths)
+        seconds = np.zeros(n)
+        spent_per_segment = np.zeros(n, dtype=np.int64)
+        budget = self.config.max_seconds
         for i in progress(range(n), desc="casadi_ipopt", unit="segment"):
+            tick = time.perf_counter()
             params = np.concatenate([values[i], weights[i], problem.fixed_params])
-            best, spent = _best_start(problem, i, params, start_coeffs, q0, statuses, failures)
+            best, spent = _best_start(problem, i, params, start_coeffs, q0, statuses, failures,
+                                      None if budget is None else tick + float(budget))
             total_iterations += spent
+            spent_per_segment[i] = spent
+            seconds[i] = time.perf_counter() - tick
             if best is None:
                 coeffs[i] = start_coeffs[0][1][i]
                 segments[i] = start_coeffs[0][2][i]
@@ -431,7 +499,7 @@ class CasadiIpoptSolver(Solver):
             if estimated is not None:
                 estimated.append(np.sqrt(np.maximum(z[-problem.n_lengths:], 0.0)).tolist())
             converged[i], energy[i], won[i], iterations[i] = not not_ok, f, name, its
-        seconds = time.perf_counter() - started
+        elapsed = time.perf_counter() - started
         info = {
             "formulation": problem.formulation,
             "symbolic": problem.symbolic,
@@ -455,9 +523,13 @@ class CasadiIpoptSolver(Solver):
             "failures": failures,
             "converged": int(converged.sum()),
             "segments": n,
-            "seconds": seconds,
-            "seconds_per_segment": seconds / max(n, 1),
+            "seconds": elapsed,
+            "seconds_per_segment": elapsed / max(n, 1),
             "nlp_builds": self.builds_ - builds_before,
+            "gauss_newton_seconds": gauss_newton_seconds,
+            "per_segment": {"iterations": spent_per_segment.tolist(),
+                            "seconds": [float(t) for t in seconds],
+                            "converged": converged.tolist(), "start": won},
         }
         if estimated is not None:
             info["estimated_bone_lengths_m"] = estimated
@@ -465,6 +537,15 @@ class CasadiIpoptSolver(Solver):
             log.warning("casadi_ipopt: %d of %d segment(s) did not converge",
                         n - int(converged.sum()), n)
         return ConstrainedSolution(coeffs, {}, converged, info, segments)
+
+
+def hessian_choice(setting: str, observation: Observation) -> str:
+    """``exact`` or ``limited_memory``: the config's, ``auto`` resolved by the observation
+    (exact second derivatives pay for a linear model's small expression, not for a
+    rendering model's)."""
+    if setting != "auto":
+        return setting
+    return "exact" if "linear" in observation.capabilities else "limited_memory"
 
 
 def build_problem(prior: Prior, observation: Observation, layout: SegmentLayout,
@@ -576,10 +657,13 @@ def _build(kind, prior: Prior, observation: Observation, layout: SegmentLayout,
         "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
         "ipopt.tol": float(config.tolerance),
         "ipopt.max_iter": int(config.max_iterations),
-        "ipopt.hessian_approximation": ("limited-memory" if config.hessian == "limited_memory"
-                                        else "exact"),
+        "ipopt.hessian_approximation": (
+            "limited-memory" if hessian_choice(config.hessian, observation) == "limited_memory"
+            else "exact"),
         "error_on_fail": False,
     }
+    if config.max_seconds is not None:
+        options["ipopt.max_wall_time"] = float(config.max_seconds)
     solver = casadi.nlpsol("casadi_ipopt", "ipopt", nlp, options)
     fixed = (np.concatenate([prior.mean_, prior.basis_.ravel(order="F")])
              if prior_as_parameters else np.zeros(0))

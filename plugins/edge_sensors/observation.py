@@ -195,6 +195,13 @@ class EdgeSensorsObservation(Observation):
         return (blocks - (raw / mean)[:, :, None] * blocks.mean(axis=1, keepdims=True)) \
             / mean[:, :, None]
 
+    def frame_jacobians(self, segments: np.ndarray, layout: SegmentLayout) -> np.ndarray:
+        """``(N, L, S, M * 3)``: the diagonal blocks of :meth:`jacobian`, each frame's
+        sensors by that frame's markers (what a Gauss-Newton solver works with)."""
+        segments = np.atleast_2d(segments)
+        blocks = self._frame_jacobians(segments, layout)
+        return blocks.reshape(len(segments), layout.n_frames, self.grid.size, -1)
+
     def energy_gradient(self, segments: np.ndarray, batch: ObservationBatch,
                         layout: SegmentLayout) -> np.ndarray:
         """``dE/dx (N, D)`` frame by frame, without the block-diagonal Jacobian."""

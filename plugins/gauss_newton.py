@@ -1,0 +1,287 @@
+"""Solver ``gauss_newton``: Levenberg-Marquardt on Eq. 7, every segment and start at once.
+
+The energy of Eq. 7 is the prior's plus a sum of squares, so its Gauss-Newton curvature
+(the prior's exact Hessian plus ``J^T W J``) costs one Jacobian of the observations, which
+the models already give (markers and springs: their matrix; edge sensors: the renderer's
+Jacobian, frame by frame). :mod:`bayesmotion.inference.gauss_newton` takes damped Newton
+steps with it for all problems of a run together: one vectorised step per iteration for
+every (segment, start), each with its own damping and convergence test. On a linear
+Gaussian observation the first undamped step is the closed form's answer; the solver meets
+it to the tolerance (``tests/test_gauss_newton.py``: 1e-8 relative).
+
+Starts (``starts``), as the other iterative solvers, because a single view leaves every
+bone's depth sign open: ``prior_mean``; ``closed_form`` (the moment-matched Gaussian's
+posterior mean, where the observation is linear and Gaussian); ``mirrored`` (that estimate,
+or else the best of the first round, mirrored in depth for the whole figure and each limb);
+``warm`` (the previous segment's solution: segments arrive in order along each sequence);
+and the caller's own (``solve(..., initial=...)``, what an interactive session passes: the
+segment's last solution). After ``prune_after`` iterations a start whose energy is more
+than ``prune_margin`` above its segment's best is dropped (``exp(-50)`` less probable by
+default): most mirrored folds are hopeless after a few steps.
+
+Constraints (``constraints``: bone_lengths, hinges, floor) are learnt from the training
+segments as the constrained solver's are, and enter as follows. Bone lengths are held
+exactly by a retraction: after every step each frame's bones along a spanning tree of the
+sticks are set to their training length, keeping their directions; sticks closing a cycle,
+hinges and the floor are one-sided least-squares penalties with stated standard deviations
+(``bone_length_std``, ``hinge_std``, ``floor_std``). Why not penalties for the bones too: a
+stiff penalty admits only short steps along the curved set of poses that keep their lengths
+(measured: 100 iterations did not converge where the retraction takes 20), and a soft one
+stretches them. Bone lengths need the segment itself as the unknown (K coefficients cannot
+keep 170 lengths), under the probabilistic PCA prior
+(:mod:`bayesmotion.inference.segment_prior`), as ``casadi_ipopt``'s segment formulation;
+``formulation=auto`` takes it then. results.json reports the largest violation of each
+constraint, to compare with IPOPT's exact ones.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import Counter
+from dataclasses import dataclass
+from enum import Enum
+from typing import ClassVar, Optional
+
+import numpy as np
+
+from bayesmotion import ConfigError, PluginConfig, hookimpl, items, number
+from bayesmotion.inference.gauss_newton import Options
+from bayesmotion.inference.gauss_newton_starts import Plan, make_plan, solve_from_starts
+from bayesmotion.inference.kinematic_constraints import (
+    CONSTRAINT_KINDS,
+    LearntConstraints,
+    PenaltyWeights,
+    constraint_violations,
+    learn_constraints,
+)
+from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
+from bayesmotion.inference.segment_prior import subspace_residual_std
+from bayesmotion.inference.solver_starts import moment_matched
+from bayesmotion.interfaces import Observation, ObservationBatch, Prior, Solution, Solver
+from bayesmotion.progress import progress_bar
+from bayesmotion.segments.cutting import SegmentLayout
+
+log = logging.getLogger(__name__)
+
+
+class StartName(str, Enum):
+    """The kinds of starting point (module docstring)."""
+
+    prior_mean = "prior_mean"
+    closed_form = "closed_form"
+    mirrored = "mirrored"
+    warm = "warm"
+
+
+class Formulation(str, Enum):
+    """``coefficients``: the prior's K coefficients (Eq. 7 as printed); ``segment``: the
+    whole segment under the probabilistic PCA prior; ``auto``: segment with bone lengths."""
+
+    auto = "auto"
+    coefficients = "coefficients"
+    segment = "segment"
+
+
+@dataclass
+class GaussNewtonConfig(PluginConfig):
+    # Starting points, in this order (module docstring).
+    starts: list[StartName] = items(lambda: list(StartName), max_items=8)
+    # With the caller's own start (solve(..., initial=...): an interactive session's last
+    # solution), only these starts are tried besides it: re-solving after a click stays
+    # near the solution the user is correcting.
+    starts_with_initial: list[StartName] = items(list, max_items=8)
+    # Constraints, any of bone_lengths, hinges, floor (learnt from the training segments).
+    constraints: list[str] = items(list, max_items=8)
+    formulation: Formulation = Formulation.auto
+    # Per-dimension residual std (metres) of the segment formulation; None: from training.
+    residual_std: Optional[float] = number(None, gt=0, le=1e3)
+    # Standard deviations of the penalties: a bone off its length (metres; only sticks
+    # that close a cycle, the others are held exactly), a hinge bent the wrong way (its
+    # value over the typical one, about the sine of the bend), a foot below the floor (m).
+    bone_length_std: float = number(1e-3, gt=0, le=1e3)
+    hinge_std: float = number(1e-3, gt=0, le=1e3)
+    floor_std: float = number(1e-3, gt=0, le=1e3)
+    # The floor: this percentile of the training foot heights, minus a margin (metres).
+    floor_percentile: float = number(0.5, ge=0, le=100)
+    floor_margin: float = number(0.0, ge=-10, le=10)
+    # Converged when a step's predicted decrease is below tolerance * max(1, |E|) (in
+    # nats: 1e-9 of an energy of 500 is 5e-7). On linear Gaussian observations it meets
+    # closed_form to ~1e-10 relative in the coefficients.
+    tolerance: float = number(1e-9, gt=0, le=1)
+    max_iterations: int = number(200, ge=1, le=1_000_000)
+    # The time budget per segment (seconds); segments still running when a batch's budget
+    # (this times its segments) is spent are reported as not converged. None: no budget.
+    max_seconds: Optional[float] = number(None, gt=0, le=1e6)
+    # After prune_after iterations, drop starts more than prune_margin above the best
+    # energy of their segment (0: never prune).
+    prune_after: int = number(5, ge=0, le=1_000_000)
+    prune_margin: float = number(50.0, gt=0, le=1e12)
+    # Segments solved together (memory: a segment's start holds L blocks of (3M)^2).
+    batch_size: int = number(64, ge=1, le=1_000_000)
+    # A prior with several Gaussian components: one problem per component, Laplace-
+    # weighted (components), or the mixture's own energy (energy).
+    mixture: MixtureStrategy = MixtureStrategy.components
+
+
+class GaussNewtonSolver(Solver):
+    """Batched Levenberg-Marquardt on Eq. 7 with multiple starts and pruning."""
+
+    name: ClassVar[str] = "gauss_newton"
+    Config: ClassVar[type] = GaussNewtonConfig
+    capabilities: ClassVar[frozenset[str]] = frozenset(
+        {"iterative", "multi_start", "batched", "constraints", "warm_start"})
+    requires: ClassVar[dict] = {"observation": frozenset({"gradient"})}
+
+    def __init__(self, config: GaussNewtonConfig | None = None) -> None:
+        super().__init__(config)
+        self.learnt_: LearntConstraints | None = None
+        self.train_: np.ndarray | None = None
+
+    # ---------------------------------------------------------------- config
+    def _check_config(self) -> None:
+        cfg = self.config
+        unknown = [c for c in cfg.constraints if c not in CONSTRAINT_KINDS]
+        if unknown:
+            raise ConfigError("solver.constraints", f"unknown constraint(s) {unknown}; "
+                                                    f"choose from {list(CONSTRAINT_KINDS)}")
+        try:
+            [StartName(s) for s in [*cfg.starts, *cfg.starts_with_initial]]
+            Formulation(cfg.formulation)
+        except ValueError as error:
+            raise ConfigError("solver", str(error)) from None
+        if not cfg.starts:
+            raise ConfigError("solver.starts", "needs at least one start; the starts are "
+                                               f"{', '.join(s.value for s in StartName)}")
+        strategy(cfg.mixture)
+
+    def prepare(self, train: np.ndarray, layout: SegmentLayout) -> None:
+        """Learn the constraints (bone lengths, hinge signs, floor) and keep the training
+        segments for the segment formulation's residual std."""
+        self._check_config()
+        train = np.asarray(train, dtype=np.float64)
+        train = train[np.all(np.isfinite(train), axis=1)]
+        if len(train) < 2:
+            raise ConfigError("solver", f"gauss_newton needs at least 2 complete training "
+                                        f"segments, got {len(train)}")
+        self.train_ = train
+        self.learnt_ = learn_constraints(train, layout, float(self.config.floor_percentile))
+
+    def _used(self, layout: SegmentLayout) -> list[str]:
+        wanted = list(dict.fromkeys(self.config.constraints))
+        if not wanted:
+            return []
+        if self.learnt_ is None:
+            raise ConfigError("solver.constraints",
+                              f"constraints {wanted} are learnt from the training data: call "
+                              f"prepare(train, layout) before solve, or set constraints=[]")
+        if self.learnt_.marker_names != layout.marker_names:
+            raise ConfigError("solver.constraints", "prepare() saw other markers than the "
+                                                    "segments being solved")
+        learnt = self.learnt_
+        available = {"bone_lengths": bool(layout.sticks) and learnt.bone_lengths is not None,
+                     "hinges": bool(learnt.enabled_hinges), "floor": learnt.floor is not None}
+        return [kind for kind in wanted if available[kind]]
+
+    def _plan(self, prior: Prior, observation: Observation, batch: ObservationBatch,
+              layout: SegmentLayout) -> Plan:
+        cfg = self.config
+        used = self._used(layout)
+        chosen = Formulation(cfg.formulation)
+        segment_space = (chosen is Formulation.segment or
+                         (chosen is Formulation.auto and "bone_lengths" in used))
+        residual = None
+        if segment_space:
+            if cfg.residual_std is not None:
+                residual = float(cfg.residual_std)
+            elif self.train_ is not None:
+                residual = subspace_residual_std(self.train_, prior)
+            else:
+                raise ConfigError("solver.residual_std", "the segment formulation needs the "
+                                  "training data (prepare) or solver.residual_std")
+        weights = PenaltyWeights(float(cfg.bone_length_std), float(cfg.hinge_std),
+                                 float(cfg.floor_std))
+        return make_plan(prior, observation, batch, layout, self.learnt_, used, weights,
+                         float(cfg.floor_margin), segment_space, residual)
+
+    # ---------------------------------------------------------------- solving
+    def solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
+              layout: SegmentLayout, initial: np.ndarray | None = None) -> Solution:
+        """Every segment of ``batch`` from every start; ``initial (N, K)``: the caller's
+        own start per segment (e.g. its last solution), tried with the others."""
+        self._check_config()
+        batch.validate()
+        if initial is not None:
+            initial = np.asarray(initial, dtype=np.float64)
+            if initial.shape != (len(batch), prior.n_components) or \
+                    not np.all(np.isfinite(initial)):
+                raise ValueError(f"initial must be finite coefficients ({len(batch)}, "
+                                 f"{prior.n_components}), got shape {initial.shape}")
+        return solve_with_mixture(lambda p: self._solve(p, observation, batch, layout, initial),
+                                  self.config.mixture, prior, observation, batch, layout)
+
+    def _solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
+               layout: SegmentLayout, initial: np.ndarray | None) -> Solution:
+        started = time.perf_counter()
+        cfg = self.config
+        plan = self._plan(prior, observation, batch, layout)
+        n = len(batch)
+        # The framework's name for the closed-form start is the estimate it is.
+        names = [StartName(s).value.replace("closed_form", "linear_gaussian") for s in
+                 (cfg.starts if initial is None else cfg.starts_with_initial)]
+        options = Options(int(cfg.max_iterations), float(cfg.tolerance), 1e-8, None,
+                          int(cfg.prune_after), float(cfg.prune_margin))
+        with progress_bar(total=n, desc="gauss_newton", unit="segment") as bar:
+            found = solve_from_starts(plan, prior, observation, batch, layout,
+                                      list(dict.fromkeys(names)), options, cfg.max_seconds,
+                                      initial, int(cfg.batch_size), 1, bar.update)
+        best_energy, converged = found.energy[:, 0], found.converged[:, 0]
+        segments = plan.to_segments(prior, found.theta[:, 0])
+        missing = ~np.isfinite(best_energy)
+        if missing.any():
+            log.warning("gauss_newton: %d segment(s) ended at a non-finite energy from every "
+                        "start; the prior mean is returned", int(missing.sum()))
+            matched = moment_matched(prior)
+            mean = np.zeros(prior.n_components) if matched is None else matched[0]
+            segments[missing] = prior.decode(mean[None])
+        coeffs = prior.encode(segments)
+        if not plan.segment_space:      # the coefficients themselves, not re-encoded
+            coeffs = np.where(missing[:, None], coeffs, found.theta[:, 0])
+        elapsed = time.perf_counter() - started
+        failures = int(n - converged.sum())
+        if failures:
+            log.warning("gauss_newton: %d of %d segment(s) did not converge%s", failures, n,
+                        " (out of time)" if found.out_of_time else "")
+        won = [row[0] for row in found.start]
+        info = {
+            "formulation": "segment" if plan.segment_space else "coefficients",
+            "constraints": plan.used,
+            "starts_tried": int(found.tally["tried"]),
+            "starts_pruned": int(found.tally["pruned"]),
+            "start_won": dict(Counter(won)),
+            "iterations_total": int(found.iterations.sum()),
+            "failures": failures,
+            "out_of_time": bool(found.out_of_time),
+            "segments": n,
+            "seconds": elapsed,
+            "seconds_per_segment": elapsed / max(n, 1),
+            "per_segment": {"iterations": found.iterations.tolist(),
+                            "seconds": [float(s) for s in found.seconds],
+                            "converged": converged.tolist(),
+                            "start": won,
+                            "energy": [float(e) if np.isfinite(e) else None
+                                       for e in best_energy]},
+        }
+        if plan.used:
+            info["constraint_violations"] = constraint_violations(
+                layout.unflatten(segments), self.learnt_, plan.used, float(cfg.floor_margin))
+        log.info("gauss_newton: %d segment(s), %d starts (%d pruned), %d iterations, %d not "
+                 "converged, %.3g s", n, found.tally["tried"], found.tally["pruned"],
+                 found.iterations.sum(), failures, elapsed)
+        return Solution(coeffs, {}, converged, info,
+                        segments if plan.segment_space else None)
+
+
+@hookimpl
+def bayesmotion_plugins() -> list[type]:
+    return [GaussNewtonSolver]
