@@ -151,6 +151,7 @@ class SpringsObservation(Observation):
     def __init__(self, config=None) -> None:
         super().__init__(config)
         self._springs: list[Spring] | None = None
+        self._given = False          # springs set by set_springs() replace file and drawing
 
     def set_springs(self, springs: list[Spring]) -> None:
         """Use these springs from now on instead of the file's or drawn ones (an
@@ -231,7 +232,7 @@ class SpringsObservation(Observation):
     def observe(self, test: SegmentSet, rng: np.random.Generator,
                 frames: Mapping[str, int]) -> ObservationBatch:
         """The file's springs on the test segments (drawn ones without a file)."""
-        if not self.config.path and not getattr(self, "_given", False):
+        if not self.config.path and not self._given:
             return self.simulate(test.segments, test.layout, rng)
         layout = test.layout
         springs = self.springs()

@@ -297,3 +297,37 @@ def test_plugin_declarations_and_config_errors():
         solver(starts=["random"]).prepare(train, layout)
     with pytest.raises(ConfigError, match="solver.tolerance"):
         solver(tolerance=0.0).prepare(train, layout)
+
+
+class _NoJacobian(OrthographicObservation):
+    """Markers seen through a CasADi form only: no matrix, no Jacobian, so no Gauss-Newton."""
+
+    capabilities = frozenset({"casadi", "gaussian_noise"})
+
+    def casadi_predict(self, segment, layout):
+        import casadi
+
+        return casadi.DM(OrthographicObservation.matrix(self, layout)) @ segment
+
+
+def test_the_gauss_newton_start_gives_way_where_it_cannot_apply(walk20):
+    observation = _NoJacobian(OrthographicConfig(plugin="orthographic", noise_std=0.005))
+    s = solver(constraints=[], hessian="exact")     # auto: limited memory, not linear
+    s.prepare(walk20.train.segments, walk20.layout)
+    solution = s.solve(walk20.prior, observation, walk20.batch, walk20.layout)
+    assert "no Jacobian" in solution.info["constraints_skipped"]["start gauss_newton"]
+    assert solution.info["starts"] == ["prior_mean"]
+    assert solution.converged.all()
+    np.testing.assert_allclose(solution.coeffs, walk20.closed_form(), rtol=AGREEMENT,
+                               atol=AGREEMENT * np.abs(walk20.closed_form()).max())
+
+
+def test_the_hessian_is_exact_for_linear_models_and_limited_memory_otherwise():
+    from bayesmotion.plugins.casadi_ipopt.solver import hessian_choice
+
+    linear = OrthographicObservation(OrthographicConfig(plugin="orthographic"))
+    assert hessian_choice("auto", linear) == "exact"
+    assert hessian_choice("auto", _NoJacobian(OrthographicConfig(plugin="orthographic"))) \
+        == "limited_memory"
+    assert hessian_choice("exact", _NoJacobian(OrthographicConfig(plugin="orthographic"))) \
+        == "exact"

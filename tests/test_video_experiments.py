@@ -14,7 +14,7 @@ from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSourc
 
 from conftest import user_video
 
-FAST = ["solver.max_starts=2", "segments.augment_angles_deg=[0]"]
+FAST = ["segments.augment_angles_deg=[0]"]
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ defaults:
   - override /observation: edge_sensors
   - override /renderer: analytic_blur
   - override /video_renderer: pyrender
-  - override /solver: scipy
+  - override /solver: gauss_newton
 
 video:
   source: file

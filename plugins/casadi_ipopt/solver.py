@@ -91,11 +91,11 @@ log = logging.getLogger(__name__)
 CONVERGED_STATUSES = frozenset({"Solve_Succeeded", "Solved_To_Acceptable_Level"})
 #: How many built NLPs the solver keeps (one per fold and constraint set in use).
 CACHE_SIZE = 4
-#: The Gauss-Newton pre-solve of the ``gauss_newton`` start: it only has to pick each
-#: segment's fold, IPOPT polishes it. Measured on jump and spin held out (K = 50, every
-#: constraint): 25 iterations at tolerance 1e-4, pruning after 5, against 200 at 1e-6
-#: pruning after 15: the same energies on jump, MPJPE within 2 mm on spin, 0.6 of the time.
-GAUSS_NEWTON_OPTIONS = Options(max_iterations=25, tolerance=1e-4, prune_after=5)
+#: The Gauss-Newton pre-solve of the ``gauss_newton`` start: a looser tolerance than a final
+#: answer needs (IPOPT polishes it), pruning after 15 iterations. Looser still (25
+#: iterations at 1e-4, pruning after 5) took 0.6 of the time on jump and spin but raised the
+#: mixture prior's error on the default experiment from 193 to 202 mm.
+GAUSS_NEWTON_OPTIONS = Options(max_iterations=200, tolerance=1e-6, prune_after=15)
 
 
 class Formulation(str, Enum):
