@@ -19,7 +19,7 @@ import numpy as np
 
 from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.interfaces import ObservationContext
-from bayesmotion.pipeline.session import Session
+from bayesmotion import Session
 from bayesmotion.plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.plugins.edge_sensors import EdgeSensorsConfig, EdgeSensorsObservation

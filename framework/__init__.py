@@ -64,6 +64,9 @@ _PUBLIC = {
     "ImageCamera": "bayesmotion.imaging.camera",
     "camera_axes": "bayesmotion.imaging.camera",
     "projection_matrix": "bayesmotion.imaging.camera",
+    # -- an interactive estimate: springs change, the touched segments re-solve
+    "Session": "bayesmotion.pipeline.session",
+    "SessionUpdate": "bayesmotion.pipeline.session",
     # Errors a plugin raises for what a user got wrong.
     "BayesmotionError": "bayesmotion.errors",
     "ConfigError": "bayesmotion.errors",

@@ -46,7 +46,7 @@ class SpringModel(Protocol):
 
 
 @dataclass(frozen=True)
-class Update:
+class SessionUpdate:
     """What one change did: ``segments`` re-solved (indices into :attr:`Session.segments`),
     ``frames`` of the track that moved, and the ``seconds`` it took."""
 
@@ -151,7 +151,7 @@ class Session:
             (frames[None, :] < starts[:, None] + self.layout.n_frames)
         return np.flatnonzero(inside.any(axis=1))
 
-    def update_springs(self, changed: Iterable = (), removed: Iterable = ()) -> Update:
+    def update_springs(self, changed: Iterable = (), removed: Iterable = ()) -> SessionUpdate:
         """Add or move springs (``changed``: a spring replaces any on the same sequence,
         frame and marker) and remove others (``removed``: springs, or ``(frame, marker)``
         pairs); re-solve the segments containing their frames, from their last solution,
@@ -185,7 +185,7 @@ class Session:
         seconds = time.perf_counter() - started
         log.debug("session: %d spring change(s), %d segment(s) re-solved, %d frame(s) "
                   "moved, %.3f s", len(changed) + len(drop), len(rows), len(moved), seconds)
-        return Update(rows, moved, seconds)
+        return SessionUpdate(rows, moved, seconds)
 
     def _check(self, spring: Any) -> None:
         """Refuse a spring this clip cannot hold, before anything changes."""
