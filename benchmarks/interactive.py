@@ -24,11 +24,11 @@ import time
 
 import numpy as np
 
+from bayesmotion import Session
 from bayesmotion.data.clip import Clip
 from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.inference.composite_observation import CompositeObservation
 from bayesmotion.interfaces import ObservationContext
-from bayesmotion import Session
 from bayesmotion.plugin_manager import discover
 from bayesmotion.plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource

@@ -17,9 +17,9 @@ import argparse
 
 import numpy as np
 
+from bayesmotion import Session
 from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.interfaces import ObservationContext
-from bayesmotion import Session
 from bayesmotion.plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.plugins.edge_sensors import EdgeSensorsConfig, EdgeSensorsObservation
