@@ -52,6 +52,7 @@ from bayesmotion.inference.kinematic_constraints import (
     CONSTRAINT_KINDS,
     LearntConstraints,
     PenaltyWeights,
+    constraint_plan,
     constraint_violations,
     learn_constraints,
 )
@@ -137,6 +138,7 @@ class GaussNewtonSolver(Solver):
         super().__init__(config)
         self.learnt_: LearntConstraints | None = None
         self.train_: np.ndarray | None = None
+        self.skipped_: dict[str, str] = {}      # constraints asked for but not usable, why
 
     # ---------------------------------------------------------------- config
     def _check_config(self) -> None:
@@ -167,26 +169,10 @@ class GaussNewtonSolver(Solver):
         self.train_ = train
         self.learnt_ = learn_constraints(train, layout, float(self.config.floor_percentile))
 
-    def _used(self, layout: SegmentLayout) -> list[str]:
-        wanted = list(dict.fromkeys(self.config.constraints))
-        if not wanted:
-            return []
-        if self.learnt_ is None:
-            raise ConfigError("solver.constraints",
-                              f"constraints {wanted} are learnt from the training data: call "
-                              f"prepare(train, layout) before solve, or set constraints=[]")
-        if self.learnt_.marker_names != layout.marker_names:
-            raise ConfigError("solver.constraints", "prepare() saw other markers than the "
-                                                    "segments being solved")
-        learnt = self.learnt_
-        available = {"bone_lengths": bool(layout.sticks) and learnt.bone_lengths is not None,
-                     "hinges": bool(learnt.enabled_hinges), "floor": learnt.floor is not None}
-        return [kind for kind in wanted if available[kind]]
-
     def _plan(self, prior: Prior, observation: Observation, batch: ObservationBatch,
               layout: SegmentLayout) -> Plan:
         cfg = self.config
-        used = self._used(layout)
+        used, self.skipped_ = constraint_plan(list(cfg.constraints), self.learnt_, layout)
         chosen = Formulation(cfg.formulation)
         segment_space = (chosen is Formulation.segment or
                          (chosen is Formulation.auto and "bone_lengths" in used))
@@ -256,6 +242,7 @@ class GaussNewtonSolver(Solver):
         info = {
             "formulation": "segment" if plan.segment_space else "coefficients",
             "constraints": plan.used,
+            "constraints_skipped": dict(self.skipped_),
             "starts_tried": int(found.tally["tried"]),
             "starts_pruned": int(found.tally["pruned"]),
             "start_won": dict(Counter(won)),

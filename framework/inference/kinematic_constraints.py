@@ -364,3 +364,39 @@ def project_bone_lengths(frames: np.ndarray, lengths: np.ndarray,
         direction = np.where(norm > 0, bone / np.where(norm > 0, norm, 1.0), 0.0)
         new[..., child, :] = new[..., parent, :] + lengths[index] * direction
     return new
+
+
+def constraint_plan(wanted: list[str], learnt: LearntConstraints | None,
+                    layout: SegmentLayout) -> tuple[list[str], dict[str, str]]:
+    """The constraint kinds of ``wanted`` that ``learnt`` can serve on ``layout``, and why
+    the others (and any learnt piece of them, such as one hinge) are not used.
+
+    A :class:`~bayesmotion.errors.ConfigError` names ``solver.constraints`` where nothing
+    was learnt (``prepare`` not called) or it was learnt on other markers.
+    """
+    from bayesmotion.errors import ConfigError
+
+    wanted = list(dict.fromkeys(wanted))
+    if not wanted:
+        return [], {}
+    if learnt is None:
+        raise ConfigError("solver.constraints",
+                          f"constraints {wanted} are learnt from the training data: call "
+                          f"prepare(train, layout) before solve, or set constraints=[]")
+    if learnt.marker_names != layout.marker_names:
+        raise ConfigError("solver.constraints", "prepare() saw other markers than the "
+                                                "segments being solved")
+    prefixes = {"bone_lengths": "bone_lengths", "hinges": "hinge", "floor": "floor"}
+    skipped = {key: why for key, why in learnt.skipped.items()
+               if any(key.startswith(prefixes[kind]) for kind in wanted)}
+    used = []
+    for kind in wanted:
+        if kind == "bone_lengths" and (not layout.sticks or learnt.bone_lengths is None):
+            skipped.setdefault("bone_lengths", "the marker set has no sticks")
+        elif kind == "hinges" and not learnt.enabled_hinges:
+            skipped.setdefault("hinges", "no hinge has a consistent training sign")
+        elif kind == "floor" and learnt.floor is None:
+            skipped.setdefault("floor", "no floor was learnt")
+        else:
+            used.append(kind)
+    return used, skipped

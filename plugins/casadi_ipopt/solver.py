@@ -62,7 +62,7 @@ from bayesmotion.inference.forms import observation_casadi_predict, prior_casadi
 from bayesmotion.inference.gauss_newton import Options
 from bayesmotion.inference.gauss_newton_starts import START_KINDS as GAUSS_NEWTON_STARTS
 from bayesmotion.inference.gauss_newton_starts import make_plan, solve_from_starts
-from bayesmotion.inference.kinematic_constraints import PenaltyWeights
+from bayesmotion.inference.kinematic_constraints import PenaltyWeights, constraint_plan
 from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
 from bayesmotion.inference.segment_prior import subspace_residual_std
 from bayesmotion.interfaces import (
@@ -325,30 +325,7 @@ class CasadiIpoptSolver(Solver):
     # ---------------------------------------------------------------- building
     def _constraint_plan(self, layout: SegmentLayout) -> tuple[list[str], dict[str, str]]:
         """The constraint kinds that will be used, and why the others are not."""
-        wanted = list(self.config.constraints)
-        if not wanted:
-            return [], {}
-        if self.learnt_ is None:
-            raise ConfigError("solver.constraints",
-                              f"constraints {wanted} are learnt from the training data: call "
-                              f"prepare(train, layout) before solve, or set constraints=[]")
-        if self.learnt_.marker_names != layout.marker_names:
-            raise ConfigError("solver.constraints", "prepare() saw other markers than the "
-                                                    "segments being solved")
-        prefixes = {"bone_lengths": "bone_lengths", "hinges": "hinge", "floor": "floor"}
-        skipped = {key: why for key, why in self.learnt_.skipped.items()
-                   if any(key.startswith(prefixes[kind]) for kind in wanted)}
-        used = []
-        for kind in wanted:
-            if kind == "bone_lengths" and (not layout.sticks or self.learnt_.bone_lengths is None):
-                skipped.setdefault("bone_lengths", "the marker set has no sticks")
-            elif kind == "hinges" and not self.learnt_.enabled_hinges:
-                skipped.setdefault("hinges", "no hinge has a consistent training sign")
-            elif kind == "floor" and self.learnt_.floor is None:
-                skipped.setdefault("floor", "no floor was learnt")
-            else:
-                used.append(kind)
-        return used, skipped
+        return constraint_plan(list(self.config.constraints), self.learnt_, layout)
 
     def _check_degrees_of_freedom(self, prior: Prior, layout: SegmentLayout,
                                   used: list[str]) -> None:
