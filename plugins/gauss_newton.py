@@ -22,13 +22,13 @@ default): most mirrored folds are hopeless after a few steps.
 Constraints (``constraints``: bone_lengths, hinges, floor) are learnt from the training
 segments as the constrained solver's are, and enter as follows. Bone lengths are held
 exactly by a retraction: after every step each frame's bones along a spanning tree of the
-sticks are set to their training length, keeping their directions; sticks closing a cycle,
-hinges and the floor are one-sided least-squares penalties with stated standard deviations
-(``bone_length_std``, ``hinge_std``, ``floor_std``). Why not penalties for the bones too: a
-stiff penalty admits only short steps along the curved set of poses that keep their lengths
-(measured: 100 iterations did not converge where the retraction takes 20), and a soft one
-stretches them. Bone lengths need the segment itself as the unknown (K coefficients cannot
-keep 170 lengths), under the probabilistic PCA prior
+sticks are set to their training length, keeping their directions (a stick that closes a
+cycle keeps a least-squares penalty, ``bone_length_std``). Hinges and the floor are one-sided
+penalties with stated standard deviations (``hinge_std``, ``floor_std``). Why not a penalty
+for the bones too: a stiff one admits only short steps along the curved set of poses that
+keep their lengths (measured on jump: 320 iterations did not converge where the retraction
+converges within 40), and a soft one stretches them. Bone lengths need the segment itself
+as the unknown (K coefficients cannot keep 170 lengths), under the probabilistic PCA prior
 (:mod:`bayesmotion.inference.segment_prior`), as ``casadi_ipopt``'s segment formulation;
 ``formulation=auto`` takes it then. results.json reports the largest violation of each
 constraint, to compare with IPOPT's exact ones.
@@ -108,7 +108,7 @@ class GaussNewtonConfig(PluginConfig):
     floor_margin: float = number(0.0, ge=-10, le=10)
     # Converged when a step's predicted decrease is below tolerance * max(1, |E|) (in
     # nats: 1e-9 of an energy of 500 is 5e-7). On linear Gaussian observations it meets
-    # closed_form to ~1e-10 relative in the coefficients.
+    # closed_form to ~2e-11 relative in the coefficients.
     tolerance: float = number(1e-9, gt=0, le=1)
     max_iterations: int = number(200, ge=1, le=1_000_000)
     # The time budget per segment (seconds); segments still running when a batch's budget

@@ -36,7 +36,7 @@ from bayesmotion.plugins.springs import SpringsConfig, SpringsObservation
 from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 
 # The promise: on linear Gaussian observations gauss_newton equals closed_form to
-# 1e-8 relative (measured with the default tolerance: ~1e-10).
+# 1e-8 relative (measured with the defaults: 2e-11; 2e-14 for the mixture).
 AGREEMENT = 1e-8
 EVERY_CONSTRAINT = ["bone_lengths", "hinges", "floor"]
 

@@ -39,10 +39,13 @@ def composed(prior: str, observation: str, solver: str):
     renderer = fitting_renderer(REGISTRY, observation_cls)
     # An image observation sees the test clip drawn by the built-in OpenGL renderer.
     video = ["video_renderer=pyrender"] if "images" in observation_cls.capabilities else []
-    # IPOPT's exact Hessian of the edge sensors' erf expressions costs ~0.5 s an iteration:
-    # one start and no constraints keep that combination's check short.
+    # IPOPT's exact Hessian of the edge sensors' erf expressions costs ~0.5 s an iteration,
+    # and its limited-memory one (the default there) needs hundreds from the prior mean at
+    # tolerance 1e-10: one start, no constraints and the exact Hessian keep that
+    # combination's check short (34 s with the limited-memory one).
     if "images" in observation_cls.capabilities and solver == "casadi_ipopt":
-        video += ["solver.starts=[prior_mean]", "solver.constraints=[]"]
+        video += ["solver.starts=[prior_mean]", "solver.constraints=[]",
+                  "solver.hessian=exact"]
     overrides = [f"prior={prior}", f"observation={observation}", f"solver={solver}", *SMALL,
                  *([f"renderer={renderer}"] if renderer else []), *video,
                  *OPTIONS["prior"].get(prior, []),

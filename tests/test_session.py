@@ -17,7 +17,7 @@ from bayesmotion.plugins.springs import Spring, SpringsConfig, SpringsObservatio
 from bayesmotion.segments.cutting import augment_by_rotation, cut_segments
 
 # Markers and springs are linear Gaussian: the minimum is unique, and gauss_newton meets it
-# to ~1e-10 relative from any start, so an incremental update equals a fresh solve.
+# to ~2e-11 relative from any start, so an incremental update equals a fresh solve.
 AGREEMENT = 1e-8
 
 

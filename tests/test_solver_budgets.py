@@ -45,13 +45,19 @@ def solve(problem, name: str, **options):
     return solver.solve(prior, observation, batch, test.layout)
 
 
+@pytest.fixture(scope="module")
+def unlimited(problem):
+    """Each solver's solve without a budget, once for the tests below."""
+    return {name: solve(problem, name) for name in ITERATIVE}
+
+
 def test_every_iterative_solver_is_covered():
     assert set(ITERATIVE) == set(OPTIONS)
 
 
 @pytest.mark.parametrize("name", ITERATIVE)
-def test_results_report_each_segment(problem, name):
-    solution = solve(problem, name)
+def test_results_report_each_segment(problem, unlimited, name):
+    solution = unlimited[name]
     report = solution.info["per_segment"]
     n = len(problem[4])
     assert {"iterations", "seconds", "converged", "start"} <= set(report)
@@ -61,11 +67,11 @@ def test_results_report_each_segment(problem, name):
 
 
 @pytest.mark.parametrize("name", ITERATIVE)
-def test_a_spent_budget_stops_and_is_reported(problem, name):
+def test_a_spent_budget_stops_and_is_reported(problem, unlimited, name):
     solution = solve(problem, name, max_seconds=1e-4)
     report = solution.info["per_segment"]
     assert not all(report["converged"])
     assert np.all(np.isfinite(solution.coeffs))
     # Stopped early: far fewer iterations than the solve without a budget.
-    unlimited = solve(problem, name).info["per_segment"]["iterations"]
-    assert np.sum(report["iterations"]) < 0.5 * np.sum(unlimited)
+    full = unlimited[name].info["per_segment"]["iterations"]
+    assert np.sum(report["iterations"]) < 0.5 * np.sum(full)
