@@ -177,6 +177,11 @@ class GaussNewtonSolver(Solver):
         segment_space = (chosen is Formulation.segment or
                          (chosen is Formulation.auto and "bone_lengths" in used))
         residual = None
+        if segment_space and "gaussian" not in prior.capabilities:
+            raise ConfigError("solver.mixture", f"the segment formulation (bone lengths) "
+                                                f"solves one Gaussian at a time; prior "
+                                                f"'{prior.name}' is a mixture: use "
+                                                f"solver.mixture=components")
         if segment_space:
             if cfg.residual_std is not None:
                 residual = float(cfg.residual_std)

@@ -281,3 +281,11 @@ def test_constraints_need_prepare_and_initial_needs_its_shape(walk):
                                                    walk.layout)
     with pytest.raises(ValueError, match="initial"):
         walk.solve(solver(), initial=np.zeros((1, 3)))
+
+
+def test_bone_lengths_with_a_mixtures_own_energy_are_refused_naming_the_key(clips):
+    mixture = Fold(clips, ["walk"], 0, GmmPrior(GmmConfig(plugin="gmm", n_components=12,
+                                                          mixture_components=2)))
+    with pytest.raises(ConfigError) as refused:
+        mixture.solve(solver(constraints=["bone_lengths"], mixture="energy"))
+    assert refused.value.key == "solver.mixture"
