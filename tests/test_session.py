@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from bayesmotion.errors import ObservationError
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.interfaces import ObservationContext
 from bayesmotion.pipeline.session import Session
 from bayesmotion.plugins.closed_form import ClosedFormSolver
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
@@ -105,3 +107,26 @@ def test_a_bad_spring_is_refused_and_changes_nothing(pieces, bad, message):
     with pytest.raises(KeyError, match="no spring on frame 7"):
         live.update_springs(removed=[(7, "left_hand")])
     assert live.springs == springs
+
+
+def test_springs_in_pixels_are_placed_through_the_video_camera(pieces):
+    """The same clicks in pixels of the video's camera and in image-plane metres give the
+    same estimate: the session binds the springs model to the camera."""
+    clip, prior = pieces
+    camera = ImageCamera.framing(clip.markers, 0.0, 320, 240)
+    metres = [spring(clip, t, "left_hand") for t in (2, 31, 60)]
+    pixels = []
+    for s in metres:
+        u, v = camera.to_pixels(clip.markers[s.frame, clip.marker_names.index(s.marker)])
+        pixels.append(Spring(s.sequence, s.frame, s.marker, float(u), float(v),
+                             s.std * camera.pixels_per_metre, 0))
+    plain = session(pieces, springs=metres)
+    plain.solve_all()
+    model = SpringsObservation(SpringsConfig(plugin="springs", units="pixels"))
+    clicked = Session(prior, OrthographicObservation(OrthographicConfig(
+        plugin="orthographic", noise_std=0.02, missing_fraction=0.5)), model,
+        GaussNewtonSolver(GaussNewtonConfig(plugin="gauss_newton")), clip, pixels,
+        context=ObservationContext(camera=camera))
+    clicked.solve_all()
+    scale = np.abs(plain.estimates).max()
+    assert np.abs(clicked.estimates - plain.estimates).max() < 1e-6 * scale

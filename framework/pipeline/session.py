@@ -27,7 +27,14 @@ import numpy as np
 from bayesmotion.data.clip import Clip
 from bayesmotion.errors import ObservationError
 from bayesmotion.inference.composite_observation import CompositeObservation
-from bayesmotion.interfaces import Observation, ObservationBatch, Prior, Solution, Solver
+from bayesmotion.interfaces import (
+    Observation,
+    ObservationBatch,
+    ObservationContext,
+    Prior,
+    Solution,
+    Solver,
+)
 from bayesmotion.segments.cutting import SegmentSet, cut_segments
 from bayesmotion.segments.sequences import assemble_sequence
 
@@ -63,19 +70,24 @@ class Session:
     """One clip, its image observation, the user's springs, and the current estimate.
 
     ``clip`` gives the frames, markers and sticks (its markers are the truth where known,
-    NaN otherwise: they are not observed). ``observation`` is the image model, bound to the
-    clip's video; ``springs`` the springs model; ``solver`` a solver whose ``prepare`` has
-    been called where it needs one.
+    NaN otherwise: they are not observed). ``observation`` is the image model and
+    ``springs`` the springs model, both bound to ``context`` when it is given (the video's
+    frames, renderer and camera: springs in pixels need the camera), else already bound;
+    ``solver`` a solver whose ``prepare`` has been called where it needs one.
     """
 
     def __init__(self, prior: Prior, observation: Observation, springs: Observation,
                  solver: Solver, clip: Clip, initial_springs: Iterable = (),
-                 segment_length: int = 10, step: int = 5, seed: int = 0) -> None:
+                 segment_length: int = 10, step: int = 5, seed: int = 0,
+                 context: ObservationContext | None = None) -> None:
         if not isinstance(springs, SpringModel):
             raise TypeError(f"observation '{springs.name}' has no set_springs(): the session "
                             f"cannot change its point constraints")
         self.prior, self.observation, self.springs_model = prior, observation, springs
         self.solver, self.clip = solver, clip
+        if context is not None:     # the video's frames and camera (springs in pixels)
+            observation.bind(context)
+            springs.bind(context)
         self.segments: SegmentSet = cut_segments([clip], segment_length, step)
         if not len(self.segments):
             raise ObservationError(f"clip '{clip.name}' has {clip.n_frames} frames, fewer "
