@@ -49,15 +49,15 @@ from bayesmotion import ConfigError, PluginConfig, hookimpl, items, number
 from bayesmotion.inference.gauss_newton import Options
 from bayesmotion.inference.gauss_newton_starts import Plan, make_plan, solve_from_starts
 from bayesmotion.inference.kinematic_constraints import (
-    CONSTRAINT_KINDS,
     LearntConstraints,
     PenaltyWeights,
+    check_constraint_kinds,
     constraint_plan,
     constraint_violations,
     learn_constraints,
 )
 from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
-from bayesmotion.inference.segment_prior import subspace_residual_std
+from bayesmotion.inference.segment_prior import Formulation, residual_std_for
 from bayesmotion.inference.solver_starts import moment_matched
 from bayesmotion.interfaces import Observation, ObservationBatch, Prior, Solution, Solver
 from bayesmotion.progress import progress_bar
@@ -75,13 +75,10 @@ class StartName(str, Enum):
     warm = "warm"
 
 
-class Formulation(str, Enum):
-    """``coefficients``: the prior's K coefficients (Eq. 7 as printed); ``segment``: the
-    whole segment under the probabilistic PCA prior; ``auto``: segment with bone lengths."""
-
-    auto = "auto"
-    coefficients = "coefficients"
-    segment = "segment"
+#: The framework's names of the starts (its closed-form start is named for the estimate
+#: it is, a linear Gaussian posterior mean).
+_FRAMEWORK_START = {StartName.prior_mean: "prior_mean", StartName.closed_form: "linear_gaussian",
+                    StartName.mirrored: "mirrored", StartName.warm: "warm"}
 
 
 @dataclass
@@ -143,10 +140,7 @@ class GaussNewtonSolver(Solver):
     # ---------------------------------------------------------------- config
     def _check_config(self) -> None:
         cfg = self.config
-        unknown = [c for c in cfg.constraints if c not in CONSTRAINT_KINDS]
-        if unknown:
-            raise ConfigError("solver.constraints", f"unknown constraint(s) {unknown}; "
-                                                    f"choose from {list(CONSTRAINT_KINDS)}")
+        check_constraint_kinds(list(cfg.constraints))
         try:
             [StartName(s) for s in [*cfg.starts, *cfg.starts_with_initial]]
             Formulation(cfg.formulation)
@@ -173,23 +167,15 @@ class GaussNewtonSolver(Solver):
               layout: SegmentLayout) -> Plan:
         cfg = self.config
         used, self.skipped_ = constraint_plan(list(cfg.constraints), self.learnt_, layout)
-        chosen = Formulation(cfg.formulation)
-        segment_space = (chosen is Formulation.segment or
-                         (chosen is Formulation.auto and "bone_lengths" in used))
-        residual = None
+        segment_space = (Formulation(cfg.formulation).resolve(used)
+                         is Formulation.segment)
         if segment_space and "gaussian" not in prior.capabilities:
             raise ConfigError("solver.mixture", f"the segment formulation (bone lengths) "
                                                 f"solves one Gaussian at a time; prior "
                                                 f"'{prior.name}' is a mixture: use "
                                                 f"solver.mixture=components")
-        if segment_space:
-            if cfg.residual_std is not None:
-                residual = float(cfg.residual_std)
-            elif self.train_ is not None:
-                residual = subspace_residual_std(self.train_, prior)
-            else:
-                raise ConfigError("solver.residual_std", "the segment formulation needs the "
-                                  "training data (prepare) or solver.residual_std")
+        residual = (residual_std_for(cfg.residual_std, self.train_, prior) if segment_space
+                    else None)
         weights = PenaltyWeights(float(cfg.bone_length_std), float(cfg.hinge_std),
                                  float(cfg.floor_std))
         return make_plan(prior, observation, batch, layout, self.learnt_, used, weights,
@@ -217,11 +203,11 @@ class GaussNewtonSolver(Solver):
         cfg = self.config
         plan = self._plan(prior, observation, batch, layout)
         n = len(batch)
-        # The framework's name for the closed-form start is the estimate it is.
-        names = [StartName(s).value.replace("closed_form", "linear_gaussian") for s in
+        names = [_FRAMEWORK_START[StartName(s)] for s in
                  (cfg.starts if initial is None else cfg.starts_with_initial)]
-        options = Options(int(cfg.max_iterations), float(cfg.tolerance), 1e-8, None,
-                          int(cfg.prune_after), float(cfg.prune_margin))
+        options = Options(max_iterations=int(cfg.max_iterations),
+                          tolerance=float(cfg.tolerance), prune_after=int(cfg.prune_after),
+                          prune_margin=float(cfg.prune_margin))
         with progress_bar(total=n, desc="gauss_newton", unit="segment") as bar:
             found = solve_from_starts(plan, prior, observation, batch, layout,
                                       list(dict.fromkeys(names)), options, cfg.max_seconds,

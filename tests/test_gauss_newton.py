@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bayesmotion.errors import ConfigError
+from bayesmotion.errors import CapabilityError, ConfigError
 from bayesmotion.imaging.camera import ImageCamera
 from bayesmotion.inference.composite_observation import CompositeObservation
 from bayesmotion.inference.forms import observation_jacobian
@@ -22,7 +22,7 @@ from bayesmotion.inference.kinematic_constraints import (
 from bayesmotion.inference.least_squares_terms import ObservationTerms
 from bayesmotion.inference.numerics import numerical_gradient, numerical_jacobian
 from bayesmotion.inference.segment_prior import SegmentGaussian, subspace_residual_std
-from bayesmotion.interfaces import ObservationContext
+from bayesmotion.interfaces import ObservationBatch, ObservationContext
 from bayesmotion.plugins.analytic_blur import AnalyticBlurConfig, AnalyticBlurRenderer
 from bayesmotion.plugins.closed_form import ClosedFormSolver
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
@@ -289,3 +289,60 @@ def test_bone_lengths_with_a_mixtures_own_energy_are_refused_naming_the_key(clip
     with pytest.raises(ConfigError) as refused:
         mixture.solve(solver(constraints=["bone_lengths"], mixture="energy"))
     assert refused.value.key == "solver.mixture"
+
+
+class _JacobianOnly(OrthographicObservation):
+    """Markers through ``jacobian()`` alone (no matrix, no frame blocks): the general path."""
+
+    capabilities = frozenset({"gradient", "gaussian_noise"})
+
+    def jacobian(self, segments, layout):
+        return OrthographicObservation.matrix(self, layout)
+
+
+class _FrameDifferences(OrthographicObservation):
+    """Each marker's image motion from one frame to the next: rows that span two frames."""
+
+    capabilities = frozenset({"gradient", "gaussian_noise"})
+
+    def _difference_matrix(self, layout):
+        p = OrthographicObservation.matrix(self, layout)
+        per_frame = p.shape[0] // layout.n_frames
+        return p[per_frame:] - p[:-per_frame]
+
+    def predict(self, segments, layout):
+        return np.atleast_2d(segments) @ self._difference_matrix(layout).T
+
+    def noise_std(self, layout):
+        return np.full(self._difference_matrix(layout).shape[0], self.config.noise_std)
+
+    def jacobian(self, segments, layout):
+        return self._difference_matrix(layout)
+
+    def simulate(self, segments, layout, rng):
+        clean = self.predict(segments, layout)
+        values = clean + rng.normal(0.0, self.config.noise_std, clean.shape)
+        return ObservationBatch(values, np.ones(values.shape, dtype=bool))
+
+
+def test_a_model_with_only_a_jacobian_takes_the_general_path(fold):
+    plain = OrthographicObservation(OrthographicConfig(plugin="orthographic", noise_std=0.005))
+    general = _JacobianOnly(OrthographicConfig(plugin="orthographic", noise_std=0.005))
+    exact = ClosedFormSolver().solve(fold.prior, plain, fold.batch, fold.layout)
+    assert relative(fold.solve(solver(), general).coeffs, exact.coeffs) < AGREEMENT
+
+
+def test_a_model_coupling_frames_is_solved_on_coefficients_and_refused_on_segments(fold):
+    """Rows that span frames have no frame blocks: the coefficient formulation uses the full
+    Jacobian (checked against the normal equations), whole segments are refused."""
+    model = _FrameDifferences(OrthographicConfig(plugin="orthographic", noise_std=0.005))
+    batch = model.simulate(fold.test.segments, fold.layout, np.random.default_rng(6))
+    solution = fold.solve(solver(), model, batch)
+    design = model.jacobian(None, fold.layout) @ fold.prior.basis_
+    weight = 1.0 / 0.005 ** 2
+    offset = fold.prior.mean_ @ model.jacobian(None, fold.layout).T
+    hessian = np.diag(1.0 / fold.prior.variances_) + weight * design.T @ design
+    expected = np.linalg.solve(hessian, weight * design.T @ (batch.values - offset).T).T
+    assert relative(solution.coeffs, expected) < AGREEMENT
+    with pytest.raises(CapabilityError, match="couples frames"):
+        fold.solve(solver(formulation="segment", residual_std=0.03), model, batch)

@@ -44,10 +44,8 @@ MAX_DAMPING = 1e16
 
 class Problem(Protocol):
     """A batch of least-squares problems over ``theta (n, P)``; ``rows (n,)`` says which
-    segment of the batch each problem belongs to."""
-
-    def energy(self, theta: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """``(n,)``."""
+    segment of the batch each problem belongs to. :func:`minimise` linearises every trial
+    point (the energy comes with the curvature), so a problem needs no energy alone."""
 
     def linearise(self, theta: np.ndarray, rows: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -74,6 +72,10 @@ class CoefficientProblem:
         self.penalties = penalties
         k = prior.n_components
         self.basis_by_frame = prior.basis_.reshape(layout.n_frames, layout.n_markers * 3, k)
+        # A single Gaussian's curvature is its precision everywhere: found once, not at
+        # every step.
+        self.prior_precision = (prior_curvature(prior, np.zeros((1, k)))[0]
+                                if "gaussian" in prior.capabilities else None)
 
     def retract(self, theta: np.ndarray) -> np.ndarray:
         return theta
@@ -84,20 +86,13 @@ class CoefficientProblem:
             terms = terms + self.penalties.terms(segments, self.layout)
         return terms
 
-    def energy(self, theta: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        segments = self.prior.decode(theta)
-        data = self.observation.observation.energy(segments, self.batch.select(rows),
-                                                   self.layout)
-        if self.penalties is not None:
-            data = data + self.penalties.energy(segments, self.layout)
-        return self.prior.energy(theta) + data
-
     def linearise(self, theta, rows):
         terms = self._terms(self.prior.decode(theta), rows)
         energy = self.prior.energy(theta) + terms.energy
         gradient = prior_energy_gradient(self.prior, theta) + terms.gradient @ self.prior.basis_
-        curvature = prior_curvature(self.prior, theta) + terms.reduced_curvature(
-            self.basis_by_frame)
+        prior_part = (self.prior_precision if self.prior_precision is not None
+                      else prior_curvature(self.prior, theta))
+        curvature = prior_part + terms.reduced_curvature(self.basis_by_frame)
         return energy, gradient, curvature
 
     def step(self, gradient, curvature, damping):
@@ -126,12 +121,6 @@ class SegmentProblem:
         tangent leaves them to second order, and a stiff penalty would then allow only
         short steps along the curved set of admissible poses)."""
         return theta if self.retraction is None else self.retraction(theta)
-
-    def energy(self, theta, rows):
-        data = self.observation.observation.energy(theta, self.batch.select(rows), self.layout)
-        if self.penalties is not None:
-            data = data + self.penalties.energy(theta, self.layout)
-        return self.segment_prior.energy(theta) + data
 
     def linearise(self, theta, rows):
         terms = self.observation(theta, self.batch.select(rows))

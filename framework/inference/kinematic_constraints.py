@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bayesmotion.data.bones import bone_lengths
+from bayesmotion.errors import ConfigError
+from bayesmotion.inference.least_squares_terms import Terms
 from bayesmotion.segments.cutting import SegmentLayout
 
 log = logging.getLogger(__name__)
@@ -321,9 +323,7 @@ class Penalties:
         residuals, _ = self._residuals(segments, layout)
         return 0.5 * np.sum(residuals ** 2, axis=(1, 2))
 
-    def terms(self, segments: np.ndarray, layout: SegmentLayout):
-        from bayesmotion.inference.least_squares_terms import Terms
-
+    def terms(self, segments: np.ndarray, layout: SegmentLayout) -> Terms:
         residuals, jacobians = self._residuals(segments, layout)
         n = len(residuals)
         gradient = np.einsum("nlq,nlqd->nld", residuals, jacobians).reshape(n, layout.dim)
@@ -374,8 +374,6 @@ def constraint_plan(wanted: list[str], learnt: LearntConstraints | None,
     A :class:`~bayesmotion.errors.ConfigError` names ``solver.constraints`` where nothing
     was learnt (``prepare`` not called) or it was learnt on other markers.
     """
-    from bayesmotion.errors import ConfigError
-
     wanted = list(dict.fromkeys(wanted))
     if not wanted:
         return [], {}
@@ -400,3 +398,11 @@ def constraint_plan(wanted: list[str], learnt: LearntConstraints | None,
         else:
             used.append(kind)
     return used, skipped
+
+
+def check_constraint_kinds(kinds: list[str]) -> None:
+    """Refuse names that are not constraint kinds, naming ``solver.constraints``."""
+    unknown = [c for c in kinds if c not in CONSTRAINT_KINDS]
+    if unknown:
+        raise ConfigError("solver.constraints", f"unknown constraint(s) {unknown}; "
+                                                f"choose from {list(CONSTRAINT_KINDS)}")

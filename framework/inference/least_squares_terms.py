@@ -109,15 +109,6 @@ class ObservationTerms:
                                   f"Gauss-Newton solver needs one that is 'linear' or "
                                   f"declares 'gradient'")
 
-    @property
-    def frame_local(self) -> bool | None:
-        """Whether the curvature comes as frame blocks (None: found out at the first call)."""
-        if self.parts is not None:
-            return all(p.frame_local is not False for p in self.parts) or False
-        if self.matrix is not None:
-            return self.linear_blocks is not None
-        return None
-
     def __call__(self, segments: np.ndarray, batch: ObservationBatch) -> Terms:
         if self.parts is not None:
             pieces = [terms(segments, rows) for terms, (_, rows) in
@@ -159,10 +150,9 @@ class ObservationTerms:
         energy = 0.5 * np.sum(residual ** 2, axis=1)
         weighted = np.where(batch.mask, 1.0 / sigma, 0.0)[:, :, None] * jacobian
         gradient = np.einsum("nr,nrd->nd", residual, weighted)
-        frames = [frame_of_rows(j, layout) for j in weighted]
-        if any(f is None for f in frames):
-            return Terms(energy, gradient, None, weighted)
         by_frame = weighted.reshape(n, -1, layout.n_frames, m3)
+        if np.any((np.abs(by_frame).sum(axis=3) > 0).sum(axis=2) > 1):     # a row spans frames
+            return Terms(energy, gradient, None, weighted)
         by_frame = np.moveaxis(by_frame, 2, 1)                              # (N, L, R, M3)
         blocks = np.swapaxes(by_frame, 2, 3) @ by_frame
         return Terms(energy, gradient, blocks)

@@ -19,12 +19,41 @@ from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from enum import Enum
 from functools import lru_cache
 
 import numpy as np
 
-from bayesmotion.errors import CapabilityError
+from bayesmotion.errors import CapabilityError, ConfigError
 from bayesmotion.interfaces import Prior
+
+
+class Formulation(str, Enum):
+    """What a solver takes as unknowns: ``coefficients`` (alpha only, Eq. 7 as printed),
+    ``segment`` (the whole segment under this module's prior, which bone lengths in every
+    frame need), ``auto`` (segment when bone lengths are constrained)."""
+
+    auto = "auto"
+    coefficients = "coefficients"
+    segment = "segment"
+
+    def resolve(self, constraints: list[str]) -> "Formulation":
+        """``auto`` made concrete for the constraints in use."""
+        if self is Formulation.auto:
+            return (Formulation.segment if "bone_lengths" in constraints
+                    else Formulation.coefficients)
+        return self
+
+
+def residual_std_for(setting: float | None, train: np.ndarray | None, prior: Prior) -> float:
+    """``s``: the config's (``solver.residual_std``), else :func:`subspace_residual_std` of
+    the training segments a solver kept in ``prepare``."""
+    if setting is not None:
+        return float(setting)
+    if train is None:
+        raise ConfigError("solver.residual_std", "the segment formulation needs the "
+                          "training data (call prepare) or solver.residual_std")
+    return subspace_residual_std(train, prior)
 
 
 def subspace_residual_std(train: np.ndarray, prior: Prior) -> float:

@@ -62,9 +62,13 @@ from bayesmotion.inference.forms import observation_casadi_predict, prior_casadi
 from bayesmotion.inference.gauss_newton import Options
 from bayesmotion.inference.gauss_newton_starts import START_KINDS as GAUSS_NEWTON_STARTS
 from bayesmotion.inference.gauss_newton_starts import make_plan, solve_from_starts
-from bayesmotion.inference.kinematic_constraints import PenaltyWeights, constraint_plan
+from bayesmotion.inference.kinematic_constraints import (
+    PenaltyWeights,
+    check_constraint_kinds,
+    constraint_plan,
+)
 from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
-from bayesmotion.inference.segment_prior import subspace_residual_std
+from bayesmotion.inference.segment_prior import Formulation, residual_std_for
 from bayesmotion.interfaces import (
     Observation,
     ObservationBatch,
@@ -96,16 +100,6 @@ CACHE_SIZE = 4
 #: iterations at 1e-4, pruning after 5) took 0.6 of the time on jump and spin but raised the
 #: mixture prior's error on the default experiment from 193 to 202 mm.
 GAUSS_NEWTON_OPTIONS = Options(max_iterations=200, tolerance=1e-6, prune_after=15)
-
-
-class Formulation(str, Enum):
-    """``coefficients``: alpha only (Eq. 7 as printed); ``segment``: x as well, with the
-    PCA residual penalised (needed for bone lengths in every frame); ``auto``: segment when
-    bone lengths are constrained."""
-
-    auto = "auto"
-    coefficients = "coefficients"
-    segment = "segment"
 
 
 class BoneLengthSource(str, Enum):
@@ -270,10 +264,7 @@ class CasadiIpoptSolver(Solver):
     # ---------------------------------------------------------------- config
     def _check_config(self) -> None:
         cfg = self.config
-        unknown = [c for c in cfg.constraints if c not in CONSTRAINT_KINDS]
-        if unknown:
-            raise ConfigError("solver.constraints", f"unknown constraint(s) {unknown}; "
-                                                    f"choose from {list(CONSTRAINT_KINDS)}")
+        check_constraint_kinds(list(cfg.constraints))
         unknown = [s for s in cfg.starts if s not in START_KINDS]
         if unknown:
             raise ConfigError("solver.starts", f"unknown start(s) {unknown}; choose from "
@@ -289,11 +280,7 @@ class CasadiIpoptSolver(Solver):
 
     def formulation(self) -> str:
         """The formulation in use: ``auto`` resolved."""
-        chosen = Formulation(self.config.formulation)
-        if chosen is Formulation.auto:
-            return (Formulation.segment.value if "bone_lengths" in self.config.constraints
-                    else Formulation.coefficients.value)
-        return chosen.value
+        return Formulation(self.config.formulation).resolve(list(self.config.constraints)).value
 
     # ---------------------------------------------------------------- learning
     def prepare(self, train: np.ndarray, layout: SegmentLayout) -> None:
@@ -312,15 +299,9 @@ class CasadiIpoptSolver(Solver):
                  "skipped" if self.learnt_.floor is None else f"{self.learnt_.floor:.3f} m")
 
     def residual_std(self, prior: Prior) -> float:
-        """``s`` of the segment formulation: the config's, else the root mean square of the
-        training segments' residual off the prior's basis, per remaining dimension
-        (probabilistic PCA's maximum-likelihood noise)."""
-        if self.config.residual_std is not None:
-            return float(self.config.residual_std)
-        if self.train_ is None:
-            raise ConfigError("solver.residual_std", "the segment formulation needs the "
-                              "training data (call prepare) or solver.residual_std")
-        return subspace_residual_std(self.train_, prior)
+        """``s`` of the segment formulation
+        (:func:`bayesmotion.inference.segment_prior.residual_std_for`)."""
+        return residual_std_for(self.config.residual_std, self.train_, prior)
 
     # ---------------------------------------------------------------- building
     def _constraint_plan(self, layout: SegmentLayout) -> tuple[list[str], dict[str, str]]:
