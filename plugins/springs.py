@@ -140,6 +140,21 @@ def read_springs(path: Path | str, default_std: float) -> list[Spring]:
     return springs
 
 
+def write_springs(path: Path | str, springs: list[Spring]) -> Path:
+    """Springs as the CSV :func:`read_springs` reads (header sequence, frame, marker, x, z,
+    std), written whole or not at all (an interactive session saves after every change)."""
+    from bayesmotion.outputs.atomic import write_text
+
+    rows = io.StringIO(newline="")
+    writer = csv.writer(rows, lineterminator="\n")
+    writer.writerow(FIELDS)
+    for spring in springs:
+        writer.writerow([spring.sequence, int(spring.frame), spring.marker,
+                         repr(float(spring.x)), repr(float(spring.z)), repr(float(spring.std))])
+    write_text(Path(path), rows.getvalue())
+    return Path(path)
+
+
 class SpringsObservation(Observation):
     """Image points of chosen markers at chosen frames, each with its own noise."""
 
@@ -158,6 +173,67 @@ class SpringsObservation(Observation):
         interactive session's, :class:`bayesmotion.pipeline.session.Session`)."""
         self._springs = list(springs)
         self._given = True
+
+    # -- what an interactive editor needs (bayesmotion.studio): springs made from and
+    # -- drawn in a video's pixels, whatever units this model reads, and saved as a file
+    def spring_from_pixels(self, sequence: str, frame: int, marker: str, u: float, v: float,
+                           std_px: float) -> Spring:
+        """A spring clicked at pixel (u, v), in the units this model reads."""
+        if self._in_pixels():
+            return Spring(str(sequence), int(frame), str(marker), float(u), float(v),
+                          float(std_px), 0)
+        camera = self._bound_camera()
+        x, z = camera.pixels_to_plane(np.array([u, v], dtype=np.float64))
+        return Spring(str(sequence), int(frame), str(marker), float(x), float(z),
+                      float(std_px) / camera.pixels_per_metre, 0)
+
+    def pixels_of(self, spring: Spring) -> tuple[float, float]:
+        """Where a spring lies in the video's pixels (u the column, v the row)."""
+        if self._in_pixels():
+            return float(spring.x), float(spring.z)
+        u, v = self._bound_camera().plane_to_pixels(np.array([spring.x, spring.z]))
+        return float(u), float(v)
+
+    def save_springs(self, path: Path | str, springs: list[Spring]) -> Path:
+        """Write ``springs`` as the CSV file ``path`` this model reads back."""
+        return write_springs(path, springs)
+
+    def initial_springs(self, clip, rng: np.random.Generator) -> list[Spring]:
+        """The springs this model would use on ``clip``, as records: the file's (those of
+        this sequence), else those it draws from the truth (every ``every_n_frames``
+        frames on ``markers``, with ``std`` noise in its units)."""
+        if self.config.path or self._given:
+            return [s for s in self.springs() if s.sequence == clip.name]
+        step = int(self.config.every_n_frames)
+        if step <= 0:
+            return []
+        names = list(self.config.markers) or list(clip.marker_names)
+        unknown = [m for m in names if m not in clip.marker_names]
+        if unknown:
+            raise ConfigError("observations.springs.markers",
+                              f"unknown marker(s) {unknown}; markers: "
+                              f"{', '.join(clip.marker_names)}")
+        axes = camera_axes(self.config.azimuth_deg)
+        drawn = []
+        for frame in range(0, clip.n_frames, step):
+            for name in names:
+                point = clip.markers[frame, clip.marker_names.index(name)]
+                if not np.all(np.isfinite(point)):
+                    continue
+                plane = np.array([point @ axes[0], point @ axes[2]])
+                if self._in_pixels():
+                    plane = self._bound_camera().plane_to_pixels(plane)
+                x, z = plane + rng.normal(0.0, float(self.config.std), 2)
+                drawn.append(Spring(clip.name, frame, name, float(x), float(z),
+                                    float(self.config.std), 0))
+        return drawn
+
+    def _bound_camera(self):
+        camera = getattr(self, "_camera", None)
+        if camera is None:
+            raise ConfigError("observations.springs.units", "springs in pixels need a "
+                                                            "video's camera (experiment=video)")
+        return camera
 
     def springs(self) -> list[Spring]:
         if self._springs is None:

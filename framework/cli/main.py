@@ -3,7 +3,9 @@
 ``bayesmotion [OVERRIDES]`` composes the config (``configs/config.yaml`` plus overrides such
 as ``prior=pca_gaussian prior.n_components=30``) and runs the experiment into its run
 directory; ``-m`` sweeps. ``bayesmotion plugins`` lists the discovered plugins;
-``bayesmotion collect SWEEP_DIR`` tabulates a sweep's jobs (:mod:`bayesmotion.cli.collect`).
+``bayesmotion collect SWEEP_DIR`` tabulates a sweep's jobs (:mod:`bayesmotion.cli.collect`);
+``bayesmotion studio [PATH]`` opens the interactive correction tool
+(:mod:`bayesmotion.cli.studio`).
 
 Every failure the program foresees (bad input, a bad config key or value, an impossible
 plugin combination, a busy or unwritable run directory, a full disk) is one line on
@@ -266,13 +268,18 @@ def main(argv: list[str] | None = None) -> int:
         sys.argv = [sys.argv[0] if sys.argv else PROGRAM, *argv]
     args = sys.argv[1:]
     registry = None
-    program = PROGRAM if args[:1] not in (["plugins"], ["collect"]) else f"{PROGRAM} {args[0]}"
+    commands = (["plugins"], ["collect"], ["studio"])
+    program = PROGRAM if args[:1] not in commands else f"{PROGRAM} {args[0]}"
     try:
         with terminate_on_sigterm():
             if args[:1] == ["plugins"]:
                 return plugins_command(args[1:])
             if args[:1] == ["collect"]:
                 return collect_command(args[1:])
+            if args[:1] == ["studio"]:
+                from bayesmotion.cli.studio import studio_command
+
+                return studio_command(args[1:])
             registry = discover()
             return _run_hydra(registry)
     except SystemExit:

@@ -80,7 +80,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
     timings["fit_s"] += time.perf_counter() - tick
 
     tick = time.perf_counter()
-    context = _context(fold, models, inputs, cfg, train_clips, test_clips)
+    context = fold_context(fold, models, inputs, cfg, train_clips, test_clips)
     observation = models.observation
     observation.bind(context)
     if file_batch is not None:
@@ -123,7 +123,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
                       dropped, context, extra, agreement)
 
 
-def _context(fold: Fold, models: FoldModels, inputs: Inputs, cfg: ExperimentConfig,
+def fold_context(fold: Fold, models: FoldModels, inputs: Inputs, cfg: ExperimentConfig,
              train_clips: list[Clip], test_clips: list[Clip]) -> ObservationContext:
     """What the observation sees in this fold: the user's video, a rendered one, or only
     the renderer."""

@@ -75,7 +75,7 @@ def _run_folds(cfg: ExperimentConfig, registry: PluginRegistry, started: float,
                                "outputs.format_options")
     check_exporters(exporters, bool(cfg.outputs.figure_fit))
     check_run_options(cfg, plugins, registry)
-    models = _fold_models(cfg, plugins, registry)
+    models = fold_models(cfg, plugins, registry)
 
     tick = time.perf_counter()
     inputs = load_inputs(cfg, plugins, registry, models.observes_images,
@@ -98,7 +98,7 @@ def _run_folds(cfg: ExperimentConfig, registry: PluginRegistry, started: float,
                     [e.make() for e in exporters])
 
 
-def _fold_models(cfg: ExperimentConfig, plugins: dict, registry: PluginRegistry
+def fold_models(cfg: ExperimentConfig, plugins: dict, registry: PluginRegistry
                  ) -> FoldModels:
     """The run's plugins made once: the observation models (one, or their sum), the
     solver and the renderers."""

@@ -62,6 +62,17 @@ class SessionUpdate:
     seconds: float
 
 
+def moved_frames(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Per frame of two tracks ``(T, M, 3)``, whether it moved: a coordinate changed by more
+    than :data:`MOVED`, or became known or unknown (a frame no segment covers is NaN in
+    both, and has not moved)."""
+    known_before, known_after = np.isfinite(before), np.isfinite(after)
+    changed = known_before != known_after
+    both = known_before & known_after
+    changed |= both & (np.abs(np.where(both, after - before, 0.0)) > MOVED)
+    return changed.any(axis=(1, 2))
+
+
 def _key(spring: Any) -> tuple[str, int, str]:
     return str(spring.sequence), int(spring.frame), str(spring.marker)
 
@@ -192,8 +203,7 @@ class Session:
             solution = self._solve(rows, self.coeffs[rows])
             self._take(rows, solution)
         previous, self.track = self.track, self._assemble()
-        difference = np.abs(np.nan_to_num(self.track - previous, nan=np.inf))
-        moved = np.flatnonzero((difference > MOVED).any(axis=(1, 2)))
+        moved = np.flatnonzero(moved_frames(previous, self.track))
         seconds = time.perf_counter() - started
         log.debug("session: %d spring change(s), %d segment(s) re-solved, %d frame(s) "
                   "moved, %.3f s", len(changed) + len(drop), len(rows), len(moved), seconds)

@@ -1,0 +1,315 @@
+"""What a studio session needs, built from the same Hydra configs the runs use.
+
+PATH decides the experiment: nothing is the synthetic walk (``experiment=synthetic_video``),
+a video file or a folder of images is ``experiment=video video.path=PATH``, and a finished
+run's directory is that run's own overrides (``.hydra/overrides.yaml``) composed again; the
+user's overrides come last. The run's pieces then do what they do in a run (check the
+config, select the plugins, load the clips, fit the prior on the fold's training clips and
+let the solver learn from them, bind the video's context), for the one test sequence the
+studio edits.
+
+The studio needs an observation model that holds springs (``set_springs``, and the editor's
+methods of :class:`SpringEditor`): the experiment's first such model under ``observations``
+is the one the user's clicks go to. A real video without springs on frame 0 and without
+``video.pixels_per_metre`` has no scale yet: the studio then places the training figures'
+median height over 60 % of the image height at its centre (:func:`guessed_camera`), which
+the user corrects by dragging, or by picking the person to track.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from bayesmotion.data.clip import Clip
+from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.imaging.camera import ImageCamera
+from bayesmotion.interfaces import (
+    Exporter,
+    Metric,
+    Observation,
+    ObservationContext,
+    Prior,
+    Renderer,
+    Solver,
+)
+from bayesmotion.pipeline.session import SpringModel
+from bayesmotion.plugin_manager import PluginRegistry, discover
+
+log = logging.getLogger(__name__)
+
+#: Where the studio keeps a session's springs and exports, under the output folder.
+SPRINGS_FILE = "springs.csv"
+#: A guessed camera puts the figure's height over this fraction of the image height.
+GUESSED_HEIGHT_FRACTION = 0.6
+
+
+@runtime_checkable
+class SpringEditor(SpringModel, Protocol):
+    """A springs model the studio can edit: springs made from a click in pixels, drawn at
+    their pixels, the model's own initial springs, and saved as the file it reads."""
+
+    def spring_from_pixels(self, sequence: str, frame: int, marker: str, u: float, v: float,
+                           std_px: float) -> Any: ...
+
+    def pixels_of(self, spring: Any) -> tuple[float, float]: ...
+
+    def initial_springs(self, clip: Clip, rng: np.random.Generator) -> list: ...
+
+    def save_springs(self, path: Path | str, springs: list) -> Path: ...
+
+
+@dataclass
+class StudioSource:
+    """Everything a studio session is made of, built once.
+
+    ``clip`` the sequence edited (markers: the truth, NaN for a real video), ``frames`` its
+    video ``(T, H, W[, 3])``; ``train_clips`` the prior's (for the camera of a picked
+    person); ``image_model`` and ``springs_model`` the two observation models, unbound;
+    ``springs_key`` where the springs model sits in the config (``observations.LABEL``),
+    ``initial_springs`` the springs it starts with (its file's, or drawn from the truth);
+    ``replay`` the command line that runs the saved springs as a batch run.
+    """
+
+    clip: Clip
+    frames: np.ndarray
+    camera: ImageCamera
+    train_clips: list[Clip]
+    prior: Prior
+    image_model: Observation
+    springs_model: SpringEditor
+    springs_key: str
+    solver: Solver
+    renderer: Renderer | None
+    video_renderer: Renderer | None
+    metric: Metric | None
+    exporters: list[Exporter]
+    segment_length: int
+    stride: int
+    fps: float
+    spring_std_px: float
+    output_dir: Path
+    replay: str
+    initial_springs: list = field(default_factory=list)
+    seed: int = 0
+
+    def context(self, camera: ImageCamera, start: int = 0, stop: int | None = None
+                ) -> ObservationContext:
+        """The video's context for frames ``start:stop`` seen through ``camera``."""
+        return ObservationContext(renderer=self.renderer, camera=camera,
+                                  frames={self.clip.name: self.frames[start:stop]})
+
+
+def experiment_overrides(path: str | None) -> tuple[list[str], str]:
+    """The overrides that open PATH, and what PATH is (``synthetic``, ``video`` or
+    ``run``)."""
+    if path is None:
+        return ["experiment=synthetic_video"], "synthetic"
+    target = Path(path)
+    if not target.exists():
+        raise DataError(target, "no such video, folder of images or run directory")
+    if target.is_dir() and (target / ".hydra" / "overrides.yaml").is_file():
+        from omegaconf import OmegaConf
+
+        try:
+            recorded = OmegaConf.to_container(OmegaConf.load(target / ".hydra" /
+                                                             "overrides.yaml"))
+        except Exception as exc:  # noqa: BLE001 - any unreadable record is the same error
+            raise DataError(target / ".hydra" / "overrides.yaml",
+                            f"not a readable run record ({exc})") from None
+        if not isinstance(recorded, list) or not all(isinstance(o, str) for o in recorded):
+            raise DataError(target / ".hydra" / "overrides.yaml",
+                            "expected a list of overrides")
+        return list(recorded), "run"
+    if target.is_dir() and (target / "results.json").is_file():
+        raise DataError(target, "a run directory without its .hydra/overrides.yaml: the "
+                                "studio cannot tell which experiment it was")
+    return ["experiment=video", f"video.path={_quoted(str(target))}"], "video"
+
+
+def _quoted(value: str) -> str:
+    """A path as a Hydra override value (quoted when it holds characters Hydra parses)."""
+    if all(c.isalnum() or c in "/._-" for c in value):
+        return value
+    return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"
+
+
+def compose(overrides: list[str], registry: PluginRegistry):
+    """The experiment's config composed as ``bayesmotion OVERRIDES`` would compose it."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_module
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from bayesmotion.cli.main import _group_options
+    from bayesmotion.config.checks import hydra_error
+    from bayesmotion.config.schema import store_schema
+    from bayesmotion.outputs.run_directory import register_resolvers
+
+    register_resolvers()
+    store_schema()
+    registry.store_configs()
+    try:
+        with initialize_config_module("bayesmotion.configs", version_base="1.3"):
+            return hydra_compose("config", overrides=list(overrides))
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise hydra_error(exc, _group_options(registry),
+                          {b.name: b.reason for b in registry.broken}) from None
+
+
+def springs_entry(plugins: dict) -> str:
+    """The config key (``observations.LABEL``) of the first springs model the studio can
+    edit."""
+    for key, selected in plugins.items():
+        if key.startswith("observations.") and issubclass(selected.cls, SpringEditor):
+            return key
+    raise ConfigError("observations", "the studio places springs: the experiment needs an "
+                                      "observation model that holds them under "
+                                      "`observations` (experiment=synthetic_video and "
+                                      "experiment=video have one)")
+
+
+def guessed_camera(frames: np.ndarray, azimuth_deg: float, train_clips: list[Clip]
+                   ) -> ImageCamera:
+    """A first camera for a video without a scale: the training figures' median height
+    over :data:`GUESSED_HEIGHT_FRACTION` of the image, their centroid at its centre."""
+    height, width = frames.shape[1:3]
+    right, _, up = ImageCamera(azimuth_deg).axes
+    points = np.concatenate([c.markers for c in train_clips])            # (F, M, 3)
+    figure_heights = np.nanmax(points @ up, axis=1) - np.nanmin(points @ up, axis=1)
+    scale = GUESSED_HEIGHT_FRACTION * height / float(np.nanmedian(figure_heights))
+    flat = points.reshape(-1, 3)
+    flat = flat[np.all(np.isfinite(flat), axis=1)]
+    centre = (float(np.mean(flat @ right)), float(np.mean(flat @ up)))
+    return ImageCamera(azimuth_deg, width, height, scale, centre)
+
+
+def camera_on_person(camera: ImageCamera, pixel: tuple[float, float],
+                     train_clips: list[Clip]) -> ImageCamera:
+    """``camera`` moved in its image plane so that the training figures' mean centroid
+    lands on ``pixel``: the prior's figure starts on the person clicked."""
+    right, _, up = camera.axes
+    flat = np.concatenate([c.markers for c in train_clips]).reshape(-1, 3)
+    flat = flat[np.all(np.isfinite(flat), axis=1)]
+    x, z = float(np.mean(flat @ right)), float(np.mean(flat @ up))
+    u, v = pixel
+    centre = (x - (u - (camera.width - 1) / 2.0) / camera.pixels_per_metre,
+              z + (v - (camera.height - 1) / 2.0) / camera.pixels_per_metre)
+    return ImageCamera(camera.azimuth_deg, camera.width, camera.height,
+                       camera.pixels_per_metre, centre)
+
+
+def load_source(path: str | None = None, overrides: list[str] | None = None,
+                output_dir: Path | str | None = None, sequence: str | None = None,
+                registry: PluginRegistry | None = None) -> StudioSource:
+    """Build a studio session's pieces for PATH (see the module's docstring)."""
+    from bayesmotion.pipeline.fold_step import fit_prior, fold_context
+    from bayesmotion.pipeline.inputs import load_inputs, test_segments
+    from bayesmotion.pipeline.runner import fold_models
+    from bayesmotion.pipeline.selection import (
+        check_config,
+        check_run_options,
+        listed_plugins,
+        select_plugins,
+    )
+    from bayesmotion.pipeline.video_input import azimuth_of, real_context
+
+    registry = registry or discover()
+    base, kind = experiment_overrides(path)
+    user = list(overrides or [])
+    first = check_config(compose(base + user, registry), registry)
+    key = springs_entry(select_plugins(first, registry))
+    name_hint = sequence or (Path(path).stem if kind == "video" else None)
+    folder = Path(output_dir) if output_dir is not None else \
+        Path("outputs") / "studio" / (name_hint or _first_test_name(first))
+    saved = folder / SPRINGS_FILE
+    extra = []
+    if saved.is_file() and not any(o.startswith(f"{key}.path=") for o in user):
+        log.info("studio: resuming the springs saved in %s", saved)
+        extra.append(f"{key}.path={_quoted(str(saved))}")
+    raw = compose(base + user + extra, registry)
+    cfg = check_config(raw, registry)
+    if cfg.segments.normalize.value != "none":
+        raise ConfigError("segments.normalize", "the studio edits the figure where it stands "
+                                                "in the video: segments must not be "
+                                                "normalised (segments.normalize=none)")
+    plugins = select_plugins(cfg, registry)
+    check_run_options(cfg, plugins, registry)
+    models = fold_models(cfg, plugins, registry)
+    if not models.observes_images:
+        raise ConfigError("observation", f"the studio edits a video: observation "
+                                         f"'{models.observation.name}' does not observe "
+                                         f"images ({registry.providing('observation', 'images')}"
+                                         f" do)")
+    inputs = load_inputs(cfg, plugins, registry, models.observes_images,
+                         models.observation.name)
+    tests = test_segments(inputs, cfg)
+    fold, test = _fold_of(tests, sequence)
+    name = sequence or str(test.sequence[0])
+    train_clips, test_clips = inputs.fold_clips(fold)
+    clip = next(c for c in test_clips if c.name == name)
+    prior = models.prior.make()
+    fit_prior(prior, models.solver, train_clips,
+              [float(a) for a in cfg.segments.augment_angles_deg], cfg.segments,
+              test.layout, np.random.default_rng(int(cfg.seed)))
+    parts = list(getattr(models.observation, "parts", [models.observation]))
+    springs_model = plugins[key].make()
+    image_models = [p for p in parts if "images" in p.capabilities]
+    springs_model.bind(ObservationContext(renderer=models.renderer))
+    if inputs.video_frames is not None:
+        azimuth = azimuth_of(models.observation)
+        if springs_model.clicked_pixels(clip.name, 0) or cfg.video.pixels_per_metre:
+            camera = real_context(springs_model, clip, inputs.video_frames, cfg.video,
+                                  models.renderer, train_clips).camera
+        else:
+            camera = guessed_camera(inputs.video_frames, azimuth, train_clips)
+            log.info("studio: no springs on frame 0 and no video.pixels_per_metre; a first "
+                     "camera of %.1f pixels per metre is guessed", camera.pixels_per_metre)
+        frames = inputs.video_frames
+    else:
+        context = fold_context(fold, models, inputs, cfg, train_clips, [clip])
+        camera, frames = context.camera, context.frames[clip.name]
+    metrics = listed_plugins(cfg, registry, "metric", "metrics", "metric_options")
+    exporters = listed_plugins(cfg, registry, "exporter", "outputs.formats",
+                               "outputs.format_options")
+    std = getattr(springs_model.config, "std", 2.0)
+    if getattr(springs_model.config, "units", "pixels") != "pixels":
+        std = float(std) * camera.pixels_per_metre
+    springs_model.bind(ObservationContext(renderer=models.renderer, camera=camera,
+                                          frames={clip.name: frames}))
+    initial = springs_model.initial_springs(clip, np.random.default_rng(int(cfg.seed)))
+    replay = " ".join(["bayesmotion", *base, *user,
+                       f"{key}.path={_quoted(str(saved))}"])
+    return StudioSource(
+        clip=clip, frames=np.asarray(frames), camera=camera, train_clips=train_clips,
+        prior=prior, image_model=image_models[0], springs_model=springs_model,
+        springs_key=key, solver=models.solver, renderer=models.renderer,
+        video_renderer=models.video_renderer,
+        metric=metrics[0].make() if metrics else None,
+        exporters=[e.make() for e in exporters], segment_length=int(cfg.segments.length),
+        stride=int(cfg.segments.stride), fps=float(cfg.fps), spring_std_px=float(std),
+        output_dir=folder, replay=replay, initial_springs=initial, seed=int(cfg.seed))
+
+
+def _first_test_name(cfg: Any) -> str:
+    tests = list(cfg.split.test or [])
+    if tests:
+        return str(tests[0])
+    if cfg.video.path:
+        return Path(str(cfg.video.path)).stem
+    return "session"
+
+
+def _fold_of(tests: list, sequence: str | None):
+    if sequence is None:
+        return tests[0]
+    for fold, test in tests:
+        if sequence in set(str(s) for s in test.sequence):
+            return fold, test
+    names = sorted({str(s) for _, test in tests for s in test.sequence})
+    raise ConfigError("--sequence", f"no test sequence '{sequence}'; this experiment tests "
+                                    f"{', '.join(names)}")

@@ -1,0 +1,308 @@
+"""The studio's session state without a browser (bayesmotion.studio.model, .loading,
+.exports, .access): every change the page makes, its refusals, the saved springs, undo and
+redo, the tracked range, the picked person, the exports, and the command line's errors."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from bayesmotion.plugins.springs import read_springs
+from bayesmotion.studio import exports
+from bayesmotion.studio.access import SessionFiles, is_loopback
+from bayesmotion.studio.loading import camera_on_person, guessed_camera, load_source
+from bayesmotion.studio.model import StudioError, StudioModel
+
+pytestmark = pytest.mark.needs_opengl
+
+#: Quick to build: the walk's edge sensors alone, gauss_newton from the prior's mean only.
+QUICK = ["observations.springs.every_n_frames=0", "solver.starts=[prior_mean]"]
+
+
+@pytest.fixture(scope="module")
+def source(tmp_path_factory):
+    return load_source(None, QUICK, tmp_path_factory.mktemp("studio") / "walk")
+
+
+@pytest.fixture
+def model(source):
+    for path in source.output_dir.glob("*"):
+        path.unlink()
+    return StudioModel(source)
+
+
+@pytest.fixture(scope="module")
+def with_a_spring(source):
+    """One session for the refusals (which change nothing), with a spring on frame 8."""
+    model = StudioModel(source)
+    model.place(8, "chest", *true_pixel(model, 8, "chest"))
+    return model
+
+
+def true_pixel(model: StudioModel, frame: int, marker: str) -> np.ndarray:
+    return model.pixels(model.clip.markers[frame, model.marker_names.index(marker)])
+
+
+def test_a_spring_re_solves_its_segments_and_is_saved(model):
+    assert read_springs(model.springs_path, 0.01) == []
+    before, track = model.score(), model.track()
+    u, v = true_pixel(model, 20, "left_hand")
+    redraw = model.place(20, "left_hand", u, v)
+    # frame 20 lies in one segment of the 26-frame walk (starts 0, 5, 10, 15): frames
+    # 15-24 move, nothing else does
+    assert redraw.segments == 1
+    assert set(redraw.frames) <= set(range(15, 25)) and 20 in redraw.frames
+    moved = np.flatnonzero(np.any(np.abs(model.track() - track) > 1e-9, axis=(1, 2)))
+    assert set(moved) <= set(range(15, 25))
+    assert redraw.score == pytest.approx(model.score()) and redraw.score < before
+    saved = read_springs(model.springs_path, 0.01)
+    assert [(s.sequence, s.frame, s.marker) for s in saved] == [("walk", 20, "left_hand")]
+    # saved in the springs model's units (image-plane metres), back at the pixel clicked
+    assert np.allclose(model.camera.plane_to_pixels(np.array([saved[0].x, saved[0].z])),
+                       [u, v], atol=1e-9)
+    assert saved[0].std == pytest.approx(model.source.spring_std_px /
+                                         model.camera.pixels_per_metre)
+    assert model.springs_on(20)["left_hand"] == pytest.approx((u, v))
+    # the estimate follows the spring: the hand is drawn near where it was dropped
+    hand = model.pixels(model.track()[20, model.marker_names.index("left_hand")])
+    assert np.hypot(*(hand - [u, v])) < 1.0
+
+
+def test_moving_a_spring_replaces_it(model):
+    u, v = true_pixel(model, 12, "head_top")
+    model.place(12, "head_top", u + 3, v)
+    model.place(12, "head_top", u, v)
+    assert len(model.springs()) == 1
+    assert model.springs_on(12)["head_top"] == pytest.approx((u, v))
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda m: m.place(20, "left_hand", -3.0, 40.0), "outside the image"),
+    (lambda m: m.place(20, "left_hand", 40.0, 128.0), "outside the image"),
+    (lambda m: m.place(20, "left_hand", float("nan"), 40.0), "not a finite pixel"),
+    (lambda m: m.place(26, "left_hand", 40.0, 40.0), "outside the tracked range"),
+    (lambda m: m.place(-1, "left_hand", 40.0, 40.0), "outside the tracked range"),
+    (lambda m: m.place(2.5, "left_hand", 40.0, 40.0), "whole number"),
+    (lambda m: m.place(20, "left_paw", 40.0, 40.0), "unknown marker 'left_paw'"),
+    (lambda m: m.remove(20, "left_hand"), "no spring on 'left_hand'"),
+    (lambda m: m.redo(), "nothing to redo"),
+    (lambda m: m.set_range(0, 5), "at least one segment of 10 frames"),
+    (lambda m: m.set_range(10, 40), "must lie in frames 0 to 25"),
+    (lambda m: m.pick_person(500.0, 10.0), "outside the image"),
+])
+def test_a_refused_change_changes_nothing(with_a_spring, change, message):
+    model = with_a_spring
+    saved = model.springs_path.read_bytes()
+    state = (model.revision, model.track().copy(), model.springs(), model.range)
+    with pytest.raises(StudioError, match=message):
+        change(model)
+    assert model.springs_path.read_bytes() == saved
+    assert model.revision == state[0] and model.range == state[3]
+    assert model.springs() == state[2]
+    np.testing.assert_array_equal(model.track(), state[1])
+
+
+def test_a_fresh_session_has_nothing_to_undo(model):
+    saved, revision = model.springs_path.read_bytes(), model.revision
+    with pytest.raises(StudioError, match="nothing to undo"):
+        model.undo()
+    assert model.springs_path.read_bytes() == saved and model.revision == revision
+
+
+def test_undo_and_redo_walk_the_history(model):
+    original = model.track().copy()
+    first = true_pixel(model, 20, "left_hand")
+    second = true_pixel(model, 3, "right_ankle")
+    model.place(20, "left_hand", *first)
+    one = model.track().copy()
+    model.place(3, "right_ankle", *second)
+    model.remove(20, "left_hand")
+    assert [s.marker for s in model.springs()] == ["right_ankle"]
+    model.undo()
+    assert {s.marker for s in model.springs()} == {"right_ankle", "left_hand"}
+    model.undo()
+    model.undo()
+    assert model.springs() == [] and not model.can_undo and model.can_redo
+    assert read_springs(model.springs_path, 0.01) == []
+    # back where it started: the same energy minimum, found again from the changed start
+    # (the solver's tolerance is 1e-9 relative; the estimate agrees to well under 1 mm)
+    assert np.nanmax(np.abs(model.track() - original)) < 1e-3
+    model.redo()
+    assert np.nanmax(np.abs(model.track() - one)) < 1e-3
+    # a new change after undo forgets the undone future
+    model.place(5, "chest", *true_pixel(model, 5, "chest"))
+    assert not model.can_redo
+
+
+def test_the_tracked_range_limits_the_estimate_and_keeps_outer_springs(model):
+    model.place(22, "left_hand", *true_pixel(model, 22, "left_hand"))
+    model.set_range(0, 16)
+    track = model.track()
+    assert np.all(np.isnan(track[16:]))
+    assert np.all(np.isfinite(track[:15]))
+    assert len(model.session.segments) == 2
+    # the spring on frame 22 is outside: kept in the file and the page, not used
+    assert [s.frame for s in read_springs(model.springs_path, 0.01)] == [22]
+    with pytest.raises(StudioError, match="outside the tracked range"):
+        model.place(20, "chest", 40.0, 40.0)
+    model.set_range(0, 26)
+    assert np.all(np.isfinite(model.track()[:25]))
+
+
+def two_walkers(source, offset: float = 0.6):
+    """The walk's video with a second walker beside the first (both drawn by pyrender,
+    ``offset`` metres to either side), and each walker's true pixels per frame."""
+    from bayesmotion.plugins.pyrender_renderer import PyrenderRenderer
+
+    clip, camera = source.clip, source.camera
+    shift = np.array([offset, 0.0, 0.0])
+    left, right = clip.markers - shift, clip.markers + shift
+    renderer = PyrenderRenderer()
+    frames = np.maximum(renderer.render(left, clip.sticks, camera),
+                        renderer.render(right, clip.sticks, camera))
+    return frames, camera.to_pixels(left), camera.to_pixels(right)
+
+
+def test_picking_a_person_tracks_that_one(source, tmp_path):
+    import dataclasses
+
+    frames, left, right = two_walkers(source)
+    model = StudioModel(dataclasses.replace(source, frames=frames,
+                                            output_dir=tmp_path / "two"))
+    for person, other in ((right, left), (left, right)):
+        u, v = person[0].mean(axis=0)
+        model.pick_person(u, v)
+        # the camera puts the training figures' mean centroid on the click ...
+        train = np.concatenate([c.markers for c in source.train_clips]).reshape(-1, 3)
+        assert np.allclose(model.camera.to_pixels(np.nanmean(train, axis=0)), [u, v],
+                           atol=1e-6)
+        # ... and the estimate follows that walker through the clip, not the other one
+        # (they are 0.6 m = 38 px to either side of the walk's place; the edge sensors
+        # alone leave the figure's centroid some 15-25 px off the one it follows)
+        estimate = model.pixels(model.track()[:25])
+        to_person = np.linalg.norm(estimate.mean(axis=1) - person[:25].mean(axis=1), axis=-1)
+        to_other = np.linalg.norm(estimate.mean(axis=1) - other[:25].mean(axis=1), axis=-1)
+        assert np.all(to_person + 20.0 < to_other), (to_person, to_other)
+
+
+def test_camera_on_person_keeps_the_scale(source):
+    camera = camera_on_person(source.camera, (10.0, 20.0), source.train_clips)
+    assert camera.pixels_per_metre == source.camera.pixels_per_metre
+    assert (camera.width, camera.height) == (source.camera.width, source.camera.height)
+
+
+def test_a_guessed_camera_fits_the_figure_in_the_image(source):
+    frames = np.zeros((3, 240, 320))
+    camera = guessed_camera(frames, 0.0, source.train_clips)
+    pixels = camera.to_pixels(np.concatenate([c.markers for c in source.train_clips]))
+    rows = pixels[..., 1]
+    heights = np.nanmax(rows, axis=1) - np.nanmin(rows, axis=1)
+    assert np.nanmedian(heights) == pytest.approx(0.6 * 240, rel=1e-6)
+    # the training figures' centroid (they travel: runs, cartwheels) on the image centre
+    assert np.allclose(np.nanmean(pixels.reshape(-1, 2), axis=0), [159.5, 119.5], atol=1e-6)
+
+
+def test_every_format_is_written_from_the_estimate(model):
+    model.place(20, "left_hand", *true_pixel(model, 20, "left_hand"))
+    written = {extension: exports.export(model, extension) for extension in
+               exports.formats()}
+    assert set(written) == {".bvh", ".c3d", ".csv", ".npz", ".mp4"}
+    for path in written.values():
+        assert path.parent == model.source.output_dir and path.stat().st_size > 0
+    with np.load(written[".npz"]) as data:
+        markers = data["markers"]
+    covered = np.all(np.isfinite(model.track()), axis=(1, 2))
+    np.testing.assert_allclose(markers, model.track()[covered], atol=1e-9)
+    with pytest.raises(StudioError, match="no installed exporter writes '.xyz'"):
+        exports.export(model, ".xyz")
+
+
+def test_session_files_are_served_by_name_only(tmp_path):
+    files = SessionFiles()
+    path = tmp_path / "walk.csv"
+    path.write_text("x")
+    assert files.add(path) == "walk.csv"
+    assert files.get("walk.csv") == path
+    for name in ("../walk.csv", str(path), "springs.csv", "", ".."):
+        assert files.get(name) is None
+
+
+@pytest.mark.parametrize("host, loopback", [("127.0.0.1", True), ("127.0.0.2", True),
+                                            ("::1", True), ("localhost", True),
+                                            ("0.0.0.0", False), ("192.168.1.4", False),
+                                            ("::", False), ("example.org", False)])
+def test_which_hosts_are_loopback(host, loopback):
+    assert is_loopback(host) == loopback
+
+
+def test_resuming_a_session_reads_its_saved_springs(source, model):
+    model.place(20, "left_hand", *true_pixel(model, 20, "left_hand"))
+    again = StudioModel(load_source(None, QUICK, source.output_dir))
+    assert [(s.frame, s.marker) for s in again.springs()] == [(20, "left_hand")]
+    np.testing.assert_allclose(again.track(), model.track(), atol=1e-3, equal_nan=True)
+
+
+@pytest.mark.slow
+def test_a_session_replays_as_a_batch_run(source, model, tmp_path):
+    """The command the page prints, run as a batch run on the saved springs, gives the
+    track a session solved from scratch on them gives."""
+    import shlex
+
+    for frame, marker in ((20, "left_hand"), (4, "right_ankle"), (11, "head_top")):
+        model.place(frame, marker, *true_pixel(model, frame, marker))
+    command = shlex.split(model.source.replay)
+    assert command[0] == "bayesmotion"
+    done = subprocess.run([sys.executable, "-m", "bayesmotion", *command[1:],
+                           f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True,
+                          text=True, cwd=tmp_path, timeout=300)
+    assert done.returncode == 0, done.stderr
+    with np.load(tmp_path / "run" / "sequences" / "walk.npz") as data:
+        batch = data["markers"]
+    fresh = StudioModel(load_source(None, QUICK, source.output_dir)).track()
+    assert batch.shape == fresh.shape                    # the whole clip; NaN where no
+    np.testing.assert_allclose(batch, fresh, atol=1e-6)  # segment covers a frame
+
+
+# ---------------------------------------------------------------------- the command line
+def studio_cli(args, cwd, timeout=120):
+    environment = {k: v for k, v in os.environ.items() if k != "PYTEST_CURRENT_TEST"}
+    return subprocess.run([sys.executable, "-m", "bayesmotion", "studio", *args,
+                           "--no-browser"], capture_output=True, text=True, cwd=cwd,
+                          timeout=timeout, env=environment)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["missing.mp4"], "missing.mp4: no such video"),
+    (["a.mp4", "b.mp4"], "one PATH at most"),
+    (["--port", "0"], "--port must be 1 to 65535"),
+    (["--port", "http"], "invalid int value"),
+    (["prior.n_componets=3"], "n_componets"),
+    (["observation=orthographic"], "does not observe images"),
+])
+def test_bad_command_lines_are_one_line(tmp_path, args, message):
+    done = studio_cli(args, tmp_path)
+    assert done.returncode == 2, done.stderr
+    lines = [line for line in done.stderr.splitlines()
+             if line.startswith("bayesmotion studio: error")]
+    assert len(lines) == 1 and message in lines[0], done.stderr
+    assert "Traceback" not in done.stderr
+    assert not (tmp_path / "outputs").exists()
+
+
+def test_an_unreadable_video_leaves_the_saved_springs_alone(tmp_path):
+    video = tmp_path / "broken.mp4"
+    video.write_bytes(b"not a video at all" * 10)
+    folder = tmp_path / "session"
+    folder.mkdir()
+    (folder / "springs.csv").write_text("sequence,frame,marker,x,z,std\n"
+                                        "broken,0,chest,80,40,2\n")
+    saved = (folder / "springs.csv").read_bytes()
+    done = studio_cli([str(video), "--output", str(folder)], tmp_path)
+    assert done.returncode == 2
+    assert "broken.mp4" in done.stderr and "Traceback" not in done.stderr
+    assert (folder / "springs.csv").read_bytes() == saved
+    assert sorted(p.name for p in folder.iterdir()) == ["springs.csv"]
