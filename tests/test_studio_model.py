@@ -119,6 +119,7 @@ def test_undo_and_redo_walk_the_history(model):
     second = true_pixel(model, 3, "right_ankle")
     model.place(20, "left_hand", *first)
     one = model.track().copy()
+    assert np.nanmax(np.abs(one - original)) > 0.05       # the spring moved the figure
     model.place(3, "right_ankle", *second)
     model.remove(20, "left_hand")
     assert [s.marker for s in model.springs()] == ["right_ankle"]
@@ -128,11 +129,19 @@ def test_undo_and_redo_walk_the_history(model):
     model.undo()
     assert model.springs() == [] and not model.can_undo and model.can_redo
     assert read_springs(model.springs_path, 0.01) == []
-    # back where it started: the same energy minimum, found again from the changed start
-    # (the solver's tolerance is 1e-9 relative; the estimate agrees to well under 1 mm)
-    assert np.nanmax(np.abs(model.track() - original)) < 1e-3
+    # back where it started: the same energy minimum, found again from the changed start.
+    # The video presets stop at a predicted decrease of 1e-6 of the energy, where the
+    # energy is flattest: along the line of sight (y), which the image hardly sees, and the
+    # blend chains each segment's depth to the last. Measured: 2.2 mm in the image plane,
+    # 8.3 mm in depth; the undone spring alone moved the hand by 87 mm.
+    def close(a, b):
+        difference = np.abs(a - b)
+        return np.nanmax(difference[..., [0, 2]]) < 5e-3 and \
+            np.nanmax(difference[..., 1]) < 2e-2
+
+    assert close(model.track(), original)
     model.redo()
-    assert np.nanmax(np.abs(model.track() - one)) < 1e-3
+    assert close(model.track(), one)
     # a new change after undo forgets the undone future
     model.place(5, "chest", *true_pixel(model, 5, "chest"))
     assert not model.can_redo

@@ -16,6 +16,11 @@ split:
   test: [walk]
 prior:
   n_components: 20
+# Solved to a relative decrease of 1e-6, not the solver's default 1e-9: the same estimate to
+# 0.1 mm on the synthetic walk (176.3 mm with springs, 443.1 without, both ways) in 40 %
+# fewer iterations, which the studio's re-solve after every click needs.
+solver:
+  tolerance: 1.0e-6
 observations:
   springs:
     every_n_frames: 5

@@ -38,6 +38,9 @@ log = logging.getLogger(__name__)
 PICK_RADIUS_PX = 14.0
 #: The video is shown this wide in the page (pixels on screen).
 DISPLAY_WIDTH = 640
+#: The 3-D view redraws this often (three.js renders continuously; in software, as in a
+#: headless browser, every frame costs the CPU the solver needs).
+SCENE_FPS = 10
 ESTIMATE = "#ff7f0e"
 TRUTH = "#2ca02c"
 SPRING = "#1f77b4"
@@ -174,7 +177,10 @@ class StudioPage:
                 self.image = ui.interactive_image(
                     "/studio/frame/0", content="",
                     events=["mousedown", "mousemove", "mouseup", "mouseleave"],
-                    on_mouse=self.on_mouse).props('data-testid="video"') \
+                    on_mouse=self.on_mouse,
+                    # the overlay is made here from numbers and escaped marker names only,
+                    # so the browser need not sanitise it again at every redraw
+                    sanitize=False).props('data-testid="video"') \
                     .style(f"width: {DISPLAY_WIDTH}px; image-rendering: pixelated; "
                            f"cursor: crosshair")
                 with ui.row().classes("items-center gap-2 w-full"):
@@ -221,7 +227,7 @@ class StudioPage:
             with ui.column():
                 ui.label("3-D estimate (drag to orbit)" +
                          (", truth in faint green" if model.has_truth else ""))
-                self.scene = ui.scene(width=480, height=420, grid=(6, 12)) \
+                self.scene = ui.scene(width=480, height=420, grid=(6, 12), fps=SCENE_FPS) \
                     .props('data-testid="scene"')
                 self._build_figure()
         ui.label("Drag a marker to where it belongs on this frame to place a spring; "
@@ -338,7 +344,12 @@ class StudioPage:
             return False
         return True
 
-    async def _change(self, change: Callable[[], Redraw]) -> None:
+    async def _change(self, change: Callable[[], Redraw], long: bool = False) -> None:
+        """Make a change and redraw. A spring's change re-solves one or two segments
+        (about 0.1 s) and runs right here: in a thread beside the server's event loop the
+        solver's many small numpy steps wait for the interpreter lock at every switch,
+        which doubled its time. ``long`` changes (a new range or person: every segment)
+        run in a thread, so the page stays alive meanwhile."""
         from nicegui import ui
 
         if self.busy:
@@ -346,7 +357,11 @@ class StudioPage:
             return
         self.busy = True
         try:
-            await self.run_in_thread(change)
+            if long:
+                self.say("solving every segment of the tracked range ...")
+                await self.run_in_thread(change)
+            else:
+                change()
             self.say("")
         except StudioError as exc:
             self.say(str(exc))
@@ -380,7 +395,7 @@ class StudioPage:
                 return
             if self.picking_person:
                 self.picking_person = False
-                await self._change(lambda: self.model.pick_person(u, v))
+                await self._change(lambda: self.model.pick_person(u, v), long=True)
                 return
             if event.shift:
                 name = self._nearest(u, v, "spring")
@@ -443,7 +458,7 @@ class StudioPage:
             self.say(f"the tracked range must be two whole frame numbers, got {first!r} "
                      f"and {last!r}")
             return
-        await self._change(lambda: self.model.set_range(start, stop))
+        await self._change(lambda: self.model.set_range(start, stop), long=True)
         if not self.model.range[0] <= self.frame < self.model.range[1]:
             self.show_frame(self.model.range[0])
 
