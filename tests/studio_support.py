@@ -41,12 +41,9 @@ class StudioProcess:
         self.output = Path(output)
         command = [sys.executable, "-m", "bayesmotion", "studio", *args, "--no-browser",
                    "--host", host, "--port", str(self.port), "--output", str(self.output)]
-        # NiceGUI takes a PYTEST_CURRENT_TEST in its environment for its own test harness
-        # (a fixed port): the studio runs here as a user runs it, outside pytest.
-        environment = {k: v for k, v in os.environ.items() if k != "PYTEST_CURRENT_TEST"}
         self.process = subprocess.Popen(command, stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True,
-                                        cwd=self.output.parent, env=environment)
+                                        cwd=self.output.parent)
         self.lines: list[str] = []
         found: queue.Queue = queue.Queue()
 

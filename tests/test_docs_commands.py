@@ -12,6 +12,10 @@ made in the working folder first, as a reader would bring them, and the checkout
 ``examples/`` is there as in the repository's root. A line that cannot run
 anywhere but on the reader's own machines says so at its end,
 ``# (template: WHAT IS NEEDED)``.
+
+``bayesmotion studio`` serves its page until stopped: such a command runs as printed until it
+prints its address (the browser it would open is ``true`` here, through ``$BROWSER``), its
+page is fetched, and it is stopped; one at a time, as they share a port.
 """
 
 from __future__ import annotations
@@ -22,6 +26,9 @@ import re
 import shlex
 import subprocess
 import sys
+import threading
+import time
+import urllib.request
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
@@ -81,11 +88,60 @@ def _sandbox(tmp_path: Path) -> tuple[Path, dict[str, str]]:
     return work, env
 
 
+def is_studio(command: str) -> bool:
+    return shlex.split(command, comments=True)[:2] == ["bayesmotion", "studio"]
+
+
+def studio_folder(words: list[str]) -> str:
+    """Where ``bayesmotion studio WORDS`` keeps its session (its --output, else
+    outputs/studio/NAME: the video's stem, or the synthetic walk)."""
+    if "--output" in words:
+        return words[words.index("--output") + 1]
+    paths = [w for w in words[2:] if "=" not in w and not w.startswith("--")
+             and words[words.index(w) - 1] not in ("--port", "--host", "--sequence")]
+    return f"outputs/studio/{Path(paths[0]).stem if paths else 'walk'}"
+
+
+STUDIO_ADDRESS = re.compile(r"open (http://\S+)")
+STUDIO_ONE_AT_A_TIME = threading.Lock()
+
+
+def run_studio(command: str, work: Path, env: dict) -> subprocess.CompletedProcess:
+    """Run a studio command until it serves its page; stop it; exit 0 if the page came."""
+    env = {**env, "BROWSER": "true"}
+    with STUDIO_ONE_AT_A_TIME:
+        server = subprocess.Popen(["bash", "-c", f"exec {command}"], cwd=work, env=env,
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        lines, page = [], None
+        try:
+            deadline = time.monotonic() + 300
+            for line in server.stdout:
+                lines.append(line)
+                match = STUDIO_ADDRESS.search(line)
+                if match:
+                    while page is None and time.monotonic() < deadline:
+                        try:
+                            with urllib.request.urlopen(match.group(1), timeout=10) as reply:
+                                page = reply.status
+                        except OSError:
+                            time.sleep(0.3)
+                    break
+                if time.monotonic() > deadline:
+                    break
+        finally:
+            server.terminate()
+            server.wait(timeout=30)
+    return subprocess.CompletedProcess(command, 0 if page == 200 else 1, "".join(lines),
+                                       "".join(lines))
+
+
 def made_by(command: str) -> set[str]:
     """The folders a command makes that a later one may read."""
     words = shlex.split(command, comments=True)
     made = {w.split("=", 1)[1] for w in words
             if w.startswith(("hydra.run.dir=", "hydra.sweep.dir="))}
+    if words[:2] == ["bayesmotion", "studio"]:
+        made.add(studio_folder(words))
     if words[:2] == ["bayesmotion-data", "convert"] and len(words) > 3:
         made.add(str(Path(words[3]).parent))
     return made - {"", "."}
@@ -105,6 +161,12 @@ def test_dependencies_between_commands_are_found():
     assert made_by("bayesmotion-data convert in.bvh lab/a.c3d --markers common") == {"lab"}
     assert reads('bayesmotion source=c3d "source.paths=[lab/]"', "lab")
     assert reads("bayesmotion collect multirun/models  # one table", "multirun/models")
+    assert made_by("bayesmotion studio my_walk.mp4 a.path=b.csv --port 8081") == \
+        {"outputs/studio/my_walk"}
+    assert made_by("bayesmotion studio") == {"outputs/studio/walk"}
+    assert made_by("bayesmotion studio --output there run_1") == {"there"}
+    assert reads("bayesmotion x.path=outputs/studio/my_walk/springs.csv",
+                 "outputs/studio/my_walk")
 
 
 @pytest.mark.slow
@@ -121,6 +183,8 @@ def test_every_command_of_the_page_runs_as_printed(page, tmp_path):
     def run(command: str, after: list[Future]) -> subprocess.CompletedProcess:
         for earlier in after:
             earlier.result()
+        if is_studio(command):
+            return run_studio(command, work, env)
         return subprocess.run(["bash", "-c", command], cwd=work, env=env,
                               capture_output=True, text=True, timeout=600)
 

@@ -4,7 +4,6 @@ redo, the tracked range, the picked person, the exports, and the command line's 
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 
@@ -278,10 +277,9 @@ def test_a_session_replays_as_a_batch_run(source, model, tmp_path):
 
 # ---------------------------------------------------------------------- the command line
 def studio_cli(args, cwd, timeout=120):
-    environment = {k: v for k, v in os.environ.items() if k != "PYTEST_CURRENT_TEST"}
     return subprocess.run([sys.executable, "-m", "bayesmotion", "studio", *args,
                            "--no-browser"], capture_output=True, text=True, cwd=cwd,
-                          timeout=timeout, env=environment)
+                          timeout=timeout)
 
 
 @pytest.mark.parametrize("args, message", [

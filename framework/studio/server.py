@@ -10,6 +10,7 @@ session wrote, by name).
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from typing import Any
 
@@ -91,6 +92,9 @@ def serve(model: StudioModel, host: str = "127.0.0.1", port: int = 8080,
               flush=True)
 
     app.on_startup(announce)
+    # NiceGUI takes PYTEST_CURRENT_TEST for its own test harness (a fixed port, no browser):
+    # a studio started by a user's own test suite is still a studio.
+    os.environ.pop("PYTEST_CURRENT_TEST", None)
     show: bool | str = False
     if open_browser:
         show = True if is_loopback(host) else f"/?token={token}"
