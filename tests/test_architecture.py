@@ -82,7 +82,10 @@ def test_the_framework_names_no_built_in_plugin():
     at one by name (defaults live in configs/config.yaml, hints list what is installed)."""
     import re
 
-    names = _builtin_names() - {"common"}      # a word too ordinary to police
+    # "common": a word too ordinary to police; "springs": the paper's word for the user's
+    # point constraints, which the interactive session and the studio are about (they find
+    # the model that holds them by what it can do, never by its name).
+    names = _builtin_names() - {"common", "springs"}
     assert {"pca_gaussian", "closed_form", "pyrender", "mpjpe", "bvh", "deepmimic"} <= names
     word = re.compile(r"(?<![\w.])(" + "|".join(sorted(names)) + r")(?![\w])")
     found = [f"{path.relative_to(REPO)}:{line}: {text!r}"

@@ -106,6 +106,19 @@ def test_dragging_the_left_hand_to_the_truth_lowers_the_error(studio, browser):
     assert len(saved_springs(studio.output)) == 1
 
 
+def test_the_page_loads_nothing_from_the_network(studio, browser):
+    """Vue, Quasar, three.js, fonts: every resource the page loads comes from the studio."""
+    from urllib.parse import urlparse
+
+    open_page(browser, studio.url)
+    loaded = browser.execute_script(
+        "return performance.getEntriesByType('resource').map(e => e.name)"
+        ".concat([location.href]);")
+    hosts = {urlparse(url).netloc for url in loaded if not url.startswith("data:")}
+    assert hosts == {urlparse(studio.url).netloc}, hosts
+    assert any("three" in url or "scene" in url for url in loaded)     # the 3-D view's own
+
+
 def test_a_drag_that_leaves_the_image_places_nothing(studio, browser):
     open_page(browser, studio.url)
     go_to_frame(browser, 10)

@@ -19,7 +19,7 @@ from bayesmotion.studio.model import StudioError, StudioModel
 pytestmark = pytest.mark.needs_opengl
 
 #: Quick to build: the walk's edge sensors alone, gauss_newton from the prior's mean only.
-QUICK = ["observations.springs.every_n_frames=0", "solver.starts=[prior_mean]"]
+QUICK = ["solver.starts=[prior_mean]"]
 
 
 @pytest.fixture(scope="module")
@@ -273,6 +273,43 @@ def test_a_session_replays_as_a_batch_run(source, model, tmp_path):
     fresh = StudioModel(load_source(None, QUICK, source.output_dir)).track()
     assert batch.shape == fresh.shape                    # the whole clip; NaN where no
     np.testing.assert_allclose(batch, fresh, atol=1e-6)  # segment covers a frame
+    # and the run's directory opens in the studio as that run: its overrides, its springs
+    reopened = StudioModel(load_source(str(tmp_path / "run"), [], tmp_path / "again"))
+    assert [(s.frame, s.marker) for s in reopened.springs()] == \
+        [(s.frame, s.marker) for s in model.springs()]
+    np.testing.assert_allclose(reopened.track(), batch, atol=1e-6)
+
+
+def test_a_users_video_without_clicks_starts_from_a_guessed_camera(tmp_path):
+    from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+
+    from conftest import user_video
+
+    walk = DeepMimicSource(DeepMimicConfig(plugin="deepmimic", clips=["walk"])).load(20.0)[0]
+    video, clicks = user_video(tmp_path, walk)
+    guessed = load_source(str(video), ["solver.starts=[prior_mean]"], tmp_path / "guess")
+    assert guessed.clip.name == "my_walk" and not np.isfinite(guessed.clip.markers).any()
+    assert guessed.initial_springs == []
+    assert guessed.camera == guess_for(guessed)
+    # with the clicks of frame 0 the camera is fitted to them, as experiment=video fits it
+    clicked = load_source(str(video), ["solver.starts=[prior_mean]",
+                                       f"observations.springs.path={clicks}"],
+                          tmp_path / "clicked")
+    assert len(clicked.initial_springs) == 18
+    # (the scale from the longest stick clicked, against the training figures' lengths:
+    # within the spread of people's limb lengths of the camera that drew the video)
+    from bayesmotion.imaging.camera import ImageCamera
+
+    drawn = ImageCamera.framing(walk.markers, 0.0, 160, 128)
+    assert clicked.camera.pixels_per_metre == pytest.approx(drawn.pixels_per_metre, rel=0.15)
+    assert guessed.camera.pixels_per_metre != pytest.approx(clicked.camera.pixels_per_metre)
+    model = StudioModel(clicked)
+    assert model.score() is None and not model.has_truth
+    assert model.springs_path.is_file()
+
+
+def guess_for(source):
+    return guessed_camera(source.frames, source.camera.azimuth_deg, source.train_clips)
 
 
 # ---------------------------------------------------------------------- the command line

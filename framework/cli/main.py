@@ -174,7 +174,7 @@ def _run_hydra(registry: PluginRegistry) -> int:
     from omegaconf import DictConfig
     from omegaconf.errors import OmegaConfBaseException
 
-    from bayesmotion.config.checks import hydra_error
+    from bayesmotion.config.checks import group_options, hydra_error
     from bayesmotion.config.schema import store_schema
     from bayesmotion.outputs.run_directory import register_resolvers
     from bayesmotion.pipeline import sweeps
@@ -214,7 +214,7 @@ def _run_hydra(registry: PluginRegistry) -> int:
     try:
         experiment()
     except (HydraException, OmegaConfBaseException) as exc:
-        raise hydra_error(exc, _group_options(registry),
+        raise hydra_error(exc, group_options(registry),
                           {b.name: b.reason for b in registry.broken}) from None
     except RecursionError:          # Hydra's override parser on lists nested thousands deep
         raise ConfigError("overrides", "nested too deeply to parse (lists or dicts inside "
@@ -240,12 +240,6 @@ def _announce(results: dict | None, run_dir: Path) -> float | None:
     unit = f" {first['unit']}" if first["unit"] else ""
     print(printable(f"bayesmotion: {first['label']} {value:.1f}{unit}; outputs in {run_dir}"))
     return value
-
-
-def _group_options(registry: PluginRegistry) -> dict[str, list[str]]:
-    from bayesmotion.interfaces import CONFIG_GROUPS
-
-    return {group: registry.names(kind) for group, kind in CONFIG_GROUPS.items()}
 
 
 def plugin_modules(registry: PluginRegistry | None) -> dict[str, str]:

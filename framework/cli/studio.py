@@ -9,6 +9,7 @@ them as a batch run.
 
 from __future__ import annotations
 
+import argparse
 import logging
 import sys
 from pathlib import Path
@@ -16,12 +17,9 @@ from pathlib import Path
 from bayesmotion.cli import console
 from bayesmotion.errors import ConfigError
 
-#: The synthetic walk for the studio: the automatic estimate from the edge sensors alone
-#: (no springs drawn from the truth), for the user to correct.
-SYNTHETIC = ["observations.springs.every_n_frames=0"]
 
-
-def parse(argv: list[str]):
+def parse(argv: list[str]) -> argparse.Namespace:
+    """The command line: PATH (at most one word without ``=``), overrides, options."""
     parser = console.OneLineParser(
         prog="bayesmotion studio",
         description="Correct the estimated figure on the video in the browser: drag any "
@@ -54,6 +52,7 @@ def parse(argv: list[str]):
 
 
 def studio_command(argv: list[str]) -> int:
+    """Estimate PATH's motion, then serve the page until interrupted; exit status 0."""
     args = parse(argv)
     try:
         import nicegui  # noqa: F401
@@ -66,7 +65,7 @@ def studio_command(argv: list[str]) -> int:
     from bayesmotion.studio.server import serve
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    overrides = (SYNTHETIC if args.path is None else []) + args.overrides
+    overrides = args.overrides
     print(f"bayesmotion studio: estimating {args.path or 'the synthetic walk'} ...",
           file=sys.stderr, flush=True)
     source = load_source(args.path, overrides, args.output, args.sequence)

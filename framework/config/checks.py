@@ -208,6 +208,14 @@ def _first_line(text: str) -> str:
     return lines[0] if lines else ""
 
 
+def group_options(registry: Any) -> dict[str, list[str]]:
+    """Per config group (``prior``, ``solver``, ...) the installed plugins' names, for the
+    error that says which choices there are."""
+    from bayesmotion.interfaces import CONFIG_GROUPS
+
+    return {group: registry.names(kind) for group, kind in CONFIG_GROUPS.items()}
+
+
 def hydra_error(exc: BaseException, known_options: Mapping[str, Iterable[str]] | None = None,
                 broken: Mapping[str, str] | None = None) -> ConfigError:
     """One :class:`ConfigError` for an error Hydra or OmegaConf raised while composing the

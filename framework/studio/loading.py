@@ -1,6 +1,6 @@
 """What a studio session needs, built from the same Hydra configs the runs use.
 
-PATH decides the experiment: nothing is the synthetic walk (``experiment=synthetic_video``),
+PATH decides the experiment: nothing is the synthetic walk (``experiment=studio_walk``),
 a video file or a folder of images is ``experiment=video video.path=PATH``, and a finished
 run's directory is that run's own overrides (``.hydra/overrides.yaml``) composed again; the
 user's overrides come last. The run's pieces then do what they do in a run (check the
@@ -108,7 +108,7 @@ def experiment_overrides(path: str | None) -> tuple[list[str], str]:
     """The overrides that open PATH, and what PATH is (``synthetic``, ``video`` or
     ``run``)."""
     if path is None:
-        return ["experiment=synthetic_video"], "synthetic"
+        return ["experiment=studio_walk"], "synthetic"
     target = Path(path)
     if not target.exists():
         raise DataError(target, "no such video, folder of images or run directory")
@@ -124,7 +124,8 @@ def experiment_overrides(path: str | None) -> tuple[list[str], str]:
         if not isinstance(recorded, list) or not all(isinstance(o, str) for o in recorded):
             raise DataError(target / ".hydra" / "overrides.yaml",
                             "expected a list of overrides")
-        return list(recorded), "run"
+        # the run's own folder options (hydra.run.dir=...) are not the experiment's
+        return [o for o in recorded if not o.lstrip("+~").startswith("hydra.")], "run"
     if target.is_dir() and (target / "results.json").is_file():
         raise DataError(target, "a run directory without its .hydra/overrides.yaml: the "
                                 "studio cannot tell which experiment it was")
@@ -145,8 +146,7 @@ def compose(overrides: list[str], registry: PluginRegistry):
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    from bayesmotion.cli.main import _group_options
-    from bayesmotion.config.checks import hydra_error
+    from bayesmotion.config.checks import group_options, hydra_error
     from bayesmotion.config.schema import store_schema
     from bayesmotion.outputs.run_directory import register_resolvers
 
@@ -157,7 +157,7 @@ def compose(overrides: list[str], registry: PluginRegistry):
         with initialize_config_module("bayesmotion.configs", version_base="1.3"):
             return hydra_compose("config", overrides=list(overrides))
     except (HydraException, OmegaConfBaseException) as exc:
-        raise hydra_error(exc, _group_options(registry),
+        raise hydra_error(exc, group_options(registry),
                           {b.name: b.reason for b in registry.broken}) from None
 
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import html
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -54,16 +54,13 @@ class Editing:
 
     connected: Callable[[str], bool] = lambda tab: True
     editor: str | None = None
-    tabs: set = field(default_factory=set)
 
     def claim(self, tab: str) -> bool:
-        self.tabs.add(tab)
         if self.editor is None or (self.editor != tab and not self.connected(self.editor)):
             self.editor = tab
         return self.editor == tab
 
     def release(self, tab: str) -> None:
-        self.tabs.discard(tab)
         if self.editor == tab:
             self.editor = None
 
@@ -262,11 +259,9 @@ class StudioPage:
         self.shown_revision = model.revision
         self.image.set_source(f"/studio/frame/{self.frame}")
         self.image.content = overlay_svg(model, self.frame, self.drag, self.selected)
-        score = model.score()
-        self.score_label.text = ("no truth to score against" if score is None
-                                 else f"depth-aligned MPJPE {score:.1f} mm"
-                                 if "depth" in type(model.source.metric).label
-                                 else f"{type(model.source.metric).label} {score:.1f} mm")
+        score, metric = model.last.score, model.source.metric
+        self.score_label.text = ("no truth to score against" if score is None else
+                                 f"{metric.label} {score:.1f} {metric.unit}".rstrip())
         self.revision_label.text = f"revision {model.revision}"
         last = model.last
         self.timing_label.text = (f"{last.segments} segment(s) solved in "
