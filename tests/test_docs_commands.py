@@ -15,7 +15,7 @@ anywhere but on the reader's own machines says so at its end,
 
 ``bayesmotion studio`` serves its page until stopped: such a command runs as printed until it
 prints its address (the browser it would open is ``true`` here, through ``$BROWSER``), its
-page is fetched, and it is stopped; one at a time, as they share a port.
+page is fetched, and it is stopped; one at a time on each port.
 """
 
 from __future__ import annotations
@@ -103,13 +103,18 @@ def studio_folder(words: list[str]) -> str:
 
 
 STUDIO_ADDRESS = re.compile(r"open (http://\S+)")
-STUDIO_ONE_AT_A_TIME = threading.Lock()
+STUDIO_PORTS: dict[str, threading.Lock] = {}        # one studio per port at a time
+
+
+def studio_port(command: str) -> str:
+    words = shlex.split(command, comments=True)
+    return words[words.index("--port") + 1] if "--port" in words else "8080"
 
 
 def run_studio(command: str, work: Path, env: dict) -> subprocess.CompletedProcess:
     """Run a studio command until it serves its page; stop it; exit 0 if the page came."""
     env = {**env, "BROWSER": "true"}
-    with STUDIO_ONE_AT_A_TIME:
+    with STUDIO_PORTS.setdefault(studio_port(command), threading.Lock()):
         server = subprocess.Popen(["bash", "-c", f"exec {command}"], cwd=work, env=env,
                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         lines, page = [], None

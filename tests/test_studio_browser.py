@@ -36,6 +36,9 @@ from studio_support import (
 pytestmark = [pytest.mark.slow, pytest.mark.needs_opengl]
 
 WIDTH = 160          # the synthetic video's width in pixels (video.width)
+#: The studio's synthetic walk, solved from the prior's mean only (the page is under test
+#: here, not the solver's starts): 2 s to start instead of 6.
+FAST = ["solver.starts=[prior_mean]"]
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +47,7 @@ def studio(tmp_path_factory):
             "chromium and chromium-driver are not installed (apt-get install chromium "
             "chromium-driver)")
     folder = tmp_path_factory.mktemp("studio") / "session"
-    server = StudioProcess([], folder)
+    server = StudioProcess(FAST, folder)
     yield server
     server.stop()
 
@@ -132,6 +135,24 @@ def test_a_drag_that_leaves_the_image_places_nothing(studio, browser):
     screenshot(browser, "drag_outside")
 
 
+def test_an_unreadable_video_is_refused_in_the_page(studio, browser, tmp_path):
+    from selenium.webdriver.common.by import By
+
+    broken = tmp_path / "broken.mp4"
+    broken.write_bytes(b"not a video" * 20)
+    open_page(browser, studio.url)
+    rows, shown = saved_springs(studio.output), revision(browser)
+    field = browser.find_element(By.CSS_SELECTOR, 'input[data-testid="open-path"], '
+                                                  '[data-testid="open-path"] input')
+    field.send_keys(str(broken))
+    browser.find_element(By.CSS_SELECTOR, '[data-testid="open"]').click()
+    wait_for(lambda: "cannot open" in text_of(browser, "message"), timeout=60)
+    assert "broken.mp4" in text_of(browser, "message")
+    assert revision(browser) == shown and saved_springs(studio.output) == rows
+    assert "walk" in browser.title
+    screenshot(browser, "unreadable_video")
+
+
 def test_a_second_tab_only_watches(studio, browser):
     open_page(browser, studio.url)
     first = browser.current_window_handle
@@ -211,6 +232,17 @@ TRAVERSALS = [
 ]
 
 
+def test_an_export_is_written_and_served_by_its_name(studio, browser):
+    from selenium.webdriver.common.by import By
+
+    open_page(browser, studio.url)
+    browser.find_element(By.CSS_SELECTOR, '[data-testid="export-csv"]').click()
+    wait_for(lambda: "wrote" in text_of(browser, "message"), timeout=60)
+    assert (studio.output / "walk.csv").is_file()
+    status, body = raw_get(studio.port, "/studio/files/walk.csv")
+    assert status == 200 and body == (studio.output / "walk.csv").read_bytes()
+
+
 @pytest.mark.parametrize("path", TRAVERSALS)
 def test_a_path_outside_the_session_is_not_found(studio, path):
     status, body = raw_get(studio.port, path)
@@ -228,7 +260,7 @@ def test_the_session_files_and_frames_are_served(studio):
 
 def test_a_host_beyond_loopback_needs_the_token(tmp_path):
     require(CHROMIUM is not None, "chromium is not installed")
-    server = StudioProcess(["solver.starts=[prior_mean]"], tmp_path / "session",
+    server = StudioProcess(FAST, tmp_path / "session",
                            host="0.0.0.0")
     try:
         assert "?token=" in server.url

@@ -308,6 +308,30 @@ def test_a_users_video_without_clicks_starts_from_a_guessed_camera(tmp_path):
     assert model.springs_path.is_file()
 
 
+def test_opening_another_video_replaces_the_session_or_changes_nothing(source, model,
+                                                                      tmp_path):
+    from bayesmotion.studio.workspace import Workspace
+
+    from conftest import user_video
+
+    workspace = Workspace(model, QUICK)
+    model.place(20, "left_hand", *true_pixel(model, 20, "left_hand"))
+    saved = model.springs_path.read_bytes()
+    broken = tmp_path / "broken.mp4"
+    broken.write_bytes(b"not a video" * 20)
+    for path, reason in ((broken, "broken.mp4"), (tmp_path / "none.mp4", "no such video")):
+        with pytest.raises(StudioError, match=f"cannot open {path}: .*{reason}"):
+            workspace.open(str(path))
+        assert workspace.model is model and workspace.generation == 0
+        assert model.springs_path.read_bytes() == saved
+    walk = source.clip
+    video, _ = user_video(tmp_path, walk)
+    opened = workspace.open(str(video))
+    assert workspace.model is opened and workspace.generation == 1
+    assert opened.clip.name == "my_walk" and opened.n_frames == walk.n_frames
+    assert model.springs_path.read_bytes() == saved        # the other session's, untouched
+
+
 def guess_for(source):
     return guessed_camera(source.frames, source.camera.azimuth_deg, source.train_clips)
 

@@ -74,5 +74,6 @@ def studio_command(argv: list[str]) -> int:
     except StudioError as exc:
         raise ConfigError("studio", str(exc)) from None
     token = None if is_loopback(args.host) else new_token()
-    serve(model, args.host, args.port, token, open_browser=not args.no_browser)
+    serve(model, args.host, args.port, token, open_browser=not args.no_browser,
+          overrides=overrides)
     return 0

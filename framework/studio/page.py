@@ -31,6 +31,7 @@ import numpy as np
 from bayesmotion.studio import exports
 from bayesmotion.studio.access import SessionFiles
 from bayesmotion.studio.model import Redraw, StudioError, StudioModel
+from bayesmotion.studio.workspace import Workspace
 
 log = logging.getLogger(__name__)
 
@@ -138,9 +139,11 @@ def overlay_svg(model: StudioModel, frame: int, drag: tuple[str, float, float] |
 class StudioPage:
     """One tab's page over the shared model."""
 
-    def __init__(self, model: StudioModel, files: SessionFiles, editing: Editing,
+    def __init__(self, workspace: Workspace, files: SessionFiles, editing: Editing,
                  tab: str, run_in_thread: Callable) -> None:
-        self.model, self.files, self.editing, self.tab = model, files, editing, tab
+        self.workspace, self.generation = workspace, workspace.generation
+        self.model: StudioModel = workspace.model
+        self.files, self.editing, self.tab = files, editing, tab
         self.run_in_thread = run_in_thread
         self.frame = 0
         self.drag: tuple[str, float, float] | None = None
@@ -217,6 +220,12 @@ class StudioPage:
                             .props(f'data-testid="export-{extension[1:]}" dense outline')
                     ui.button("springs CSV", on_click=self.download_springs) \
                         .props('data-testid="export-springs" dense outline')
+                with ui.row().classes("items-center gap-2"):
+                    self.open_input = ui.input("open another video, image folder or run "
+                                               "directory").props(
+                        'data-testid="open-path" dense').style("width: 420px")
+                    ui.button("open", on_click=self.open_other) \
+                        .props('data-testid="open" dense')
                 ui.label(f"Springs are saved in {model.springs_path}; replay them as a "
                          f"batch run with: {model.source.replay}") \
                     .props('data-testid="replay"').classes("text-caption text-grey-8") \
@@ -298,7 +307,14 @@ class StudioPage:
 
     def follow(self) -> None:
         """Redraw when the session changed (in this tab or another); take over editing
-        when the editing tab has gone (closed, or reloaded as this one)."""
+        when the editing tab has gone (closed, or reloaded as this one); load the page
+        again when another video is served."""
+        from nicegui import ui
+
+        if self.workspace.generation != self.generation:
+            self.generation = self.workspace.generation
+            ui.navigate.reload()
+            return
         if self.message.text.startswith("Another tab") and self.editing.claim(self.tab):
             self.say("")
         if self.model.revision != self.shown_revision and not self.busy:
@@ -465,6 +481,20 @@ class StudioPage:
             await self.undo()
         elif key == "y":
             await self.redo()
+
+    async def open_other(self) -> None:
+        """Serve another video instead; on failure this session stays as it is."""
+        if not self._may_edit() or self.busy:
+            return
+        path = str(self.open_input.value or "")
+        self.busy = True
+        self.say(f"opening {path or 'the synthetic walk'} ...")
+        try:
+            await self.run_in_thread(lambda: self.workspace.open(path))
+        except StudioError as exc:
+            self.say(str(exc))
+        finally:
+            self.busy = False
 
     # ------------------------------------------------------------------ files
     async def export(self, extension: str) -> None:

@@ -18,6 +18,7 @@ import numpy as np
 
 from bayesmotion.studio.access import SessionFiles, TokenGate, is_loopback
 from bayesmotion.studio.model import StudioModel
+from bayesmotion.studio.workspace import Workspace
 
 log = logging.getLogger(__name__)
 
@@ -43,9 +44,11 @@ def address(host: str, port: int, token: str | None) -> str:
 
 
 def serve(model: StudioModel, host: str = "127.0.0.1", port: int = 8080,
-          token: str | None = None, open_browser: bool = True, stream: Any = None) -> None:
+          token: str | None = None, open_browser: bool = True, stream: Any = None,
+          overrides: list[str] | None = None) -> None:
     """Serve ``model``'s page on ``host:port`` until interrupted. ``token`` is required (and
-    made by the caller) for any host but the loopback."""
+    made by the caller) for any host but the loopback; ``overrides`` apply to every video
+    opened from the page too."""
     from fastapi import Response
     from fastapi.responses import FileResponse
     from nicegui import Client, app, run, ui
@@ -61,18 +64,21 @@ def serve(model: StudioModel, host: str = "127.0.0.1", port: int = 8080,
         return client is not None and client.has_socket_connection
 
     editing = Editing(connected)
-    frames = model.source.frames
-    cache: dict[int, bytes] = {}
+    workspace = Workspace(model, overrides)
+    cache: dict[tuple[int, int], bytes] = {}
     app.add_middleware(TokenGate, token=None if is_loopback(host) else token)
 
     @app.get("/studio/frame/{index}")
     def frame(index: str) -> Response:
+        frames = workspace.model.source.frames
         if not index.isdigit() or int(index) >= len(frames):
             return Response("no such frame", status_code=404, media_type="text/plain")
-        number = int(index)
-        if number not in cache:
-            cache[number] = frame_png(frames, number)
-        return Response(cache[number], media_type="image/png",
+        key = (workspace.generation, int(index))
+        if key not in cache:
+            if key[0] != next(iter(cache), key)[0]:
+                cache.clear()                 # another video is served now
+            cache[key] = frame_png(frames, key[1])
+        return Response(cache[key], media_type="image/png",
                         headers={"Cache-Control": "no-store"})
 
     @app.get("/studio/files/{name}")
@@ -84,7 +90,7 @@ def serve(model: StudioModel, host: str = "127.0.0.1", port: int = 8080,
 
     @ui.page("/")
     def page() -> None:
-        StudioPage(model, files, editing, ui.context.client.id, run.io_bound).build()
+        StudioPage(workspace, files, editing, ui.context.client.id, run.io_bound).build()
 
     def announce() -> None:
         print(f"bayesmotion studio: {model.clip.name}, {model.n_frames} frames; open "
