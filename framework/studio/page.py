@@ -258,7 +258,7 @@ class StudioPage:
             self.truth_lines = ([self.scene.line([0, 0, 0], [1, 0, 0])
                                  .material(TRUTH, opacity=0.35) for _ in model.sticks]
                                 if model.has_truth else [])
-        self.scene.move_camera(x=0.0, y=-2.6, z=1.4, look_at_x=0.0, look_at_y=0.0,
+        self.scene.move_camera(x=1.0, y=-2.0, z=1.5, look_at_x=0.0, look_at_y=0.0,
                                look_at_z=0.9, duration=0.0)
 
     # ------------------------------------------------------------------ drawing
