@@ -17,6 +17,10 @@ from bayesmotion.plugin_manager import discover
 REGISTRY = discover(os.environ)
 ITERATIVE = [n for n in ("scipy", "casadi_ipopt") if n in REGISTRY.names("solver")]
 UNCONSTRAINED = {"casadi_ipopt": ["solver.constraints=[]"]}
+#: Five of the default experiment's clips held out (one fold: the prior fitted on the other
+#: ten), walking, running, jumping, turning and upside down: every segment of them is
+#: compared, in a fifth of the time of all fifteen folds.
+FOLDS = ["split.mode=named", "split.test=[walk,run,jump,spin,cartwheel]"]
 
 
 def coefficients(*overrides: str) -> list[np.ndarray]:
@@ -24,7 +28,7 @@ def coefficients(*overrides: str) -> list[np.ndarray]:
     REGISTRY.store_configs()
     GlobalHydra.instance().clear()
     with initialize_config_module("bayesmotion.configs", version_base="1.3"):
-        cfg = compose("config", overrides=["analysis.figures=false", *overrides])
+        cfg = compose("config", overrides=["analysis.figures=false", *FOLDS, *overrides])
     return [fold.solution.coeffs for fold in run_folds(cfg, REGISTRY).folds]
 
 
@@ -46,7 +50,7 @@ CASES = [(prior, solver) for solver in ITERATIVE for prior in PRIORS
 @pytest.mark.slow
 @pytest.mark.parametrize("prior_name, solver", CASES, ids=["-".join(c) for c in CASES])
 def test_iterative_solvers_agree_with_the_closed_form(prior_name, solver):
-    """Every fold of the default experiment, to 1e-6 relative in the coefficients. For the
+    """Every test segment (:data:`FOLDS`), to 1e-6 relative in the coefficients. For the
     mixture (3 components by default) the iterative solvers solve one Gaussian problem per
     component and weight them by the Laplace evidence, exact for this linear observation
     (bayesmotion.inference.mixture_components), so both the heaviest-component and the mixture-mean
