@@ -216,13 +216,14 @@ FAULTS = [
     # Metrics and exporters are plugins named in lists: checked before any work.
     Fault("unknown_metric", ["metrics=[mpjpe,pck]"],
           "config key 'metrics': unknown metric plugin 'pck'; available metric plugins: "
-          "mpjpe, mpjpe_depth_aligned"),
+          "acceleration_error, mpjpe, mpjpe_depth_aligned, mpjpe_root_aligned, mpjve, "
+          "n_mpjpe, pa_mpjpe"),
     Fault("no_metric", ["metrics=[]"], "config key 'metrics': name at least one metric"),
     Fault("metric_twice", ["metrics=[mpjpe,mpjpe]"],
           "config key 'metrics': names mpjpe more than once"),
     Fault("unknown_format", ["outputs.formats=[npz,fbx]"],
           "config key 'outputs.formats': unknown exporter plugin 'fbx'; available exporter "
-          "plugins: bvh, c3d, csv, npz"),
+          "plugins: bvh, c3d, csv, npz, trc"),
     Fault("bvh_without_a_fitted_figure", ["outputs.formats=[bvh]"],
           "config key 'outputs.formats': exporter 'bvh' writes the fitted figure: set "
           "outputs.figure_fit=true, or leave 'bvh' out"),
