@@ -14,7 +14,7 @@ from bayesmotion.errors import ConfigError
 from bayesmotion.outputs.track_export import exporters_by_extension, write_markers
 
 #: The extensions of the built-in marker exporters.
-EXPORT_FORMATS = (".npz", ".csv", ".c3d")
+EXPORT_FORMATS = (".npz", ".csv", ".c3d", ".trc")
 
 ezc3d = pytest.importorskip("ezc3d")
 
@@ -48,7 +48,7 @@ def test_the_installed_marker_exporters_are_the_built_in_formats():
     fitted figure, so is not among them)."""
     exporters = exporters_by_extension()
     assert sorted(exporters) == sorted(EXPORT_FORMATS)
-    assert {cls.name for cls in exporters.values()} == {"npz", "csv", "c3d"}
+    assert {cls.name for cls in exporters.values()} == {"npz", "csv", "c3d", "trc"}
 
 
 def test_npz_round_trip(tmp_path, markers):

@@ -218,7 +218,7 @@ def test_every_format_is_written_from_the_estimate(model):
     model.place(20, "left_hand", *true_pixel(model, 20, "left_hand"))
     written = {extension: exports.export(model, extension) for extension in
                exports.formats()}
-    assert set(written) == {".bvh", ".c3d", ".csv", ".npz", ".mp4"}
+    assert set(written) == {".bvh", ".c3d", ".csv", ".npz", ".trc", ".mp4"}
     for path in written.values():
         assert path.parent == model.source.output_dir and path.stat().st_size > 0
     with np.load(written[".npz"]) as data:
