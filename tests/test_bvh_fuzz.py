@@ -20,6 +20,7 @@ from bayesmotion.data.file_source import ParsedMotion
 from bayesmotion.errors import DataError
 from bayesmotion.plugins.bvh import BvhConfig, BvhSource
 
+from byte_mutations import mutate
 from conftest import CMU
 
 pytestmark = pytest.mark.slow
@@ -51,33 +52,6 @@ READER = BvhSource(BvhConfig(plugin="bvh", cache=False))
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("bvh_fuzz")
-
-
-def mutate(data: bytes, draw) -> bytes:
-    """``data`` damaged by 1 to 4 random edits."""
-    for _ in range(draw(st.integers(1, 4))):
-        kind = draw(st.sampled_from(["truncate", "flip", "delete_line", "duplicate_line",
-                                     "insert"]))
-        if not data:
-            break
-        if kind == "truncate":
-            data = data[:draw(st.integers(0, len(data) - 1))]
-        elif kind == "flip":
-            buffer = bytearray(data)
-            for _ in range(draw(st.integers(1, 8))):
-                at = draw(st.integers(0, len(buffer) - 1))
-                buffer[at] ^= draw(st.integers(1, 255))
-            data = bytes(buffer)
-        elif kind in ("delete_line", "duplicate_line"):
-            lines = data.splitlines(keepends=True)
-            at = draw(st.integers(0, len(lines) - 1))
-            keep = [lines[at], lines[at]] if kind == "duplicate_line" else []
-            data = b"".join(lines[:at] + keep + lines[at + 1:])
-        else:
-            at = draw(st.integers(0, len(data)))
-            junk = draw(st.binary(min_size=1, max_size=16))
-            data = data[:at] + junk + data[at:]
-    return data
 
 
 @pytest.mark.needs_cmu

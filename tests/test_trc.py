@@ -15,6 +15,8 @@ from bayesmotion.interfaces import MarkerTrack
 from bayesmotion.plugin_manager import discover
 from bayesmotion.plugins.trc import TrcConfig, TrcExporter, TrcSource
 
+from byte_mutations import mutate
+
 #: A file as Pose2Sim writes one (tabs, millimetres, y up, blank line after the header).
 POSE2SIM = ("PathFileType\t4\t(X/Y/Z)\tdemo.trc\n"
             "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\t"
@@ -107,30 +109,6 @@ def test_trc_is_an_installed_source_and_exporter():
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory):
     return tmp_path_factory.mktemp("trc_fuzz")
-
-
-def mutate(data: bytes, draw) -> bytes:
-    for _ in range(draw(st.integers(1, 4))):
-        if not data:
-            break
-        kind = draw(st.sampled_from(["truncate", "flip", "delete_line", "duplicate_line",
-                                     "insert"]))
-        if kind == "truncate":
-            data = data[:draw(st.integers(0, len(data) - 1))]
-        elif kind == "flip":
-            buffer = bytearray(data)
-            for _ in range(draw(st.integers(1, 8))):
-                buffer[draw(st.integers(0, len(buffer) - 1))] ^= draw(st.integers(1, 255))
-            data = bytes(buffer)
-        elif kind in ("delete_line", "duplicate_line"):
-            lines = data.splitlines(keepends=True)
-            at = draw(st.integers(0, len(lines) - 1))
-            keep = [lines[at], lines[at]] if kind == "duplicate_line" else []
-            data = b"".join(lines[:at] + keep + lines[at + 1:])
-        else:
-            at = draw(st.integers(0, len(data)))
-            data = data[:at] + draw(st.binary(min_size=1, max_size=16)) + data[at:]
-    return data
 
 
 @pytest.mark.slow
