@@ -67,14 +67,6 @@ def similarity_align(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
     return np.where((count >= 3), aligned, np.nan)
 
 
-def _root_index(names: tuple[str, ...], root: str, metric: str) -> int:
-    if root not in names:
-        raise ConfigError(f"metric_options.{metric}.root",
-                          f"no marker '{root}' to align on; the markers are "
-                          f"{', '.join(names)}")
-    return names.index(root)
-
-
 def root_aligned(estimate: np.ndarray, truth: np.ndarray, root: int) -> np.ndarray:
     """The estimate moved, frame by frame, so that its root marker lies on the true root."""
     return estimate - estimate[..., root:root + 1, :] + truth[..., root:root + 1, :]
@@ -86,16 +78,29 @@ class RootConfig(PluginConfig):
     root: str = "pelvis"
 
 
-class RootAlignedMpjpe(Metric):
+class _RootMetric(Metric):
+    """A metric that aligns every frame on its root marker (option ``root``)."""
+
+    Config: ClassVar[type] = RootConfig
+
+    def root_index(self, context: MetricContext) -> int:
+        names = context.layout.marker_names
+        if self.config.root not in names:
+            raise ConfigError(f"metric_options.{self.name}.root",
+                              f"no marker '{self.config.root}' to align on; the markers are "
+                              f"{', '.join(names)}")
+        return names.index(self.config.root)
+
+
+class RootAlignedMpjpe(_RootMetric):
     """MPJPE after moving every frame's root onto the true root (mm)."""
 
     name: ClassVar[str] = "mpjpe_root_aligned"
     label: ClassVar[str] = "root-aligned MPJPE"
-    Config: ClassVar[type] = RootConfig
 
     def per_segment(self, estimate: np.ndarray, truth: np.ndarray,
                     context: MetricContext) -> np.ndarray:
-        root = _root_index(context.layout.marker_names, self.config.root, self.name)
+        root = self.root_index(context)
         return _mean_distance(root_aligned(estimate, truth, root), truth) * 1000.0
 
 
@@ -110,16 +115,15 @@ class PaMpjpe(Metric):
         return _mean_distance(similarity_align(estimate, truth), truth) * 1000.0
 
 
-class NMpjpe(Metric):
+class NMpjpe(_RootMetric):
     """MPJPE after root alignment and the per-frame scale that fits best (mm)."""
 
     name: ClassVar[str] = "n_mpjpe"
     label: ClassVar[str] = "N-MPJPE"
-    Config: ClassVar[type] = RootConfig
 
     def per_segment(self, estimate: np.ndarray, truth: np.ndarray,
                     context: MetricContext) -> np.ndarray:
-        root = _root_index(context.layout.marker_names, self.config.root, self.name)
+        root = self.root_index(context)
         e = estimate - estimate[..., root:root + 1, :]
         t = truth - truth[..., root:root + 1, :]
         seen = np.all(np.isfinite(t), axis=-1, keepdims=True)

@@ -16,7 +16,6 @@ from __future__ import annotations
 import csv
 import io
 import logging
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar, Mapping, Optional
@@ -72,31 +71,22 @@ class SpringsConfig(PluginConfig):
     units: str = "metres"
 
 
-def _number(value: object, what: str, path: Path, line: int) -> float:
-    try:
-        number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise DataError(path, f"{what} is not a number: {value!r}", line=line) from None
-    if not math.isfinite(number):
-        raise DataError(path, f"{what} is not finite: {value!r}", line=line)
-    return number
-
-
 def _spring(record: Mapping[str, object], path: Path, line: int, default_std: float) -> Spring:
     missing = [key for key in FIELDS[:5] if record.get(key) in (None, "")]
     if missing:
         raise DataError(path, f"missing {', '.join(missing)} (a spring needs "
                               f"{', '.join(FIELDS[:5])} and optionally std)", line=line)
-    frame = _number(record["frame"], "frame", path, line)
+    frame = input_files.finite_number(record["frame"], "frame", path, line)
     if frame != int(frame) or frame < 0:
         raise DataError(path, f"frame must be a whole number >= 0, got {record['frame']!r}",
                         line=line)
     std = record.get("std")
-    std = default_std if std in (None, "") else _number(std, "std", path, line)
+    std = default_std if std in (None, "") else input_files.finite_number(std, "std", path, line)
     if not std > 0:
         raise DataError(path, f"std must be positive, got {std}", line=line)
     return Spring(str(record["sequence"]), int(frame), str(record["marker"]),
-                  _number(record["x"], "x", path, line), _number(record["z"], "z", path, line),
+                  input_files.finite_number(record["x"], "x", path, line),
+                  input_files.finite_number(record["z"], "z", path, line),
                   float(std), line)
 
 

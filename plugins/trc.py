@@ -11,7 +11,7 @@ lines, then one row per frame::
     1  0.000  x  y  z  x  y  z ...
 
 An empty cell is a marker not seen in that frame (NaN here). ``Units`` is honoured (mm,
-cm, m; ``scale`` overrides it), and the axes: OpenSim's are y up, so the source turns a
+cm, m, in, ...; ``scale`` overrides it), and the axes: OpenSim's are y up, so the source turns a
 y-up file into the project's z-up axes (``up_axis``, y by default) and the exporter writes
 y up. Every number must be finite and the counts must agree with the header; anything else
 is a :class:`DataError` naming the file and line.
@@ -30,11 +30,9 @@ import numpy as np
 from bayesmotion import ConfigError, DataError, Exporter, MarkerTrack, hookimpl, input_files
 from bayesmotion.data.axes import Y_UP_TO_Z_UP
 from bayesmotion.data.file_source import FileSource, FileSourceConfig, ParsedMotion
+from bayesmotion.data.units import metres_per
 from bayesmotion.outputs.atomic import atomic_write
 
-UNITS_TO_METRES = {"mm": 1e-3, "millimeters": 1e-3, "millimetres": 1e-3, "cm": 1e-2,
-                   "centimeters": 1e-2, "centimetres": 1e-2, "m": 1.0, "meters": 1.0,
-                   "metres": 1.0}
 HEADER_FIELDS = ("DataRate", "CameraRate", "NumFrames", "NumMarkers", "Units",
                  "OrigDataRate", "OrigDataStartFrame", "OrigNumFrames")
 #: More markers than any motion-capture setup has: a header claiming more is damaged.
@@ -48,18 +46,8 @@ class TrcConfig(FileSourceConfig):
     up_axis: str = "y"
 
 
-def _number(cell: str, what: str, path: Path, line: int) -> float:
-    try:
-        value = float(cell)
-    except ValueError:
-        raise DataError(path, f"{what} is not a number: {cell[:40]!r}", line=line) from None
-    if not math.isfinite(value):
-        raise DataError(path, f"{what} is not finite: {cell[:40]!r}", line=line)
-    return value
-
-
 def _count(cell: str, what: str, path: Path, line: int, low: int, high: int) -> int:
-    value = _number(cell, what, path, line)
+    value = input_files.finite_number(cell, what, path, line)
     if value != int(value) or not low <= value <= high:
         raise DataError(path, f"{what} must be a whole number from {low} to {high}, got "
                               f"{cell[:40]!r}", line=line)
@@ -80,7 +68,7 @@ def parse_trc(text: str, path: Path) -> tuple[np.ndarray, tuple[str, ...], float
     if len(values) < 5:
         raise DataError(path, f"the third line has {len(values)} of the header's values",
                         line=3)
-    rate = _number(values[0], "DataRate", path, 3)
+    rate = input_files.finite_number(values[0], "DataRate", path, 3)
     if not rate > 0:
         raise DataError(path, f"DataRate must be positive, got {values[0][:40]!r}", line=3)
     n_frames = _count(values[2], "NumFrames", path, 3, 0, input_files.MAX_TEXT_BYTES)
@@ -107,7 +95,8 @@ def parse_trc(text: str, path: Path) -> tuple[np.ndarray, tuple[str, ...], float
             raise DataError(path, f"more frames than NumFrames ({n_frames})", line=number)
         coordinates = cells[2:2 + 3 * n_markers]
         coordinates += [""] * (3 * n_markers - len(coordinates))
-        row = [math.nan if not c.strip() else _number(c, "a coordinate", path, number)
+        row = [math.nan if not c.strip()
+               else input_files.finite_number(c, "a coordinate", path, number)
                for c in coordinates]
         rows.append(row)
     if len(rows) != n_frames:
@@ -141,10 +130,10 @@ class TrcSource(FileSource):
         positions, names, rate, units = parse_trc(text, path)
         scale = self.config.scale
         if scale is None:
-            scale = UNITS_TO_METRES.get(units.strip().lower())
+            scale = metres_per(units)
             if scale is None:
-                raise DataError(path, f"unknown Units '{units[:40]}' (mm, cm or m; or give "
-                                      f"source.scale, metres per unit)", line=3)
+                raise DataError(path, f"unknown Units '{units[:40]}' (mm, cm, m, in, ...; or "
+                                      f"give source.scale, metres per unit)", line=3)
         positions = positions * float(scale)
         if self.config.up_axis == "y":
             positions = positions @ Y_UP_TO_Z_UP.T
@@ -154,7 +143,7 @@ class TrcSource(FileSource):
 def write_trc(path: Path, markers: np.ndarray, names: tuple[str, ...], fps: float,
               units: str = "mm") -> Path:
     """Write ``markers (T, M, 3)`` (metres, project axes) as a y-up TRC file in ``units``."""
-    per_unit = UNITS_TO_METRES[units]
+    per_unit = metres_per(units)
     points = np.asarray(markers, dtype=np.float64) @ Y_UP_TO_Z_UP / per_unit    # z -> y up
     count, n = points.shape[:2]
     text = io.StringIO()

@@ -63,6 +63,19 @@ def regular_file(path: Path | str, what: str = "file") -> Path:
     return path
 
 
+def finite_number(value: Any, what: str, path: Path | str, line: int | None = None) -> float:
+    """``value`` (a file's cell or token) as a finite float, or a :class:`DataError` naming
+    the file, the line and ``what`` the value was (its text cut to 40 characters)."""
+    shown = repr(value[:40] if isinstance(value, str) else value)
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise DataError(path, f"{what} is not a number: {shown}", line=line) from None
+    if not math.isfinite(number):
+        raise DataError(path, f"{what} is not finite: {shown}", line=line)
+    return number
+
+
 def read_bytes(path: Path | str, what: str = "file", max_bytes: int = MAX_TEXT_BYTES) -> bytes:
     """The content of the regular file ``path``, refused beyond ``max_bytes``."""
     path = regular_file(path, what)

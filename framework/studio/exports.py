@@ -23,11 +23,15 @@ log = logging.getLogger(__name__)
 VIDEO = ".mp4"
 
 
+def _exporters(registry: PluginRegistry) -> dict[str, type]:
+    """Every installed exporter (markers or the fitted figure) by its extension."""
+    return {cls.extension: cls for cls in (registry.get("exporter", name)
+                                           for name in registry.names("exporter"))}
+
+
 def formats(registry: PluginRegistry | None = None) -> list[str]:
     """The extensions the studio writes: every installed exporter's, and the MP4."""
-    registry = registry or discover()
-    found = {registry.get("exporter", name).extension for name in registry.names("exporter")}
-    return sorted(found) + [VIDEO]
+    return sorted(_exporters(registry or discover())) + [VIDEO]
 
 
 def _covered(model: StudioModel) -> tuple[np.ndarray, np.ndarray]:
@@ -52,8 +56,7 @@ def export(model: StudioModel, extension: str, registry: PluginRegistry | None =
     track, covered = _covered(model)
     if extension == VIDEO:
         return _side_by_side(model, track, covered, folder / f"{name}_side_by_side{VIDEO}")
-    by_extension = {registry.get("exporter", n).extension: registry.get("exporter", n)
-                    for n in registry.names("exporter")}
+    by_extension = _exporters(registry)
     if extension not in by_extension:
         raise StudioError(f"no installed exporter writes '{extension}'; the studio writes "
                           f"{', '.join(formats(registry))}")

@@ -65,7 +65,8 @@ def serve(model: StudioModel, host: str = "127.0.0.1", port: int = 8080,
 
     editing = Editing(connected)
     workspace = Workspace(model, overrides)
-    cache: dict[tuple[int, int], bytes] = {}
+    cache: dict[int, bytes] = {}           # PNG frames of the video served now
+    cached_for = [workspace.generation]
     app.add_middleware(TokenGate, token=None if is_loopback(host) else token)
 
     @app.get("/studio/frame/{index}")
@@ -73,12 +74,13 @@ def serve(model: StudioModel, host: str = "127.0.0.1", port: int = 8080,
         frames = workspace.model.source.frames
         if not index.isdigit() or int(index) >= len(frames):
             return Response("no such frame", status_code=404, media_type="text/plain")
-        key = (workspace.generation, int(index))
-        if key not in cache:
-            if key[0] != next(iter(cache), key)[0]:
-                cache.clear()                 # another video is served now
-            cache[key] = frame_png(frames, key[1])
-        return Response(cache[key], media_type="image/png",
+        if cached_for[0] != workspace.generation:     # another video is served now
+            cache.clear()
+            cached_for[0] = workspace.generation
+        number = int(index)
+        if number not in cache:
+            cache[number] = frame_png(frames, number)
+        return Response(cache[number], media_type="image/png",
                         headers={"Cache-Control": "no-store"})
 
     @app.get("/studio/files/{name}")

@@ -22,22 +22,12 @@ import numpy as np
 
 from bayesmotion.data.axes import y_up_to_z_up
 from bayesmotion.data.file_source import FileSource, FileSourceConfig, ParsedMotion
+from bayesmotion.data.units import UNITS_TO_METRES, metres_per
 from bayesmotion.errors import ConfigError, DataError
 from bayesmotion.plugins.c3d.structure import check_structure
 
 log = logging.getLogger(__name__)
 
-#: ``POINT:UNITS`` (lower case, spaces removed) to metres.
-UNITS_TO_METRES: dict[str, float] = {
-    "mm": 1e-3, "millimeter": 1e-3, "millimeters": 1e-3, "millimetre": 1e-3,
-    "millimetres": 1e-3,
-    "cm": 1e-2, "centimeter": 1e-2, "centimeters": 1e-2, "centimetre": 1e-2,
-    "centimetres": 1e-2,
-    "dm": 0.1,
-    "m": 1.0, "meter": 1.0, "meters": 1.0, "metre": 1.0, "metres": 1.0,
-    "in": 0.0254, "inch": 0.0254, "inches": 0.0254,
-    "ft": 0.3048, "foot": 0.3048, "feet": 0.3048,
-}
 
 UP_AXES = ("z", "y")
 
@@ -48,7 +38,7 @@ READER_VERSION = 1
 
 def units_scale(units: str) -> float | None:
     """Metres per unit of a ``POINT:UNITS`` string; None if unknown."""
-    return UNITS_TO_METRES.get(units.strip().lower().replace(" ", ""))
+    return metres_per(units)
 
 
 @dataclass
