@@ -14,6 +14,8 @@ defaults:
   - test_source: null
   - renderer: null
   - video_renderer: null
+  - camera: null
+  - recording_camera: null
   # This file's own values come before the experiment's, so that a preset (experiment=...)
   # can change any of them (metrics, outputs.formats, ...).
   - _self_

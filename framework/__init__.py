@@ -36,6 +36,8 @@ _PUBLIC = {
     "Prior": "bayesmotion.interfaces",
     "Observation": "bayesmotion.interfaces",
     "Renderer": "bayesmotion.interfaces",
+    "Camera": "bayesmotion.interfaces",
+    "FigureReference": "bayesmotion.interfaces",
     "Solver": "bayesmotion.interfaces",
     "GaussianMixture": "bayesmotion.interfaces",
     "ObservationBatch": "bayesmotion.interfaces",
@@ -64,6 +66,8 @@ _PUBLIC = {
     "ImageCamera": "bayesmotion.imaging.camera",
     "camera_axes": "bayesmotion.imaging.camera",
     "projection_matrix": "bayesmotion.imaging.camera",
+    "Calibration": "bayesmotion.imaging.calibration",
+    "calibrated_camera": "bayesmotion.imaging.calibration",
     # -- an interactive estimate: springs change, the touched segments re-solve
     "Session": "bayesmotion.pipeline.session",
     "SessionUpdate": "bayesmotion.pipeline.session",

@@ -43,12 +43,18 @@ BUILT_IN: tuple[Capability, ...] = (
                                           "of a linear model"),
     Capability("observation", "casadi", "f(x) as a CasADi expression: casadi_predict(), or "
                                         "the matrix of a linear model"),
+    Capability("observation", "linearised", "linearised() gives a linear Gaussian stand-in "
+                                            "(the starts of iterative solvers)"),
     Capability("observation", "images", "observes video frames, given through bind()"),
     Capability("renderer", "images", "render() draws grey images"),
     Capability("renderer", "sensors", "responses() predicts edge-sensor responses"),
     Capability("renderer", "gradient", "responses_jacobian() is analytic"),
     Capability("renderer", "casadi", "casadi_responses() gives the responses as a CasADi "
                                      "expression"),
+    Capability("camera", "affine", "pixels = A x + b with a constant affine() once fitted: "
+                                   "an observation through it is linear"),
+    Capability("camera", "casadi", "casadi_project() gives the projection as a CasADi "
+                                   "expression"),
     Capability("solver", "iterative", "minimises the energy of Eq. 7 step by step"),
     Capability("solver", "multi_start", "starts from several points and keeps the best"),
     Capability("solver", "constraints", "honours constraints (bone lengths, joint limits)"),

@@ -22,6 +22,12 @@ class PcaGaussianConfig(PluginConfig):
     n_components: Optional[int] = number(50, ge=1, le=100_000)
     # ... or, when set, the smallest K that explains this fraction of the variance.
     explained_variance: Optional[float] = number(None, gt=0, le=1)
+    # The figure may stand anywhere: each training segment is centred on its own centroid
+    # and the segment's position gets an isotropic Gaussian of this standard deviation
+    # (metres, per axis) as three more coefficients, so a figure far from where the
+    # training clips were recorded (a calibrated camera's world) costs the prior nothing.
+    # null: the position is learnt with the rest (the paper's prior).
+    translation_std: Optional[float] = number(None, gt=0, le=1e4)
 
 
 class PcaGaussianPrior(Prior):
@@ -46,7 +52,7 @@ class PcaGaussianPrior(Prior):
         """The thin SVD of the centred training segments ``(N, D)``
         (:meth:`bayesmotion.PcaBasis.fit`); returns ``self``. Discards the running
         statistics of any earlier :meth:`partial_fit` calls."""
-        self.pca_ = self._basis().fit(segments)
+        self.pca_ = self._basis().fit(self._centred(segments))
         return self._take(self.pca_)
 
     def partial_fit(self, segments: np.ndarray, rng: np.random.Generator | None = None
@@ -57,15 +63,32 @@ class PcaGaussianPrior(Prior):
         if getattr(self, "pca_", None) is None:
             self.pca_ = self._basis()
         # Kept before the call: a call refused for too few segments keeps its chunk.
-        return self._take(self.pca_.partial_fit(segments))
+        return self._take(self.pca_.partial_fit(self._centred(segments)))
 
     def _basis(self) -> PcaBasis:
         return PcaBasis(self.config.n_components, self.config.explained_variance, key="prior")
+
+    def _centred(self, segments: np.ndarray) -> np.ndarray:
+        """The segments less their centroids when the position is free (translation_std)."""
+        if self.config.translation_std is None:
+            return segments
+        segments = np.asarray(segments, dtype=np.float64)
+        points = segments.reshape(len(segments), -1, 3)
+        return (points - points.mean(axis=1, keepdims=True)).reshape(segments.shape)
 
     def _take(self, pca: PcaBasis) -> "PcaGaussianPrior":
         for name, value in pca.state().items():
             setattr(self, name, value)
         self.accumulator_ = pca.accumulator_
+        if self.config.translation_std is not None:
+            # Unit vectors moving every point along one axis: orthogonal to the modes of
+            # centred segments (whose points sum to zero per axis). A coefficient c moves
+            # the figure by c / sqrt(n), so its variance is std^2 n.
+            n_points = self.basis_.shape[0] // 3
+            moves = np.kron(np.ones((n_points, 1)), np.eye(3)) / np.sqrt(n_points)
+            self.basis_ = np.hstack([self.basis_, moves])
+            self.variances_ = np.concatenate(
+                [self.variances_, np.full(3, self.config.translation_std ** 2 * n_points)])
         return self
 
     def learnt_arrays(self) -> dict[str, np.ndarray]:

@@ -65,6 +65,7 @@ from bayesmotion.config.checks import items, number
 from bayesmotion.errors import ConfigError
 from bayesmotion.hookspecs import hookimpl
 from bayesmotion.inference.forms import (
+    has_linear_form,
     observation_energy_gradient,
     observation_jacobian,
     prior_energy_gradient,
@@ -409,7 +410,7 @@ class ScipySolver(Solver):
 
         closed, gains = None, 0
         exact = ({"gaussian_mixture"} <= prior.capabilities
-                 and {"linear", "gaussian_noise"} <= observation.capabilities)
+                 and has_linear_form(observation))
         if exact and n and {StartName.closed_form, StartName.mirrored} & set(start_names):
             closed, gains = closed_form_estimates(prior, observation, batch, layout)
         view = observation.view_direction()

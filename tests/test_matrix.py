@@ -28,7 +28,10 @@ SMALL = ["source.clips=[walk,run,kick]", "split.test=[run]", "segments.augment_a
          "analysis.figures=false"]
 OPTIONS = {"prior": {"pca_gaussian": ["prior.n_components=8"],
                      "gmm": ["prior.n_components=8", "prior.mixture_components=2"]},
-           "observation": {"springs": ["observation.every_n_frames=2"]}}
+           "observation": {"springs": ["observation.every_n_frames=2"],
+                           "keypoints_2d": ["camera=pinhole", "markers.set=common"],
+                           "keypoints_2d_affine": ["camera=orthographic",
+                                                   "markers.set=common"]}}
 
 
 def composed(prior: str, observation: str, solver: str):

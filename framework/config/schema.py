@@ -115,6 +115,46 @@ class VideoConfig:
 
 
 @dataclass
+class SyntheticKeypointsConfig:
+    # Draw every test clip's keypoints through `recording_camera` as a detector would,
+    # write them as OpenPose JSON and read them back (experiment=keypoints).
+    enabled: bool = False
+    # Noise (pixels) of a keypoint detected with confidence 1, growing as 1 / confidence;
+    # confidences are drawn in [0.6, 1].
+    noise_px: float = number(1.5, ge=0, le=1e3)
+    # Keypoints not found (written as 0, 0, 0) ...
+    missing_fraction: float = number(0.05, ge=0, lt=1)
+    # ... and thrown up to outlier_px away with a confidence in [0.05, 0.35].
+    outlier_fraction: float = number(0.02, ge=0, lt=1)
+    outlier_px: float = number(40.0, ge=0, le=1e4)
+
+
+@dataclass
+class KeypointsConfig:
+    # A file or folder of 2-D keypoint detections; null: none (the keypoints observation
+    # then simulates them from the test truth).
+    path: Optional[str] = None
+    # openpose (a folder of per-frame JSON), coco (keypoint results JSON), mediapipe
+    # (JSON of 33 landmarks per frame), csv (frame,keypoint,x,y,confidence[,person]).
+    format: str = "openpose"
+    # The keypoint order: BODY_25, BODY_25B, COCO_18, COCO_17, MEDIAPIPE_33; null takes it
+    # from the count where that is unambiguous (18, 17, 33).
+    layout: Optional[str] = None
+    # Which detected person to lift: largest (the largest on the first frame), nearest
+    # (the one nearest person_point on the first frame), or an index into the first
+    # frame's people; then followed frame to frame by the nearest detection.
+    person: str = "largest"
+    person_point: Optional[list[float]] = number(None, ge=-1e6, le=1e6, max_items=2)
+    # The rate the detections were made at; null: the format's own, else the experiment's.
+    fps: Optional[float] = number(None, gt=0, le=10_000)
+    # Normalised coordinates (mediapipe) are turned into pixels with this size (width,
+    # height); null: the camera's calibrated size.
+    image_size: Optional[list[int]] = number(None, ge=1, le=1_000_000, max_items=2)
+    max_frames: int = number(100_000, ge=1, le=10_000_000)
+    synthetic: SyntheticKeypointsConfig = field(default_factory=SyntheticKeypointsConfig)
+
+
+@dataclass
 class OutputsConfig:
     # Blend every test sequence into one track and write it (sequences/NAME.EXT).
     sequences: bool = True
@@ -162,6 +202,15 @@ class ExperimentConfig:
     # The renderer that draws the synthetic video from the truth (pyrender).
     video_renderer: Any = None
     video: VideoConfig = field(default_factory=VideoConfig)
+    # The camera an observation of image points projects through (pinhole, weak
+    # perspective, orthographic): `camera=pinhole camera.path=calib.toml camera.name=cam_01`.
+    camera: Any = None
+    # The camera synthetic detections are drawn through (keypoints.synthetic); the same
+    # kind of plugin as `camera`, which may model it less exactly (weak perspective).
+    recording_camera: Any = None
+    # 2-D keypoint detections to lift (experiment=keypoints_file); they are the test
+    # sequence.
+    keypoints: KeypointsConfig = field(default_factory=KeypointsConfig)
     # The metrics (plugins) every estimator is scored with; the first is the run's headline
     # (its last line, the findings, the per-sequence figure). Defaults in config.yaml.
     metrics: list[str] = items(list, max_items=16)

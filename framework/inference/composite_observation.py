@@ -32,7 +32,7 @@ class CompositeObservation(Observation):
         return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
     @staticmethod
-    def _join(batches: list[ObservationBatch], parts: list[Observation],
+    def join(batches: list[ObservationBatch], parts: list[Observation],
               layout: SegmentLayout) -> ObservationBatch:
         noise = None
         if any(b.noise_std is not None for b in batches):
@@ -45,11 +45,11 @@ class CompositeObservation(Observation):
             part.bind(context)
 
     def simulate(self, segments, layout, rng) -> ObservationBatch:
-        return self._join([p.simulate(segments, layout, rng) for p in self.parts],
+        return self.join([p.simulate(segments, layout, rng) for p in self.parts],
                           self.parts, layout)
 
     def observe(self, test: SegmentSet, rng, frames) -> ObservationBatch:
-        return self._join([p.observe(test, rng, frames) for p in self.parts], self.parts,
+        return self.join([p.observe(test, rng, frames) for p in self.parts], self.parts,
                           test.layout)
 
     def part_batches(self, batch: ObservationBatch, layout: SegmentLayout):
@@ -75,6 +75,9 @@ class CompositeObservation(Observation):
 
     def view_direction(self):
         return self.parts[0].view_direction()
+
+    def unseen_offset(self) -> np.ndarray | None:
+        return self.parts[0].unseen_offset()
 
     def clicked_pixels(self, sequence: str, frame: int) -> dict[str, tuple[float, float]]:
         """Every part's clicked points (a later part's point for a marker wins)."""

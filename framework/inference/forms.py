@@ -66,6 +66,18 @@ class FrameJacobianObservation(Protocol):
 
 
 @runtime_checkable
+class LinearisedObservation(Protocol):
+    """An observation declaring ``"linearised"``: a linear Gaussian stand-in for its values
+    (a perspective camera's weak-perspective approximation), what starts an iterative
+    solver near the answer and gives a closed-form posterior where the model has none."""
+
+    def linearised(self, batch: ObservationBatch, layout: SegmentLayout
+                   ) -> tuple[Observation, ObservationBatch]:
+        """A model declaring ``"linear"`` and ``"gaussian_noise"``, and ``batch`` in its
+        terms."""
+
+
+@runtime_checkable
 class CasadiObservation(Protocol):
     """An observation declaring ``"casadi"``: the prediction as a CasADi expression."""
 
@@ -213,6 +225,34 @@ def observation_energy_gradient(observation: Observation, segments: np.ndarray,
     if jacobian.ndim == 2:
         return scaled @ jacobian
     return np.einsum("nr,nrd->nd", scaled, jacobian)
+
+
+def has_linear_form(observation: Observation) -> bool:
+    """Whether :func:`linear_form` gives a linear Gaussian model (every part's, for a sum)."""
+    from bayesmotion.inference.composite_observation import CompositeObservation
+
+    if isinstance(observation, CompositeObservation):
+        return all(has_linear_form(part) for part in observation.parts)
+    return {"linear", "gaussian_noise"} <= observation.capabilities or _declared(
+        observation, "linearised", LinearisedObservation)
+
+
+def linear_form(observation: Observation, batch: ObservationBatch, layout: SegmentLayout
+                ) -> tuple[Observation, ObservationBatch]:
+    """The observation itself where it is linear and Gaussian, else its stand-in
+    (``"linearised"``); for a sum of models, the sum of the parts' forms."""
+    from bayesmotion.inference.composite_observation import CompositeObservation
+
+    if isinstance(observation, CompositeObservation):
+        forms = [linear_form(part, rows, layout)
+                 for part, rows in observation.part_batches(batch, layout)]
+        parts = [model for model, _ in forms]
+        return CompositeObservation(parts), CompositeObservation.join(
+            [rows for _, rows in forms], parts, layout)
+    if {"linear", "gaussian_noise"} <= observation.capabilities:
+        return observation, batch
+    _require(observation, "linearised", LinearisedObservation, "linear Gaussian form")
+    return observation.linearised(batch, layout)
 
 
 def observation_casadi_predict(observation: Observation, segment: Any,

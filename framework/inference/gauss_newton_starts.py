@@ -20,6 +20,7 @@ from typing import Callable
 
 import numpy as np
 
+from bayesmotion.inference.forms import has_linear_form
 from bayesmotion.inference.gauss_newton import (
     CoefficientProblem,
     Options,
@@ -136,7 +137,7 @@ def solve_from_starts(plan: Plan, prior: Prior, observation: Observation,
     mean_coeffs = np.zeros(k) if matched is None else matched[0]
     closed = None
     if {"linear_gaussian", "mirrored"} & set(starts) and matched is not None and \
-            {"linear", "gaussian_noise"} <= observation.capabilities:
+            has_linear_form(observation):
         closed = prior.decode(closed_form_estimates(prior, observation, batch, layout)[0])
     view = observation.view_direction()
     dim = layout.dim if plan.segment_space else k

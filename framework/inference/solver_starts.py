@@ -103,8 +103,12 @@ def closed_form_estimates(prior: Prior, observation: Observation, batch: Observa
     ``mu + G (r - A mu)``, ``G`` the gain of
     :func:`bayesmotion.inference.linear_gaussian.posterior`: exact for a single Gaussian (the
     ``closed_form`` solver's answer), a start for a mixture. The batch's own noise
-    (``noise_std``) is honoured.
+    (``noise_std``) is honoured. A nonlinear observation gives its linear stand-in
+    (:func:`bayesmotion.inference.forms.linear_form`): the start of iterative solvers.
     """
+    from bayesmotion.inference.forms import linear_form
+
+    observation, batch = linear_form(observation, batch, layout)
     mu, covariance = moment_matched(prior)
     projection = observation.matrix(layout)
     design = projection @ prior.basis_

@@ -1,6 +1,7 @@
 """The abstract interfaces of the plugin kinds: the one list of them is :data:`KINDS`."""
 
 from bayesmotion.interfaces.base import Plugin, PluginConfig
+from bayesmotion.interfaces.camera import Camera, FigureReference
 from bayesmotion.interfaces.exporter import Exporter, MarkerTrack
 from bayesmotion.interfaces.metric import Metric, MetricContext
 from bayesmotion.interfaces.observation import Observation, ObservationBatch, ObservationContext
@@ -14,6 +15,7 @@ KINDS: dict[str, type[Plugin]] = {
     "prior": Prior,
     "observation": Observation,
     "renderer": Renderer,
+    "camera": Camera,
     "solver": Solver,
     "metric": Metric,
     "exporter": Exporter,
@@ -25,9 +27,11 @@ KINDS: dict[str, type[Plugin]] = {
 CONFIG_GROUPS: dict[str, str] = {
     "source": "source", "test_source": "source", "prior": "prior",
     "observation": "observation", "solver": "solver", "renderer": "renderer",
-    "video_renderer": "renderer",
+    "video_renderer": "renderer", "camera": "camera",
+    "recording_camera": "camera",
 }
 
-__all__ = ["CONFIG_GROUPS", "KINDS", "Exporter", "GaussianMixture", "MarkerTrack", "Metric",
+__all__ = ["CONFIG_GROUPS", "KINDS", "Camera", "Exporter", "FigureReference",
+           "GaussianMixture", "MarkerTrack", "Metric",
            "MetricContext", "Observation", "ObservationBatch", "ObservationContext", "Plugin",
            "PluginConfig", "Prior", "Renderer", "SensorGrid", "Solution", "Solver", "Source"]

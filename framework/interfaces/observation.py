@@ -73,11 +73,21 @@ class ObservationContext:
     predict through one (edge sensors). ``camera``: the image camera of the fold's video
     (:class:`bayesmotion.imaging.camera.ImageCamera`). ``frames``: per test sequence, its video
     frames ``(T, H, W)`` grey in [0, 1], rendered from the truth or read from the user's video.
+    The rest serves observations of image points (2-D keypoints), below.
     """
 
     renderer: Any = None
     camera: Any = None
     frames: dict[str, np.ndarray] = field(default_factory=dict)
+    #: The experiment's camera plugin (``camera=NAME``), for models of image points.
+    camera_model: Any = None
+    #: Per test sequence, one person's 2-D keypoint detections
+    #: (:class:`bayesmotion.keypoints.tracking.KeypointTrack`, ``keypoints.path``).
+    keypoints: dict[str, Any] = field(default_factory=dict)
+    #: Frames of the fold's training clips ``(F, M, 3)``, what a camera with free
+    #: parameters is fitted against (typical figures), and their marker names.
+    reference_markers: np.ndarray | None = None
+    marker_names: tuple[str, ...] | None = None
 
 
 class Observation(Plugin):
@@ -127,6 +137,15 @@ class Observation(Plugin):
     def view_direction(self) -> np.ndarray | None:
         """The unit 3-vector along the camera's line of sight, if the model has one."""
         return None
+
+    def unseen_offset(self) -> np.ndarray | None:
+        """The direction along which moving the whole figure leaves the observations
+        unchanged (an orthographic camera's line of sight), along which overlapping
+        segments are aligned when blended; None where every offset shows (a perspective
+        camera sees depth in the figure's size). The default: :meth:`view_direction`,
+        or the project's default line of sight (+y) for a model without one."""
+        view = self.view_direction()
+        return np.array([0.0, 1.0, 0.0]) if view is None else view
 
     def clicked_pixels(self, sequence: str, frame: int) -> dict[str, tuple[float, float]]:
         """Image points ``marker -> (u, v)`` in pixels that the user placed on ``frame`` of

@@ -59,10 +59,8 @@ def sequence_tracks(state: RunState, name: str = "bayes") -> dict[str, tuple[np.
     tracks = {}
     for fold in state.folds:
         frames = {n: state.test_clips[n].n_frames for n in dict.fromkeys(fold.test.sequence)}
-        view = state.observation.view_direction()
         assembled = assemble_all(fold.estimates[name], fold.test.sequence, fold.test.start,
-                                 state.layout, frames,
-                                 np.array([0.0, 1.0, 0.0]) if view is None else view)
+                                 state.layout, frames, state.observation.unseen_offset())
         for sequence, track in assembled.items():
             tracks[sequence] = (track, fold)
     return tracks

@@ -20,6 +20,7 @@ from bayesmotion.errors import ConfigError, NumericalError, ObservationError
 from bayesmotion.finite import check_array, nonfinite_rows
 from bayesmotion.inference.composite_observation import CompositeObservation
 from bayesmotion.interfaces import (
+    Camera,
     Observation,
     ObservationBatch,
     ObservationContext,
@@ -29,6 +30,7 @@ from bayesmotion.interfaces import (
     Solver,
 )
 from bayesmotion.pipeline.inputs import Inputs, cut, without_nan
+from bayesmotion.pipeline.keypoint_input import reference_markers
 from bayesmotion.pipeline.posterior_analysis import analyse_posterior
 from bayesmotion.pipeline.state import PRIMARY_ESTIMATOR, FoldResult, SelectedPlugin
 from bayesmotion.pipeline.video_input import real_context, synthetic_context
@@ -56,6 +58,7 @@ class FoldModels:
     renderer: Renderer | None = None
     video_renderer: Renderer | None = None
     image_renderers: str = ""           # the installed ones, for an error's hint
+    camera_model: Camera | None = None  # ``camera``: what image points are projected by
     observes_images: bool = False
     reduced: dict[str, tuple[Observation, Callable]] = field(default_factory=dict)
 
@@ -133,7 +136,12 @@ def fold_context(fold: Fold, models: FoldModels, inputs: Inputs, cfg: Experiment
     if models.observes_images:
         return synthetic_context(models.observation, test_clips, cfg.video, models.renderer,
                                  models.video_renderer, models.image_renderers)
-    return ObservationContext(renderer=models.renderer)
+    return ObservationContext(
+        renderer=models.renderer, camera_model=models.camera_model,
+        keypoints={name: inputs.keypoint_tracks[name] for name in fold.test
+                   if name in inputs.keypoint_tracks},
+        reference_markers=reference_markers(train_clips) if models.camera_model else None,
+        marker_names=tuple(train_clips[0].marker_names))
 
 
 def _estimates(prior: Prior, solution: Solution, extra: dict[str, Solution]

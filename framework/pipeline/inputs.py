@@ -2,13 +2,15 @@
 
 Clips are checked where they enter (only finite positions, unique names, one marker
 layout or a marker set to map them to), bones optionally rescaled to the training mean,
-and cut into normalised segments. A user's video becomes the one test sequence.
+and cut into normalised segments. A user's video, or their keypoint detections, become the
+one test sequence.
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -18,6 +20,7 @@ from bayesmotion.data.clip import Clip
 from bayesmotion.data.input_files import load_npz
 from bayesmotion.errors import ConfigError, DataError
 from bayesmotion.interfaces import ObservationBatch, Source
+from bayesmotion.pipeline.keypoint_input import keypoint_clip, synthetic_tracks
 from bayesmotion.pipeline.state import SelectedPlugin
 from bayesmotion.pipeline.video_input import video_clip
 from bayesmotion.plugin_manager import PluginRegistry
@@ -36,6 +39,8 @@ class Inputs:
     folds: list[Fold]
     video_frames: np.ndarray | None
     normalize_bones: bool = False
+    #: Per test sequence, the user's keypoint detections of it (``keypoints.path``).
+    keypoint_tracks: dict = field(default_factory=dict)
 
     def fold_clips(self, fold: Fold) -> tuple[list[Clip], list[Clip]]:
         """A fold's training and test clips (bones rescaled to the training mean when
@@ -49,7 +54,7 @@ class Inputs:
 
 def load_inputs(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin],
                 registry: PluginRegistry, observes_images: bool,
-                observation_name: str) -> Inputs:
+                observation_name: str, camera: Any = None) -> Inputs:
     """Load the source (and test source, or the user's video) and make the folds."""
     train_pool = _map_markers(_load_clips(plugins["source"].make(), float(cfg.fps)), cfg,
                               registry)
@@ -83,7 +88,32 @@ def load_inputs(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin],
             max_bytes=int(float(cfg.video.max_gigabytes) * 2 ** 30))
         test_pool = {video.name: video}
         folds = [Fold(tuple(train_pool), (video.name,))]
-    return Inputs(train_pool, test_pool, folds, video_frames, bool(cfg.markers.normalize_bones))
+    tracks = {}
+    if cfg.keypoints.synthetic.enabled:
+        if cfg.keypoints.path:
+            raise ConfigError("keypoints.synthetic.enabled", "synthetic detections replace "
+                                                             "keypoints.path: choose one")
+        if "recording_camera" not in plugins:
+            raise ConfigError("recording_camera", "synthetic detections are drawn through "
+                                                  "a camera: choose one with "
+                                                  "recording_camera=NAME")
+        rng = np.random.default_rng(np.random.SeedSequence([int(cfg.seed), 0x6B70]))
+        test_pool, tracks = synthetic_tracks(test_pool, cfg.keypoints,
+                                             plugins["recording_camera"].make(), rng)
+    if cfg.keypoints.path:
+        if "test_source" in plugins or cfg.video.source == "file":
+            raise ConfigError("keypoints.path", "the detections are the test sequence: "
+                                                "leave out test_source and video.path")
+        reference = next(iter(train_pool.values()))
+        clip, track = keypoint_clip(cfg.keypoints, float(cfg.fps), reference.marker_names,
+                                    reference.sticks, camera)
+        if clip.name in train_pool:
+            raise ConfigError("keypoints.path", f"the detections are called '{clip.name}', "
+                                                f"as a training clip; rename the file")
+        test_pool, tracks = {clip.name: clip}, {clip.name: track}
+        folds = [Fold(tuple(train_pool), (clip.name,))]
+    return Inputs(train_pool, test_pool, folds, video_frames, bool(cfg.markers.normalize_bones),
+                  tracks)
 
 
 def test_segments(inputs: Inputs, cfg: ExperimentConfig) -> list[tuple[Fold, SegmentSet]]:

@@ -79,7 +79,7 @@ def _run_folds(cfg: ExperimentConfig, registry: PluginRegistry, started: float,
 
     tick = time.perf_counter()
     inputs = load_inputs(cfg, plugins, registry, models.observes_images,
-                         models.observation.name)
+                         models.observation.name, models.camera_model)
     timings["load_s"] = time.perf_counter() - tick
     tests = test_segments(inputs, cfg)
     layout = tests[0][1].layout
@@ -111,6 +111,7 @@ def fold_models(cfg: ExperimentConfig, plugins: dict, registry: PluginRegistry
         video_renderer=(plugins["video_renderer"].make() if "video_renderer" in plugins
                         else None),
         image_renderers=registry.providing("renderer", "images"),
+        camera_model=plugins["camera"].make() if "camera" in plugins else None,
         observes_images=needs_images(observation),
         reduced=reduced_observations(cfg, plugins))
 

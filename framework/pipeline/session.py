@@ -127,7 +127,7 @@ class Session:
         self.springs_model.set_springs(self.springs)
         part = self.segments.select(rows)
         spring_batch = self.springs_model.observe(part, self._rng, self.frames)
-        return self.model._join([self.image_batch.select(rows), spring_batch],
+        return self.model.join([self.image_batch.select(rows), spring_batch],
                                 self.model.parts, self.layout)
 
     def _solve(self, rows: np.ndarray, initial: np.ndarray | None) -> Solution:

@@ -64,7 +64,7 @@ def depth_offset(placed: np.ndarray, segment: np.ndarray, direction: np.ndarray)
 
 
 def assemble_sequence(segment_frames: np.ndarray, starts: np.ndarray, n_frames: int,
-                      view_direction: np.ndarray) -> np.ndarray:
+                      view_direction: np.ndarray | None) -> np.ndarray:
     """One sequence ``(n_frames, M, 3)`` from overlapping segment estimates ``(S, L, M, 3)``.
 
     Segments are placed in order of their first frame (``starts``). The first keeps its own
@@ -91,11 +91,12 @@ def assemble_sequence(segment_frames: np.ndarray, starts: np.ndarray, n_frames: 
         raise ValueError("segment_frames hold an infinite value; only NaN may be missing")
     n_segments, length = frames.shape[:2]
     first = _checked_starts(starts, n_segments, length, n_frames)
-    direction = _unit_direction(view_direction)
+    # None: the observations fix every offset (a perspective camera), nothing to align.
+    direction = None if view_direction is None else _unit_direction(view_direction)
 
     placed = frames.copy()
     order = np.argsort(first, kind="stable")
-    for previous, current in zip(order[:-1], order[1:]):
+    for previous, current in zip(order[:-1], order[1:] if direction is not None else []):
         overlap = first[previous] + length - first[current]
         if overlap <= 0:
             logger.debug("segment at frame %d does not overlap the one at %d: its depth is "
@@ -120,7 +121,7 @@ def assemble_sequence(segment_frames: np.ndarray, starts: np.ndarray, n_frames: 
 
 def assemble_all(estimates: np.ndarray, sequences: Sequence[str], starts: np.ndarray,
                  layout: SegmentLayout, frames: Mapping[str, int],
-                 view_direction: np.ndarray) -> dict[str, np.ndarray]:
+                 view_direction: np.ndarray | None) -> dict[str, np.ndarray]:
     """Every sequence of a batch of segment estimates ``(N, D)``, by :func:`assemble_sequence`.
 
     ``sequences[i]`` and ``starts[i]`` say where segment i came from (a

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from bayesmotion.inference.forms import has_linear_form
 from bayesmotion.inference.solver_starts import (
     closed_form_estimates,
     depth_mirrored_starts,
@@ -36,8 +37,7 @@ def starting_segments(kinds: list[str], prior: Prior, observation: Observation,
     mean_coeffs = np.zeros(prior.n_components) if matched is None else matched[0]
     mean_segments = np.broadcast_to(prior.decode(mean_coeffs[None]), (n, layout.dim))
     closed = (closed_form_estimates(prior, observation, batch, layout)[0]
-              if {"linear", "gaussian_noise"} <= set(observation.capabilities)
-              and matched is not None else None)
+              if has_linear_form(observation) and matched is not None else None)
     if closed is None:
         base = mean_segments
         if "closed_form" in kinds:

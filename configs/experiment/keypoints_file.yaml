@@ -1,0 +1,29 @@
+# @package _global_
+# A user's 2-D keypoint detections lifted to 3-D:
+#   bayesmotion experiment=keypoints_file keypoints.path=DETECTIONS keypoints.layout=BODY_25B
+#     camera.path=calibration.toml camera.name=cam_01
+# The prior is fitted on every clip of the source (the 17 `common` markers, turned every
+# 30 degrees: a person may face any way), free to stand anywhere (prior.translation_std);
+# one person's keypoints are followed through the frames and seen through the calibrated
+# pinhole camera (OpenCV's lens model); Gauss-Newton minimises the confidence-weighted
+# reprojection error plus the prior's energy. Writes the track in the calibration's world
+# frame (metres) as sequences/NAME.npz, .trc, .bvh and .c3d, with the fitted figure.
+defaults:
+  - override /observation: keypoints_2d
+  - override /camera: pinhole
+  - override /solver: gauss_newton
+
+markers:
+  set: common
+segments:
+  augment_angles_deg: [0, 30, 60, 90, 120, 150, 180, 210, 240, 270, 300, 330]
+prior:
+  n_components: 50
+  translation_std: 10.0
+keypoints:
+  format: openpose
+analysis:
+  figures: false
+outputs:
+  figure_fit: true
+  formats: [npz, trc, bvh, c3d]

@@ -1,0 +1,49 @@
+"""The weak-perspective approximation of a camera, fitted to detections.
+
+Far from a small figure, any camera is close to ``pixels = s A x + c``: its image axes ``A``
+(2 x 3, per metre), one scale ``s`` (pixels per metre at the figure's distance) and an
+offset ``c``. The scale: under orthography no limb's image is longer than the limb times the
+scale, and the limb most nearly parallel to the image reaches it, so per frame the largest
+ratio of a limb's detected length to its typical length (the training figures' median) is
+the scale; the median over frames resists noise and foreshortened frames. The offset puts the
+median of the detections' centroids where the typical figures' centroid projects.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bayesmotion.errors import ConfigError
+from bayesmotion.interfaces.camera import FigureReference
+
+#: Limbs shorter than this (metres) in the typical figure say nothing about the scale.
+MIN_LIMB_M = 0.05
+
+
+def fit_weak_perspective(axes: np.ndarray, reference: FigureReference,
+                         scale: float | None = None) -> tuple[float, np.ndarray]:
+    """``(s, c (2,))`` for image axes ``axes (2, 3)``; a given ``scale`` is kept."""
+    pixels, points = reference.pixels, reference.points
+    if scale is None:
+        pairs = np.array(reference.limbs, dtype=np.int64).reshape(-1, 2)
+        a, b = pairs[:, 0], pairs[:, 1]
+        typical = np.nanmedian(np.linalg.norm(points[:, a] - points[:, b], axis=-1), axis=0)
+        seen = np.linalg.norm(pixels[:, a] - pixels[:, b], axis=-1)           # (T, S)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratios = np.where(typical > MIN_LIMB_M, seen / typical, np.nan)
+        per_frame = np.max(np.where(np.isfinite(ratios), ratios, -np.inf), axis=1) \
+            if ratios.size else np.zeros(0)
+        per_frame = per_frame[np.isfinite(per_frame) & (per_frame > 0)]
+        if not len(per_frame):
+            raise ConfigError("camera.pixels_per_metre", "the detections show no limb with "
+                                                         "both ends: give the scale")
+        scale = float(np.median(per_frame))
+    with np.errstate(invalid="ignore"):
+        centroids = np.nanmean(pixels, axis=1)
+    centroid_2d = np.nanmedian(centroids, axis=0)
+    centroid_3d = np.nanmean(points.reshape(-1, 3), axis=0)
+    offset = centroid_2d - float(scale) * np.asarray(axes) @ centroid_3d
+    if not np.all(np.isfinite(offset)):
+        raise ConfigError("keypoints.path", "no frame of the detections holds a keypoint the "
+                                            "prior's markers match")
+    return float(scale), offset

@@ -1,0 +1,117 @@
+"""One person chosen in the detections and followed through the frames.
+
+A detector lists the people of each frame in its own order, which changes from frame to
+frame. The person to lift is chosen on the first frame that has anyone (``largest``: the
+largest box around the found keypoints; ``nearest``: the one whose keypoints' centre is
+nearest a given pixel; an index into that frame's people), then followed: on each next frame
+the detection whose keypoints lie nearest (median distance over the keypoints both have) to
+where the person was last seen is taken, unless even that one is further than the person's
+own size, when the frame is left without a detection (the person was not found).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bayesmotion.errors import ConfigError
+from bayesmotion.keypoints.formats import Detections
+from bayesmotion.keypoints.layouts import KeypointLayout
+
+
+@dataclass(frozen=True)
+class KeypointTrack:
+    """One person's keypoints through a recording.
+
+    ``pixels (T, J, 2)`` NaN where not found; ``confidence (T, J)`` 0 there; ``chosen
+    (T,)`` the index of the detection taken on each frame (-1: none); ``fps`` the
+    recording's rate (None: unknown).
+    """
+
+    name: str
+    layout: KeypointLayout
+    pixels: np.ndarray
+    confidence: np.ndarray
+    chosen: np.ndarray
+    fps: float | None
+    source: str
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.pixels.shape[0])
+
+
+def _centre(person: np.ndarray) -> np.ndarray:
+    return np.nanmean(person[:, :2], axis=0)
+
+
+def _size(person: np.ndarray) -> float:
+    found = person[np.isfinite(person[:, 0]), :2]
+    if len(found) < 2:
+        return 0.0
+    extent = found.max(axis=0) - found.min(axis=0)
+    return float(np.hypot(*extent))
+
+
+def _present(people: np.ndarray) -> list[int]:
+    return [p for p in range(len(people)) if np.isfinite(people[p, :, 0]).any()]
+
+
+def first_choice(people: np.ndarray, person: str, point: list[float] | None) -> int:
+    """The index of the chosen person among one frame's ``people (P, J, 3)``."""
+    present = _present(people)
+    if person == "largest":
+        return max(present, key=lambda p: _size(people[p]))
+    if person == "nearest":
+        if point is None or len(point) != 2:
+            raise ConfigError("keypoints.person_point", "person=nearest needs the pixel "
+                                                        "(column, row) to be nearest to")
+        return min(present, key=lambda p: float(np.hypot(*(_centre(people[p])
+                                                            - np.asarray(point)))))
+    if not person.isdigit():
+        raise ConfigError("keypoints.person", f"must be largest, nearest or an index, got "
+                                              f"'{person}'")
+    index = int(person)
+    if index >= len(present):
+        raise ConfigError("keypoints.person", f"person {index} chosen, the first frame with "
+                                              f"people has {len(present)}")
+    return present[index]
+
+
+def follow_person(detections: Detections, name: str, person: str = "largest",
+                  point: list[float] | None = None, fps: float | None = None
+                  ) -> KeypointTrack:
+    """The track of one person through ``detections``."""
+    points = detections.points
+    n_frames, _, n_keypoints, _ = points.shape
+    pixels = np.full((n_frames, n_keypoints, 2), np.nan)
+    confidence = np.zeros((n_frames, n_keypoints))
+    chosen = np.full(n_frames, -1, dtype=np.int64)
+    start = next((t for t in range(n_frames) if _present(points[t])), None)
+    if start is None:
+        raise ConfigError("keypoints.path", f"{detections.source}: no frame holds a person")
+    last = points[start, first_choice(points[start], str(person), point)].copy()
+    for t in range(start, n_frames):
+        present = _present(points[t])
+        if not present:
+            continue
+        scores = []
+        for p in present:
+            both = np.isfinite(points[t, p, :, 0]) & np.isfinite(last[:, 0])
+            if not both.any():
+                scores.append(np.inf)
+                continue
+            distance = np.linalg.norm(points[t, p, both, :2] - last[both, :2], axis=1)
+            scores.append(float(np.median(distance)))
+        best = int(np.argmin(scores))
+        if t > start and not scores[best] <= max(_size(last), 1.0):
+            continue
+        index = present[best]
+        chosen[t] = index
+        found = np.isfinite(points[t, index, :, 0])
+        pixels[t, found] = points[t, index, found, :2]
+        confidence[t] = np.where(found, points[t, index, :, 2], 0.0)
+        last[found] = points[t, index, found]
+    return KeypointTrack(name, detections.layout, pixels, confidence, chosen,
+                         fps if fps is not None else detections.fps, detections.source)

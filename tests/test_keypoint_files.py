@@ -1,0 +1,284 @@
+"""2-D keypoint files in (bayesmotion.keypoints): each format as its tool writes it, read
+back to the same pixels and confidences; layouts by name and by count; one person chosen and
+followed while the detector's order of people changes; every damaged file refused with one
+line naming it (1000 mutated files per format); and the real Pose2Sim detections."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from bayesmotion import ConfigError, DataError
+from bayesmotion.keypoints.formats import read_detections
+from bayesmotion.keypoints.layouts import LAYOUTS, layout_named
+from bayesmotion.keypoints.tracking import follow_person
+
+from byte_mutations import mutate
+from conftest import SHARED_DATA, require
+
+RNG = np.random.default_rng(7)
+#: Two people of 25 keypoints over 6 frames: A walks right from (300, 200), B stands at
+#: (900, 240); each keypoint scattered about its person's centre, confidences in (0.3, 1).
+FRAMES = 6
+
+
+def _people() -> np.ndarray:
+    offsets = RNG.normal(0.0, 60.0, (2, 25, 2))
+    out = np.zeros((FRAMES, 2, 25, 3))
+    for t in range(FRAMES):
+        out[t, 0, :, :2] = np.array([300.0 + 12.0 * t, 200.0]) + offsets[0]
+        out[t, 1, :, :2] = np.array([900.0, 240.0]) + offsets[1]
+    out[..., 2] = RNG.uniform(0.3, 1.0, (FRAMES, 2, 25))
+    out[2, 0, 4] = 0.0            # a keypoint not found: OpenPose writes 0, 0, 0
+    return np.round(out, 3)
+
+
+PEOPLE = _people()
+
+
+def _order(t: int) -> list[int]:
+    """The detector's order of the two people on frame t: it swaps every other frame."""
+    return [0, 1] if t % 2 == 0 else [1, 0]
+
+
+def write_openpose(folder, people=PEOPLE):
+    folder.mkdir(exist_ok=True)
+    for t in range(len(people)):
+        entries = [{"person_id": [-1], "pose_keypoints_2d": people[t, p].ravel().tolist(),
+                    "face_keypoints_2d": [], "hand_left_keypoints_2d": []}
+                   for p in _order(t)]
+        (folder / f"clip_{t:012d}_keypoints.json").write_text(
+            json.dumps({"version": 1.3, "people": entries}))
+    return folder
+
+
+def write_coco(path, people=PEOPLE):
+    entries = [{"image_id": 100 + t, "category_id": 1,
+                "keypoints": people[t, p].ravel().tolist(), "score": 0.9}
+               for t in range(len(people)) for p in _order(t)]
+    entries.append({"image_id": 100, "category_id": 2, "keypoints": [1, 2, 3], "score": 1})
+    path.write_text(json.dumps(entries, indent=1))
+    return path
+
+
+def write_mediapipe(path, size=(1280, 720)):
+    frames = []
+    for t in range(FRAMES):
+        person = PEOPLE[t, 0]
+        landmarks = [{"x": float(person[j, 0] / size[0]), "y": float(person[j, 1] / size[1]),
+                      "z": -0.1, "visibility": float(person[j, 2])} for j in range(25)]
+        landmarks += [{"x": 0.5, "y": 0.5, "z": 0.0, "visibility": 0.5}] * 8
+        frames.append({"landmarks": [landmarks]})
+    path.write_text(json.dumps({"width": size[0], "height": size[1], "fps": 30,
+                                "frames": frames}, indent=1))
+    return path
+
+
+def write_csv(path, layout="BODY_25B", by_name=True):
+    names = LAYOUTS[layout].names
+    rows = ["frame,person,keypoint,x,y,confidence"]
+    for t in range(FRAMES):
+        for slot, p in enumerate(_order(t)):
+            for j in range(25):
+                x, y, c = PEOPLE[t, p, j]
+                rows.append(f"{t},{slot},{names[j] if by_name else j},{x},{y},{c}")
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def _expected(person: int) -> tuple[np.ndarray, np.ndarray]:
+    pixels = PEOPLE[:, person, :, :2].copy()
+    confidence = PEOPLE[:, person, :, 2].copy()
+    pixels[confidence == 0] = np.nan
+    return pixels, confidence
+
+
+@pytest.mark.parametrize("fmt", ["openpose", "coco", "csv"])
+def test_each_person_is_followed_as_the_detectors_order_changes(tmp_path, fmt):
+    writer = {"openpose": lambda: write_openpose(tmp_path / "openpose"),
+              "coco": lambda: write_coco(tmp_path / "results.json"),
+              "csv": lambda: write_csv(tmp_path / "keypoints.csv")}[fmt]
+    detections = read_detections(writer(), fmt, "BODY_25B")
+    assert detections.n_frames == FRAMES and detections.layout.name == "BODY_25B"
+    for person, choice in ((0, "0"), (1, "1"), (0, "nearest")):
+        track = follow_person(detections, "clip", choice, point=[310.0, 190.0])
+        pixels, confidence = _expected(person)
+        np.testing.assert_allclose(track.pixels, pixels, atol=1e-9)
+        np.testing.assert_allclose(track.confidence, confidence, atol=1e-9)
+        assert track.chosen.tolist() == [_order(t).index(person) for t in range(FRAMES)]
+
+
+def test_mediapipe_landmarks_become_pixels(tmp_path):
+    detections = read_detections(write_mediapipe(tmp_path / "pose.json"), "mediapipe")
+    assert detections.layout.name == "MEDIAPIPE_33" and detections.fps == 30
+    track = follow_person(detections, "pose")
+    pixels, confidence = _expected(0)
+    np.testing.assert_allclose(track.pixels[:, :25], pixels, atol=1e-6)
+    np.testing.assert_allclose(track.confidence[:, :25], confidence, atol=1e-12)
+
+
+def test_mediapipe_needs_the_image_size(tmp_path):
+    path = tmp_path / "pose.json"
+    path.write_text(json.dumps([[{"x": 0.5, "y": 0.5, "visibility": 0.9}] * 33]))
+    with pytest.raises(ConfigError, match="keypoints.image_size"):
+        read_detections(path, "mediapipe")
+    track = follow_person(read_detections(path, "mediapipe", image_size=(640, 480)), "p")
+    np.testing.assert_allclose(track.pixels[0, 0], [320.0, 240.0])
+
+
+def test_the_largest_person_is_the_default_choice(tmp_path):
+    people = PEOPLE.copy()
+    people[:, 1, :, :2] = 900.0 + (people[:, 1, :, :2] - 900.0) * 2.0    # B twice as big
+    detections = read_detections(write_openpose(tmp_path / "op", people), "openpose",
+                                 "BODY_25B")
+    track = follow_person(detections, "clip")
+    np.testing.assert_allclose(track.pixels[0, 0], people[0, 1, 0, :2])
+
+
+def test_a_person_who_disappears_leaves_frames_without_detections(tmp_path):
+    people = PEOPLE.copy()
+    people[3:5, 0] = 0.0                                       # A not found on frames 3, 4
+    detections = read_detections(write_openpose(tmp_path / "op", people), "openpose",
+                                 "BODY_25B")
+    track = follow_person(detections, "clip", "nearest", point=[300.0, 200.0])
+    assert track.chosen[3] == -1 and track.chosen[4] == -1
+    assert np.isnan(track.pixels[3:5]).all() and (track.confidence[3:5] == 0).all()
+    np.testing.assert_allclose(track.pixels[5], _expected(0)[0][5], atol=1e-9)
+
+
+def test_layouts_by_name_and_by_count():
+    assert {len(layout) for layout in LAYOUTS.values()} == {25, 18, 17, 33}
+    assert layout_named(None, 17).name == "COCO_17"
+    assert layout_named(None, 33).name == "MEDIAPIPE_33"
+    assert layout_named("body_25b").name == "BODY_25B"
+    with pytest.raises(ConfigError, match="BODY_25 or BODY_25B"):
+        layout_named(None, 25)
+    with pytest.raises(ConfigError, match="has 17 keypoints, the detections 25"):
+        layout_named("COCO_17", 25)
+    with pytest.raises(ConfigError, match="unknown layout 'BODY_26'"):
+        layout_named("BODY_26")
+
+
+def test_csv_keypoints_by_index_take_the_layout_from_the_count(tmp_path):
+    rows = ["frame,keypoint,x,y,confidence"] + [f"0,{j},{10 + j},{20 + j},0.9"
+                                                 for j in range(17)]
+    (tmp_path / "k.csv").write_text("\n".join(rows))
+    detections = read_detections(tmp_path / "k.csv", "csv")
+    assert detections.layout.name == "COCO_17"
+    np.testing.assert_allclose(detections.points[0, 0, 16], [26.0, 36.0, 0.9])
+
+
+BAD_FILES = {
+    "openpose": [('{"people": [{"pose_keypoints_2d": [1, 2]}]}', "are not x, y, confidence"),
+                 ('{"people": [{"pose_keypoints_2d": [1, 2, "a"]}]}', "not a finite number"),
+                 ('{"persons": []}', 'no "people" list'),
+                 ('{"people": [{"pose_keypoints_2d": [1, 2, -3]}]}', "outside [0, 1]"),
+                 ('{"people": [', "line 1")],
+    "coco": [('[{"image_id": 1}]', "has no keypoints"),
+             ('[{"image_id": [1], "keypoints": [1, 2, 0.5]}]', "neither a number"),
+             ('{"images": []}', "expected a list"),
+             ('[{"image_id": 1, "category_id": 3, "keypoints": []}]', "no person detections")],
+    "csv": [("frame,keypoint,x,y\n0,0,1,2\n", "the header must name"),
+            ("frame,keypoint,x,y,confidence\n0,0,1,2,nan\n", "line 2"),
+            ("frame,keypoint,x,y,confidence\n0,nose,1,2,0.5\n0,nose,1,2,0.5\n", "given twice"),
+            ("frame,keypoint,x,y,confidence\n-1,0,1,2,0.5\n", "whole number >= 0")],
+}
+
+
+@pytest.mark.parametrize("fmt,text,message", [(f, t, m) for f, cases in BAD_FILES.items()
+                                              for t, m in cases])
+def test_bad_files_are_refused_with_one_line_naming_them(tmp_path, fmt, text, message):
+    if fmt == "openpose":
+        folder = tmp_path / "op"
+        folder.mkdir()
+        path = folder / "clip_000000000000_keypoints.json"
+        path.write_text(text)
+        target = folder
+    else:
+        path = tmp_path / ("k.csv" if fmt == "csv" else "k.json")
+        path.write_text(text)
+        target = path
+    with pytest.raises((DataError, ConfigError)) as caught:
+        read_detections(target, fmt, "COCO_17" if fmt == "csv" else None)
+    assert message in str(caught.value) and "\n" not in str(caught.value)
+    assert str(path) in str(caught.value) or isinstance(caught.value, ConfigError)
+
+
+def test_a_folder_of_unnumbered_files_is_refused(tmp_path):
+    (tmp_path / "a.json").write_text('{"people": []}')
+    with pytest.raises(DataError, match="no frame number"):
+        read_detections(tmp_path, "openpose")
+
+
+def test_an_unknown_format_names_the_key(tmp_path):
+    with pytest.raises(ConfigError, match="keypoints.format.*openpose, coco, mediapipe, csv"):
+        read_detections(tmp_path, "alphapose")
+
+
+@pytest.fixture(scope="module")
+def mutant_dir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("keypoint_fuzz")
+    originals = {
+        "openpose": (write_openpose(root / "op_source") /
+                     "clip_000000000002_keypoints.json").read_bytes(),
+        "coco": write_coco(root / "coco.json").read_bytes(),
+        "mediapipe": write_mediapipe(root / "mp.json").read_bytes(),
+        "csv": write_csv(root / "k.csv").read_bytes(),
+    }
+    return root, originals
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fmt", ["openpose", "coco", "mediapipe", "csv"])
+def test_damaged_files_read_or_raise_one_error(mutant_dir, fmt):
+    root, originals = mutant_dir
+    folder = root / f"mutants_{fmt}"
+    folder.mkdir(exist_ok=True)
+
+    @settings(max_examples=1000, deadline=2000, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+    @given(data=st.data())
+    def check(data):
+        if fmt == "openpose":
+            path = folder / "clip_000000000000_keypoints.json"
+            target = folder
+        else:
+            path = target = folder / ("mutant.csv" if fmt == "csv" else "mutant.json")
+        path.write_bytes(mutate(originals[fmt], data.draw))
+        before = sorted(p.name for p in folder.iterdir())
+        try:
+            detections = read_detections(target, fmt, "BODY_25B" if fmt != "mediapipe"
+                                         else None)
+        except (DataError, ConfigError) as error:
+            assert "\n" not in str(error)
+            assert str(path) in str(error) or isinstance(error, ConfigError)
+            return
+        finally:
+            assert sorted(p.name for p in folder.iterdir()) == before    # nothing written
+        points = detections.points
+        assert points.ndim == 4 and points.shape[-1] == 3
+        assert not np.isinf(points).any()
+        confidence = points[..., 2]
+        assert ((confidence >= 0) & (confidence <= 1)).all()
+        assert np.isnan(points[..., :2][confidence == 0]).all()
+
+    check()
+
+
+def pose2sim(camera: str):
+    folder = SHARED_DATA / "pose2sim" / "two_people" / camera
+    require(folder.is_dir(), f"the Pose2Sim test data is not here: {folder}")
+    return folder
+
+
+def test_real_openpose_files_of_two_people(tmp_path):
+    detections = read_detections(pose2sim("cam02"), "openpose", "BODY_25B")
+    assert detections.n_frames == 100
+    assert detections.frame_numbers.tolist() == list(range(100))
+    assert detections.points.shape[1] >= 2          # two people, some spurious detections
+    found = np.isfinite(detections.points[..., 0]).sum(axis=-1)
+    assert (np.sort(found, axis=1)[:, -2] >= 10).all()    # two people on every frame

@@ -1,0 +1,221 @@
+"""Observations of 2-D keypoints through a camera (plugins/keypoint_observation.py), the prior
+free to stand anywhere (pca_gaussian's translation_std), and lifting runs: synthetic
+detections through OpenPose JSON (experiment=keypoints), a user's files
+(experiment=keypoints_file) on the real Pose2Sim detections, the recovered 3-D projected
+back onto the keypoints."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from bayesmotion import ConfigError, ObservationContext
+from bayesmotion.keypoints.layouts import BODY_25B
+from bayesmotion.keypoints.tracking import KeypointTrack
+from bayesmotion.plugins.cameras import (
+    OrthographicCamera,
+    OrthographicCameraConfig,
+    PinholeCamera,
+    PinholeConfig,
+)
+from bayesmotion.plugins.keypoint_observation import (
+    AffineKeypointsObservation,
+    KeypointsConfig,
+    KeypointsObservation,
+)
+from bayesmotion.plugins.marker_sets import COMMON_MARKERS
+from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
+from bayesmotion.segments.cutting import SegmentLayout
+
+from conftest import SHARED_DATA, require
+
+LAYOUT = SegmentLayout(4, COMMON_MARKERS)
+
+
+def _segments(rng, n=3) -> np.ndarray:
+    """Segments of 17 points scattered over a person-sized box at the origin."""
+    points = rng.uniform([-0.3, -0.3, 0.0], [0.3, 0.3, 1.8], (n, LAYOUT.n_frames, 17, 3))
+    return LAYOUT.flatten(points)
+
+
+def _track(frames: int) -> KeypointTrack:
+    return KeypointTrack("clip", BODY_25B, np.zeros((frames, 25, 2)), np.ones((frames, 25)),
+                         np.zeros(frames, dtype=np.int64), 20.0, "memory")
+
+
+def _bound(model, camera):
+    model.bind(ObservationContext(camera_model=camera, keypoints={"clip": _track(8)},
+                                  marker_names=COMMON_MARKERS))
+    return model
+
+
+def test_the_frame_jacobians_are_those_of_the_prediction():
+    rng = np.random.default_rng(0)
+    model = _bound(KeypointsObservation(), PinholeCamera(PinholeConfig(plugin="pinhole")))
+    segments = _segments(rng)
+    blocks = model.frame_jacobians(segments, LAYOUT)
+    full = model.jacobian(segments, LAYOUT)
+    step = 1e-6
+    numeric = np.stack([(model.predict(segments + step * e, LAYOUT)
+                         - model.predict(segments - step * e, LAYOUT)) / (2 * step)
+                        for e in np.eye(LAYOUT.dim)], axis=-1)
+    # Central differences: error about step^2 f / z^4 (~1e-10 px/m) plus rounding ~1e-7.
+    np.testing.assert_allclose(full, numeric, atol=1e-4)
+    width = 17 * 3
+    for f in range(LAYOUT.n_frames):
+        rows = slice(f * blocks.shape[2], (f + 1) * blocks.shape[2])
+        np.testing.assert_array_equal(full[:, rows, f * width:(f + 1) * width], blocks[:, f])
+
+
+def test_the_casadi_form_is_the_prediction():
+    import casadi
+
+    rng = np.random.default_rng(1)
+    model = _bound(KeypointsObservation(), PinholeCamera(PinholeConfig(plugin="pinhole")))
+    segment = _segments(rng, 1)
+    symbol = casadi.MX.sym("x", LAYOUT.dim)
+    function = casadi.Function("f", [symbol], [model.casadi_predict(symbol, LAYOUT)])
+    np.testing.assert_allclose(np.asarray(function(segment[0])).ravel(),
+                               model.predict(segment, LAYOUT)[0], atol=1e-8)
+
+
+def test_the_affine_observation_is_linear_in_pixels_less_the_offset():
+    rng = np.random.default_rng(2)
+    camera = OrthographicCamera(OrthographicCameraConfig(
+        plugin="orthographic", pixels_per_metre=300.0, principal_point=[640.0, 360.0]))
+    model = _bound(AffineKeypointsObservation(), camera)
+    segments = _segments(rng)
+    pixels = _bound(KeypointsObservation(), camera).predict(segments, LAYOUT)
+    np.testing.assert_allclose(model.predict(segments, LAYOUT),
+                               segments @ model.matrix(LAYOUT).T, atol=1e-12)
+    np.testing.assert_allclose(model.pixels(model.predict(segments, LAYOUT)), pixels,
+                               atol=1e-9)
+
+
+def test_the_affine_observation_refuses_a_perspective_camera():
+    with pytest.raises(ConfigError, match="camera.*needs an affine camera"):
+        _bound(AffineKeypointsObservation(), PinholeCamera(PinholeConfig(plugin="pinhole")))
+
+
+def test_an_observation_of_keypoints_needs_a_camera():
+    with pytest.raises(ConfigError, match="camera=NAME"):
+        KeypointsObservation().bind(ObservationContext())
+
+
+def test_confidence_sets_the_noise_and_the_threshold_drops_keypoints():
+    model = KeypointsObservation(KeypointsConfig(plugin="keypoints_2d", std_px=2.0,
+                                                 confidence_power=1.0, min_confidence=0.3))
+    confidence = np.array([1.0, 0.5, 0.29, 0.0])
+    np.testing.assert_allclose(model._std(confidence[:2]), [2.0, 4.0])
+    assert model._seen(confidence).tolist() == [True, True, False, False]
+
+
+def test_keypoints_without_markers_are_left_out():
+    model = KeypointsObservation()
+    weights, used = model.keypoint_map(BODY_25B.names, COMMON_MARKERS)
+    assert "nose" not in used and "left_heel" not in used and len(used) == 16
+    upper_neck = weights[used.index("upper_neck")]
+    assert upper_neck[COMMON_MARKERS.index("neck")] == 0.75
+    np.testing.assert_allclose(weights.sum(axis=1), 1.0)
+    with pytest.raises(ConfigError, match="markers.set=common"):
+        model.keypoint_map(BODY_25B.names, ("a", "b"))
+
+
+def test_a_prior_free_to_stand_anywhere():
+    rng = np.random.default_rng(3)
+    train = _segments(rng, 200) + np.repeat(rng.normal(0, 2.0, (200, 3)), 68, axis=0
+                                            ).reshape(200, -1)
+    prior = PcaGaussianPrior(PcaGaussianConfig(plugin="pca_gaussian", n_components=10,
+                                               translation_std=5.0)).fit(train)
+    assert prior.n_components == 13
+    np.testing.assert_allclose(prior.basis_.T @ prior.basis_, np.eye(13), atol=1e-10)
+    segment = _segments(rng, 1)
+    shift = np.array([1.0, -2.0, 0.5])
+    moved = segment + np.tile(shift, LAYOUT.dim // 3)
+    difference = prior.encode(moved) - prior.encode(segment)
+    np.testing.assert_allclose(difference[0, :10], 0.0, atol=1e-10)
+    # A move by d costs |d|^2 / (2 std^2) of prior energy, whatever the figure.
+    gain = prior.energy(prior.encode(moved)) - prior.energy(prior.encode(segment))
+    expected = (np.sum((prior.encode(moved)[0, 10:]) ** 2)
+                - np.sum(prior.encode(segment)[0, 10:] ** 2)) / (2 * 25.0 * 68)
+    assert gain[0] == pytest.approx(expected, rel=1e-9)
+    np.testing.assert_allclose(difference[0, 10:], shift * np.sqrt(68), atol=1e-10)
+
+
+def _run(tmp_path, *overrides) -> dict:
+    out = tmp_path / "run"
+    done = subprocess.run([sys.executable, "-m", "bayesmotion", *overrides,
+                           f"hydra.run.dir={out}"], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return json.loads((out / "results.json").read_text()) | {"_dir": str(out)}
+
+
+def _reprojection(results: dict) -> np.ndarray:
+    """Per segment, the weighted RMS of (projected estimate - keypoints) / sigma."""
+    estimates = np.load(results["_dir"] + "/estimates.npz")
+    layout = SegmentLayout(int(estimates["frames_per_segment"]),
+                           tuple(estimates["marker_names"]))
+    model = _bound(KeypointsObservation(), PinholeCamera(PinholeConfig(plugin="pinhole")))
+    predicted = model.predict(estimates["estimate"], layout)
+    mask = estimates["mask"]
+    residual = np.where(mask, (predicted - estimates["observations"])
+                        / estimates["observation_noise_std"], 0.0)
+    return np.sqrt((residual ** 2).sum(axis=1) / mask.sum(axis=1))
+
+
+@pytest.mark.slow
+def test_synthetic_detections_are_lifted_and_reproject_onto_the_keypoints(tmp_path):
+    """The walk is in the prior's training clips (test_source), so the prior can hold it:
+    the estimate projected through the camera meets the keypoints to about their noise
+    (a weighted RMS near 1; a least-squares fit of 53 of 320 values per segment leaves
+    sqrt(1 - 53/320) = 0.91 of it) and no worse than the truth does."""
+    results = _run(tmp_path, "experiment=keypoints", "test_source=deepmimic",
+                   "test_source.clips=[walk]", "prior.n_components=300",
+                   "keypoints.synthetic.outlier_fraction=0")
+    rms = _reprojection(results)
+    assert (rms < 1.0).all() and (rms > 0.3).all()
+    metrics = results["metrics"]["bayes"]
+    assert set(metrics) >= {"pa_mpjpe_mm", "mpjpe_root_aligned_mm", "mpjpe_mm", "n_mpjpe_mm",
+                            "mpjve_mm", "acceleration_error_mm"}
+
+
+def pose2sim(path: str):
+    target = SHARED_DATA / "pose2sim" / path
+    require(target.exists(), f"the Pose2Sim test data is not here: {target}")
+    return target
+
+
+@pytest.mark.slow
+def test_real_detections_are_lifted_in_the_calibrations_world(tmp_path):
+    results = _run(tmp_path, "experiment=keypoints_file",
+                   f"keypoints.path={pose2sim('two_people/cam02')}", "keypoints.layout=BODY_25B",
+                   "keypoints.person=1", "keypoints.fps=60",
+                   f"camera.path={pose2sim('calibration.toml')}", "camera.name=cam_02")
+    folder = tmp_path / "run" / "sequences"
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "cam02.bvh", "cam02.c3d", "cam02.npz", "cam02.trc"]
+    track = np.load(folder / "cam02.npz")
+    assert track["markers"].shape == (34, 17, 3) and float(track["fps"]) == 20.0
+    assert tuple(track["names"]) == COMMON_MARKERS
+    # The person chosen (index 1 on the first frame) is P2 of the triangulation: seen
+    # through the camera, the track's centre follows P2's (measured: 46 px from P2, 381 px
+    # from P1). Its depth along the line of sight is what one view knows least (1.3 m off:
+    # a smaller figure nearer looks the same), so only the image is compared.
+    from bayesmotion.plugins.trc import parse_trc
+
+    camera = PinholeCamera(PinholeConfig(plugin="pinhole", path=str(pose2sim(
+        "calibration.toml")), name="cam_02"))
+    centre = camera.project(np.nanmean(track["markers"], axis=1))
+    gaps = []
+    for person in (1, 2):
+        trc = pose2sim(f"two_people/triangulated_P{person}.trc")
+        reference = parse_trc(trc.read_text(), trc)[0][::3][:34][..., [2, 0, 1]]
+        gaps.append(np.nanmedian(np.linalg.norm(
+            camera.project(reference.mean(axis=1)) - centre, axis=1)))
+    assert gaps[1] < 80.0 and gaps[0] > 3 * gaps[1]
+    assert results["solver"]["info"][0]["failures"] == 0
