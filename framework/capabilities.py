@@ -65,6 +65,9 @@ BUILT_IN: tuple[Capability, ...] = (
                                        "last solution)"),
     Capability("metric", "depth_aligned", "leaves out the rigid offset along the line of "
                                           "sight, which a single view cannot see"),
+    Capability("metric", "posterior", "scores the posterior standard deviations "
+                                      "(MetricContext.posterior_std), computed only where "
+                                      "the estimate has them"),
     Capability("exporter", "markers", "writes the marker track"),
     Capability("exporter", "body", "writes the fitted cylinder figure (outputs.figure_fit)"),
 )

@@ -50,6 +50,7 @@ from bayesmotion import (
     hookimpl,
     number,
 )
+from bayesmotion.inference.free_position import centred, translation_modes
 
 log = logging.getLogger(__name__)
 
@@ -98,6 +99,10 @@ class GmmConfig(PluginConfig):
     max_mixture_components: int = number(8, ge=1, le=1000)
     # The point estimate solvers report: map (heaviest posterior component) or mmse.
     estimate: MixtureEstimate = MixtureEstimate.map
+    # The figure may stand anywhere (as pca_gaussian's): the mixture is fitted to centred
+    # segments and every component gets the same three position coefficients, an
+    # isotropic Gaussian of this standard deviation (metres). null: learnt with the rest.
+    translation_std: Optional[float] = number(None, gt=0, le=1e4)
 
 
 def _enum(enum: type[Enum], value: Any, key: str) -> Enum:
@@ -135,6 +140,8 @@ class GmmPrior(Prior):
         covariance_type = _enum(CovarianceType, cfg.covariance_type, "prior.covariance_type")
         _enum(MixtureEstimate, cfg.estimate, "prior.estimate")
 
+        if cfg.translation_std is not None:
+            segments = centred(segments)
         pca = PcaBasis(cfg.n_components, cfg.explained_variance, key="prior").fit(segments)
         for name, value in pca.state().items():
             setattr(self, name, value)
@@ -180,11 +187,26 @@ class GmmPrior(Prior):
         self.weights_ = np.asarray(model.weights_, dtype=np.float64).copy()
         self.means_ = model.means_ * scale
         self.covariances_ = whitened_cov * np.outer(scale, scale)
+        if cfg.translation_std is not None:
+            self._add_position(float(cfg.translation_std))
         self._factorise()
         log.debug("gmm: C=%d components (%s) on K=%d coefficients, weights %s",
                   self.mixture_components_, covariance_type.value, self.n_components,
                   np.array2string(self.weights_, precision=3))
         return self
+
+    def _add_position(self, std: float) -> None:
+        """Three position coefficients (bayesmotion.inference.free_position), the same
+        zero-mean Gaussian in every component."""
+        moves, variances = translation_modes(self.basis_.shape[0], std)
+        count, k = self.means_.shape
+        self.basis_ = np.hstack([self.basis_, moves])
+        self.variances_ = np.concatenate([self.variances_, variances])
+        self.means_ = np.hstack([self.means_, np.zeros((count, 3))])
+        covariances = np.zeros((count, k + 3, k + 3))
+        covariances[:, :k, :k] = self.covariances_
+        covariances[:, k:, k:] = np.diag(variances)
+        self.covariances_ = covariances
 
     @staticmethod
     def _checked_count(count: int, key: str, n_samples: int) -> int:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Optional
 
 import numpy as np
 
@@ -53,6 +53,16 @@ class KeypointsConfig(PluginConfig):
     min_confidence: float = number(0.3, ge=0, le=1)
     # Without detections (simulated from the truth): the fraction of keypoints dropped.
     missing_fraction: float = number(0.0, ge=0, lt=1)
+    # Another view of the same recording (several cameras fused: one observation per
+    # camera, `+observation@observations.NAME=keypoints_2d`): its detections (read as
+    # keypoints.format and keypoints.layout say), the camera of camera.path they were seen
+    # by, and the person to follow in them. Null: the experiment's own (keypoints.path,
+    # camera).
+    path: Optional[str] = None
+    camera_name: Optional[str] = None
+    person: str = "largest"
+    person_point: Optional[list[float]] = number(None, ge=-1e6, le=1e6, max_items=2)
+    person_frame: Optional[int] = number(None, ge=0, le=10_000_000)
 
 
 class KeypointsObservation(Observation):
@@ -80,6 +90,18 @@ class KeypointsObservation(Observation):
                                         f"weak_perspective, orthographic)")
         self.camera = context.camera_model
         self.tracks = dict(context.keypoints or {})
+        if self.config.path:
+            if not self.tracks or context.read_keypoints is None:
+                raise ConfigError("observations", f"a second view (path "
+                                                  f"{self.config.path}) adds to the "
+                                                  f"detections of keypoints.path")
+            if context.camera_named is None:
+                raise ConfigError("camera", "a second view needs the experiment's camera "
+                                            "read from a calibration file (camera.path)")
+            self.camera = context.camera_named(self.config.camera_name)
+            self.tracks = context.read_keypoints(self.config.path, self.config.person,
+                                                 self.config.person_point, self.camera,
+                                                 self.config.person_frame)
         self._reference = context.reference_markers
         self._fit_camera(context.marker_names)
 

@@ -26,6 +26,14 @@ def per_segment_mpjpe(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
     return np.nanmean(distance.reshape(distance.shape[0], -1), axis=1)
 
 
+def per_joint_mpjpe(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Each marker's mean error over a segment's frames, ``(N, M)`` (NaN: never seen)."""
+    distance = np.linalg.norm(np.asarray(estimate) - np.asarray(truth), axis=-1)
+    seen = np.isfinite(distance)
+    total = np.where(seen, distance, 0.0).sum(axis=1)
+    return np.where(seen.any(axis=1), total / np.maximum(seen.sum(axis=1), 1), np.nan)
+
+
 def remove_depth_offset(estimate: np.ndarray, truth: np.ndarray,
                         view_direction: np.ndarray) -> np.ndarray:
     """The estimate shifted along the line of sight by its mean depth error per segment."""
@@ -46,6 +54,10 @@ class Mpjpe(Metric):
                     context: MetricContext) -> np.ndarray:
         return per_segment_mpjpe(estimate, truth) * 1000.0
 
+    def per_joint(self, estimate: np.ndarray, truth: np.ndarray,
+                  context: MetricContext) -> np.ndarray:
+        return per_joint_mpjpe(estimate, truth) * 1000.0
+
 
 class DepthAlignedMpjpe(Metric):
     """MPJPE in millimetres after removing each segment's mean offset along the line of
@@ -60,6 +72,12 @@ class DepthAlignedMpjpe(Metric):
         if context.view_direction is not None:
             estimate = remove_depth_offset(estimate, truth, context.view_direction)
         return per_segment_mpjpe(estimate, truth) * 1000.0
+
+    def per_joint(self, estimate: np.ndarray, truth: np.ndarray,
+                  context: MetricContext) -> np.ndarray:
+        if context.view_direction is not None:
+            estimate = remove_depth_offset(estimate, truth, context.view_direction)
+        return per_joint_mpjpe(estimate, truth) * 1000.0
 
 
 @hookimpl

@@ -14,6 +14,7 @@ from typing import ClassVar, Optional
 import numpy as np
 
 from bayesmotion import GaussianMixture, PcaBasis, PluginConfig, Prior, hookimpl, number
+from bayesmotion.inference.free_position import centred, translation_modes
 
 
 @dataclass
@@ -24,9 +25,10 @@ class PcaGaussianConfig(PluginConfig):
     explained_variance: Optional[float] = number(None, gt=0, le=1)
     # The figure may stand anywhere: each training segment is centred on its own centroid
     # and the segment's position gets an isotropic Gaussian of this standard deviation
-    # (metres, per axis) as three more coefficients, so a figure far from where the
-    # training clips were recorded (a calibrated camera's world) costs the prior nothing.
-    # null: the position is learnt with the rest (the paper's prior).
+    # (metres, per axis) as three more coefficients (bayesmotion.inference.free_position),
+    # so a figure far from where the training clips were recorded (a calibrated camera's
+    # world) costs the prior nothing. null: the position is learnt with the rest (the
+    # paper's prior).
     translation_std: Optional[float] = number(None, gt=0, le=1e4)
 
 
@@ -70,25 +72,18 @@ class PcaGaussianPrior(Prior):
 
     def _centred(self, segments: np.ndarray) -> np.ndarray:
         """The segments less their centroids when the position is free (translation_std)."""
-        if self.config.translation_std is None:
-            return segments
-        segments = np.asarray(segments, dtype=np.float64)
-        points = segments.reshape(len(segments), -1, 3)
-        return (points - points.mean(axis=1, keepdims=True)).reshape(segments.shape)
+        return segments if self.config.translation_std is None else centred(segments)
 
     def _take(self, pca: PcaBasis) -> "PcaGaussianPrior":
         for name, value in pca.state().items():
             setattr(self, name, value)
         self.accumulator_ = pca.accumulator_
         if self.config.translation_std is not None:
-            # Unit vectors moving every point along one axis: orthogonal to the modes of
-            # centred segments (whose points sum to zero per axis). A coefficient c moves
-            # the figure by c / sqrt(n), so its variance is std^2 n.
-            n_points = self.basis_.shape[0] // 3
-            moves = np.kron(np.ones((n_points, 1)), np.eye(3)) / np.sqrt(n_points)
+            # The position as three more modes (bayesmotion.inference.free_position).
+            moves, variances = translation_modes(self.basis_.shape[0],
+                                                 self.config.translation_std)
             self.basis_ = np.hstack([self.basis_, moves])
-            self.variances_ = np.concatenate(
-                [self.variances_, np.full(3, self.config.translation_std ** 2 * n_points)])
+            self.variances_ = np.concatenate([self.variances_, variances])
         return self
 
     def learnt_arrays(self) -> dict[str, np.ndarray]:

@@ -72,13 +72,39 @@ def root_aligned(estimate: np.ndarray, truth: np.ndarray, root: int) -> np.ndarr
     return estimate - estimate[..., root:root + 1, :] + truth[..., root:root + 1, :]
 
 
+def _joint_distance(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Mean over frames of each marker's distance, NaN truth left out: ``(N, M)``."""
+    distance = np.linalg.norm(estimate - truth, axis=-1)                    # (N, L, M)
+    seen = np.isfinite(distance)
+    counts = seen.sum(axis=1)
+    total = np.where(seen, distance, 0.0).sum(axis=1)
+    return np.where(counts > 0, total / np.maximum(counts, 1), np.nan)
+
+
+class _DistanceMetric(Metric):
+    """A mean per-joint distance (mm) between an estimate and the truth, each moved as the
+    metric says first (:meth:`pair`): per segment, and per joint."""
+
+    def pair(self, estimate: np.ndarray, truth: np.ndarray, context: MetricContext
+             ) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def per_segment(self, estimate: np.ndarray, truth: np.ndarray,
+                    context: MetricContext) -> np.ndarray:
+        return _mean_distance(*self.pair(estimate, truth, context)) * 1000.0
+
+    def per_joint(self, estimate: np.ndarray, truth: np.ndarray,
+                  context: MetricContext) -> np.ndarray:
+        return _joint_distance(*self.pair(estimate, truth, context)) * 1000.0
+
+
 @dataclass
 class RootConfig(PluginConfig):
     # The marker each frame is aligned on (the pelvis of the built-in marker sets).
     root: str = "pelvis"
 
 
-class _RootMetric(Metric):
+class _RootMetric(_DistanceMetric):
     """A metric that aligns every frame on its root marker (option ``root``)."""
 
     Config: ClassVar[type] = RootConfig
@@ -98,21 +124,18 @@ class RootAlignedMpjpe(_RootMetric):
     name: ClassVar[str] = "mpjpe_root_aligned"
     label: ClassVar[str] = "root-aligned MPJPE"
 
-    def per_segment(self, estimate: np.ndarray, truth: np.ndarray,
-                    context: MetricContext) -> np.ndarray:
-        root = self.root_index(context)
-        return _mean_distance(root_aligned(estimate, truth, root), truth) * 1000.0
+    def pair(self, estimate, truth, context):
+        return root_aligned(estimate, truth, self.root_index(context)), truth
 
 
-class PaMpjpe(Metric):
+class PaMpjpe(_DistanceMetric):
     """MPJPE after the per-frame similarity (Procrustes) alignment (mm)."""
 
     name: ClassVar[str] = "pa_mpjpe"
     label: ClassVar[str] = "PA-MPJPE"
 
-    def per_segment(self, estimate: np.ndarray, truth: np.ndarray,
-                    context: MetricContext) -> np.ndarray:
-        return _mean_distance(similarity_align(estimate, truth), truth) * 1000.0
+    def pair(self, estimate, truth, context):
+        return similarity_align(estimate, truth), truth
 
 
 class NMpjpe(_RootMetric):
@@ -121,8 +144,7 @@ class NMpjpe(_RootMetric):
     name: ClassVar[str] = "n_mpjpe"
     label: ClassVar[str] = "N-MPJPE"
 
-    def per_segment(self, estimate: np.ndarray, truth: np.ndarray,
-                    context: MetricContext) -> np.ndarray:
+    def pair(self, estimate, truth, context):
         root = self.root_index(context)
         e = estimate - estimate[..., root:root + 1, :]
         t = truth - truth[..., root:root + 1, :]
@@ -132,32 +154,29 @@ class NMpjpe(_RootMetric):
         denominator = (ee * ee).sum(axis=(-2, -1), keepdims=True)
         scale = np.where(denominator > 0, numerator / np.where(denominator > 0, denominator,
                                                                 1.0), 1.0)
-        return _mean_distance(scale * e, t) * 1000.0
+        return scale * e, t
 
 
-class Mpjve(Metric):
+class Mpjve(_DistanceMetric):
     """Mean per-joint velocity error: estimated against true frame-to-frame displacement
     (mm per frame)."""
 
     name: ClassVar[str] = "mpjve"
     label: ClassVar[str] = "MPJVE (per frame)"
 
-    def per_segment(self, estimate: np.ndarray, truth: np.ndarray,
-                    context: MetricContext) -> np.ndarray:
-        return _mean_distance(np.diff(estimate, axis=1), np.diff(truth, axis=1)) * 1000.0
+    def pair(self, estimate, truth, context):
+        return np.diff(estimate, axis=1), np.diff(truth, axis=1)
 
 
-class AccelerationError(Metric):
+class AccelerationError(_DistanceMetric):
     """Mean per-joint acceleration error: second differences over frames (mm per frame
     squared); zero for an estimate off by any motion of constant velocity."""
 
     name: ClassVar[str] = "acceleration_error"
     label: ClassVar[str] = "acceleration error (per frame squared)"
 
-    def per_segment(self, estimate: np.ndarray, truth: np.ndarray,
-                    context: MetricContext) -> np.ndarray:
-        return _mean_distance(np.diff(estimate, n=2, axis=1),
-                              np.diff(truth, n=2, axis=1)) * 1000.0
+    def pair(self, estimate, truth, context):
+        return np.diff(estimate, n=2, axis=1), np.diff(truth, n=2, axis=1)
 
 
 @hookimpl

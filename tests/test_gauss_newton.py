@@ -103,7 +103,7 @@ def test_equals_the_closed_form_on_markers(fold):
 def test_equals_the_closed_form_on_markers_and_springs(fold):
     springs = SpringsObservation(SpringsConfig(plugin="springs", every_n_frames=3, std=0.02))
     both = CompositeObservation([fold.observation, springs])
-    batch = both._join([fold.batch, springs.simulate(fold.test.segments, fold.layout,
+    batch = both.join([fold.batch, springs.simulate(fold.test.segments, fold.layout,
                                                      np.random.default_rng(2))],
                        both.parts, fold.layout)
     exact = ClosedFormSolver().solve(fold.prior, both, batch, fold.layout)

@@ -282,3 +282,50 @@ def test_real_openpose_files_of_two_people(tmp_path):
     assert detections.points.shape[1] >= 2          # two people, some spurious detections
     found = np.isfinite(detections.points[..., 0]).sum(axis=-1)
     assert (np.sort(found, axis=1)[:, -2] >= 10).all()    # two people on every frame
+
+
+def test_a_person_chosen_on_a_later_frame_is_followed_backwards_too(tmp_path):
+    people = PEOPLE.copy()
+    detections = read_detections(write_openpose(tmp_path / "op", people), "openpose",
+                                 "BODY_25B")
+    track = follow_person(detections, "clip", "nearest", point=[900.0, 240.0], frame=3)
+    pixels, _ = _expected(1)
+    np.testing.assert_allclose(track.pixels, pixels, atol=1e-9)
+    assert (track.chosen >= 0).all()
+    with pytest.raises(ConfigError, match="keypoints.person_frame.*frame 9 of 6"):
+        follow_person(detections, "clip", frame=9)
+
+
+#: How a user picks each person of Pose2Sim's demo in each camera: an index on the first
+#: frame, or (camera 1, which P2 walks into) the one nearest a pixel on frame 10.
+POSE2SIM_PEOPLE = {"P1": {"01": ("0", None, None), "02": ("0", None, None),
+                          "03": ("0", None, None), "04": ("1", None, None)},
+                   "P2": {"01": ("nearest", [425.0, 818.0], 10), "02": ("1", None, None),
+                          "03": ("1", None, None), "04": ("0", None, None)}}
+
+
+def test_each_real_track_follows_its_person_through_every_frame():
+    """The detector's order of the two people (and of its spurious detections) changes from
+    frame to frame; every track's centre stays nearer its own person's triangulated
+    position (projected through the camera) than the other's on every frame it has."""
+    from bayesmotion.plugins.cameras import PinholeCamera, PinholeConfig
+    from bayesmotion.plugins.trc import parse_trc
+
+    calibration = pose2sim("cam01").parent.parent / "calibration.toml"
+    centres = {}
+    for person in POSE2SIM_PEOPLE:
+        trc = pose2sim("cam01").parent / f"triangulated_{person}.trc"
+        centres[person] = parse_trc(trc.read_text(), trc)[0][..., [2, 0, 1]].mean(axis=1)
+    for person, cameras in POSE2SIM_PEOPLE.items():
+        other = "P2" if person == "P1" else "P1"
+        for camera, (choice, point, frame) in cameras.items():
+            projector = PinholeCamera(PinholeConfig(plugin="pinhole", path=str(calibration),
+                                                    name=f"cam_{camera}"))
+            track = follow_person(read_detections(pose2sim(f"cam{camera}"), "openpose",
+                                                  "BODY_25B"), "t", choice, point, frame=frame)
+            found = track.chosen >= 0
+            assert found.sum() >= 98, (person, camera)
+            centre = np.nanmean(track.pixels[found], axis=1)
+            mine = np.linalg.norm(projector.project(centres[person][found]) - centre, axis=1)
+            theirs = np.linalg.norm(projector.project(centres[other][found]) - centre, axis=1)
+            assert (mine < theirs).all(), (person, camera)

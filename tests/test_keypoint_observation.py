@@ -7,6 +7,7 @@ back onto the keypoints."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -219,3 +220,63 @@ def test_real_detections_are_lifted_in_the_calibrations_world(tmp_path):
             camera.project(reference.mean(axis=1)) - centre, axis=1)))
     assert gaps[1] < 80.0 and gaps[0] > 3 * gaps[1]
     assert results["solver"]["info"][0]["failures"] == 0
+
+
+def _fused(tmp_path, views: list[str], persons: dict[str, str]) -> dict:
+    root = pose2sim("two_people")
+    first, rest = views[0], views[1:]
+    options = ["experiment=keypoints_file", f"keypoints.path={root / f'cam{first}'}",
+               "keypoints.layout=BODY_25B", f"keypoints.person={persons[first]}",
+               "keypoints.fps=60", f"camera.path={pose2sim('calibration.toml')}",
+               f"camera.name=cam_{first}", "solver.formulation=segment"]
+    for view in rest:
+        key = f"observations.cam{view}"
+        options += [f"+observation@{key}=keypoints_2d", f"{key}.path={root / f'cam{view}'}",
+                    f"{key}.camera_name=cam_{view}", f"{key}.person={persons[view]}"]
+    return _run(tmp_path / "-".join(views), *options)
+
+
+@pytest.mark.slow
+def test_four_cameras_fused_come_within_15_mm_of_the_triangulation(tmp_path):
+    """P1 seen by all four cameras: the views between them see depth, and the lifted track
+    meets the four-camera triangulation (PA-MPJPE over the 15 joints both have); the
+    posterior shrinks as cameras are added."""
+    from bayesmotion.keypoints.marker_map import KEYPOINT_MARKERS
+    from bayesmotion.plugins.pose_metrics import similarity_align
+    from bayesmotion.plugins.trc import parse_trc
+
+    persons = {"01": "0", "02": "0", "03": "0", "04": "1"}
+    one = _fused(tmp_path, ["02"], persons)
+    four = _fused(tmp_path, ["02", "03", "04", "01"], persons)
+    assert four["uncertainty"]["cam02"]["mean_mm"] < 0.7 * one["uncertainty"]["cam02"][
+        "mean_mm"]
+    trc = pose2sim("two_people/triangulated_P1.trc")
+    reference, names, _, _ = parse_trc(trc.read_text(), trc)
+    reference = reference[::3][..., [2, 0, 1]]
+    track = np.load(four["_dir"] + "/sequences/cam02.npz")
+    markers, marker_names = track["markers"], list(track["names"])
+    snake = {"RHip": "right_hip", "RKnee": "right_knee", "RAnkle": "right_ankle",
+             "RBigToe": "right_big_toe", "LHip": "left_hip", "LKnee": "left_knee",
+             "LAnkle": "left_ankle", "LBigToe": "left_big_toe", "Head": "head_top",
+             "RShoulder": "right_shoulder", "RElbow": "right_elbow", "RWrist": "right_wrist",
+             "LShoulder": "left_shoulder", "LElbow": "left_elbow", "LWrist": "left_wrist"}
+    joints = [(names.index(n), k) for n, k in snake.items()]
+    estimate = np.stack([sum(w * markers[:, marker_names.index(m)]
+                             for m, w in KEYPOINT_MARKERS[k].items()) for _, k in joints], 1)
+    truth = reference[:len(estimate)][:, [i for i, _ in joints]]
+    seen = np.isfinite(estimate).all(axis=(1, 2))
+    error = np.linalg.norm(similarity_align(estimate[seen], truth[seen]) - truth[seen],
+                           axis=-1).mean() * 1000.0
+    assert error < 15.0                                        # measured 8.4 mm
+
+
+def test_a_preset_names_the_values_it_needs(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "bayesmotion", "experiment=keypoints_file",
+                           f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 2
+    last = done.stderr.strip().splitlines()[-1]
+    assert re.fullmatch(r"bayesmotion: error: config key '(keypoints|camera)\.path': this "
+                        r"experiment needs it: add (keypoints|camera)\.path=\.\.\.", last)
+    # The folder holds the failure's record and nothing else.
+    assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]

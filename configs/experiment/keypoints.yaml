@@ -26,7 +26,8 @@ keypoints:
     enabled: true
 observation:
   std_px: 1.5
-metrics: [pa_mpjpe, mpjpe_root_aligned, mpjpe, n_mpjpe, mpjve, acceleration_error]
+metrics: [pa_mpjpe, mpjpe_root_aligned, mpjpe, n_mpjpe, mpjve, acceleration_error,
+          posterior_std, within_1sd, within_2sd]
 analysis:
   figures: false
 outputs:

@@ -22,6 +22,11 @@ prior:
   translation_std: 10.0
 keypoints:
   format: openpose
+  # The detections to lift: a folder of OpenPose JSON files, or a file of another format.
+  path: ${bayesmotion.required:keypoints.path}
+# The camera that filmed them: a calibration file and the camera's name in it.
+camera:
+  path: ${bayesmotion.required:camera.path}
 analysis:
   figures: false
 outputs:

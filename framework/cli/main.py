@@ -236,7 +236,11 @@ def _announce(results: dict | None, run_dir: Path) -> float | None:
         print(printable(f"bayesmotion: no truth to score against; outputs in {run_dir}"))
         return None
     first = results["metric_definitions"][0]
-    value = results["metrics"]["bayes"][first["key"]]
+    value = results["metrics"]["bayes"].get(first["key"])
+    if value is None:           # a metric of the posterior, and the estimate has none
+        print(printable(f"bayesmotion: no {first['label']} (the estimate has no posterior "
+                        f"standard deviations); outputs in {run_dir}"))
+        return None
     unit = f" {first['unit']}" if first["unit"] else ""
     print(printable(f"bayesmotion: {first['label']} {value:.1f}{unit}; outputs in {run_dir}"))
     return value

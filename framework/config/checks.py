@@ -223,6 +223,11 @@ def hydra_error(exc: BaseException, known_options: Mapping[str, Iterable[str]] |
     override syntax), naming the key and, for a typo, the closest known one.
     ``known_options``: per config group, its options (for ``prior=gmmm``); ``broken``:
     the reasons of the plugins that are installed but broken, by name."""
+    cause = exc
+    while cause is not None:                      # a resolver's own error (required values)
+        if isinstance(cause, ConfigError):
+            return cause
+        cause = cause.__cause__ or cause.__context__
     message = str(exc)
     missing = re.search(r"Could not find '([^']+)/([^'/]+)'", message)
     if missing:
@@ -263,3 +268,13 @@ def hydra_error(exc: BaseException, known_options: Mapping[str, Iterable[str]] |
                                           f"({_first_line(getattr(exc, 'message', message))}; "
                                           f"see Hydra's override grammar)")
     return ConfigError("config", " ".join(message.split()))
+
+
+#: ``${bayesmotion.required:KEY}``: a preset's value the user must give (OmegaConf's ``???``
+#: does not override a schema default when merged, so a preset cannot demand one with it).
+REQUIRED_RESOLVER = "bayesmotion.required"
+
+
+def required_value(key: str) -> str:
+    """Raise the error of a value the preset needs and the command line did not give."""
+    raise ConfigError(key, f"this experiment needs it: add {key}=...")

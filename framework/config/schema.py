@@ -140,11 +140,13 @@ class KeypointsConfig:
     # The keypoint order: BODY_25, BODY_25B, COCO_18, COCO_17, MEDIAPIPE_33; null takes it
     # from the count where that is unambiguous (18, 17, 33).
     layout: Optional[str] = None
-    # Which detected person to lift: largest (the largest on the first frame), nearest
-    # (the one nearest person_point on the first frame), or an index into the first
-    # frame's people; then followed frame to frame by the nearest detection.
+    # Which detected person to lift: largest (the largest on person_frame), nearest (the
+    # one nearest person_point there), or an index into that frame's people; then followed
+    # frame to frame, forwards and backwards, by the nearest detection.
     person: str = "largest"
     person_point: Optional[list[float]] = number(None, ge=-1e6, le=1e6, max_items=2)
+    # The frame (of the files) the person is chosen on; null: the first with anyone.
+    person_frame: Optional[int] = number(None, ge=0, le=10_000_000)
     # The rate the detections were made at; null: the format's own, else the experiment's.
     fps: Optional[float] = number(None, gt=0, le=10_000)
     # Normalised coordinates (mediapipe) are turned into pixels with this size (width,

@@ -25,10 +25,15 @@ class MetricContext:
 
     ``layout``: the segments' frames, markers and sticks. ``view_direction``: the unit
     vector along the camera's line of sight, None where the observation has no camera.
+    ``posterior_std``: below.
     """
 
     layout: SegmentLayout
     view_direction: np.ndarray | None = None
+    #: ``(N, L, M, 3)``: each coordinate's posterior standard deviation (metres) of the
+    #: estimate scored, where the run has one (the primary estimate; metrics declaring
+    #: ``"posterior"`` are computed only then).
+    posterior_std: np.ndarray | None = None
 
 
 class Metric(Plugin):
@@ -53,3 +58,10 @@ class Metric(Plugin):
                     context: MetricContext) -> np.ndarray:
         """One value per segment, ``(N,)``, of ``estimate`` and ``truth`` ``(N, L, M, 3)``
         in metres (NaN in the truth: a marker not captured, to be left out)."""
+
+    def per_joint(self, estimate: np.ndarray, truth: np.ndarray,
+                  context: MetricContext) -> np.ndarray | None:
+        """One value per segment and marker, ``(N, M)`` (NaN where a marker has nothing to
+        compare), for metrics that are means over joints; None (the default) where the
+        metric is not."""
+        return None

@@ -88,6 +88,12 @@ class ObservationContext:
     #: parameters is fitted against (typical figures), and their marker names.
     reference_markers: np.ndarray | None = None
     marker_names: tuple[str, ...] | None = None
+    #: For a model of a second view: ``camera_named(name)`` makes the experiment's camera
+    #: plugin for another camera of its calibration file (``camera.path``), and
+    #: ``read_keypoints(path, person, point)`` reads, follows and resamples detections as
+    #: the experiment's own (``keypoints.*``), to the test sequence's length.
+    camera_named: Any = None
+    read_keypoints: Any = None
 
 
 class Observation(Plugin):

@@ -1,12 +1,14 @@
 """One person chosen in the detections and followed through the frames.
 
 A detector lists the people of each frame in its own order, which changes from frame to
-frame. The person to lift is chosen on the first frame that has anyone (``largest``: the
-largest box around the found keypoints; ``nearest``: the one whose keypoints' centre is
-nearest a given pixel; an index into that frame's people), then followed: on each next frame
-the detection whose keypoints lie nearest (median distance over the keypoints both have) to
-where the person was last seen is taken, unless even that one is further than the person's
-own size, when the frame is left without a detection (the person was not found).
+frame. The person to lift is chosen on one frame (``person_frame``; by default the first
+that has anyone): ``largest``, the largest box around the found keypoints; ``nearest``, the
+one whose keypoints' centre is nearest a given pixel; or an index into that frame's people.
+Then the person is followed forwards and backwards from there: on each frame the detection
+whose keypoints lie nearest (median distance over the keypoints both have) to where the
+person was last seen is taken, unless even that one is further than 0.3 of the person's
+size (:data:`GATE`), when the frame is left without a detection (the person was not found,
+or is hidden).
 """
 
 from __future__ import annotations
@@ -18,6 +20,10 @@ import numpy as np
 from bayesmotion.errors import ConfigError
 from bayesmotion.keypoints.formats import Detections
 from bayesmotion.keypoints.layouts import KeypointLayout
+
+#: A detection more than this fraction of the person's size from where the person was last
+#: seen (the median over their common keypoints) is someone else: the frame stays empty.
+GATE = 0.3
 
 
 @dataclass(frozen=True)
@@ -80,38 +86,48 @@ def first_choice(people: np.ndarray, person: str, point: list[float] | None) -> 
 
 
 def follow_person(detections: Detections, name: str, person: str = "largest",
-                  point: list[float] | None = None, fps: float | None = None
-                  ) -> KeypointTrack:
-    """The track of one person through ``detections``."""
+                  point: list[float] | None = None, fps: float | None = None,
+                  frame: int | None = None) -> KeypointTrack:
+    """The track of one person through ``detections``, chosen on ``frame`` (None: the first
+    frame with anyone) and followed forwards and backwards from there."""
     points = detections.points
     n_frames, _, n_keypoints, _ = points.shape
     pixels = np.full((n_frames, n_keypoints, 2), np.nan)
     confidence = np.zeros((n_frames, n_keypoints))
     chosen = np.full(n_frames, -1, dtype=np.int64)
-    start = next((t for t in range(n_frames) if _present(points[t])), None)
-    if start is None:
-        raise ConfigError("keypoints.path", f"{detections.source}: no frame holds a person")
-    last = points[start, first_choice(points[start], str(person), point)].copy()
-    for t in range(start, n_frames):
-        present = _present(points[t])
-        if not present:
-            continue
-        scores = []
-        for p in present:
-            both = np.isfinite(points[t, p, :, 0]) & np.isfinite(last[:, 0])
-            if not both.any():
-                scores.append(np.inf)
+    if frame is None:
+        start = next((t for t in range(n_frames) if _present(points[t])), None)
+        if start is None:
+            raise ConfigError("keypoints.path", f"{detections.source}: no frame holds a "
+                                                f"person")
+    else:
+        start = int(frame)
+        if not 0 <= start < n_frames or not _present(points[start]):
+            raise ConfigError("keypoints.person_frame", f"{detections.source}: frame {start} "
+                                                        f"of {n_frames} holds no person")
+    first = points[start, first_choice(points[start], str(person), point)].copy()
+    for order in (range(start, n_frames), range(start - 1, -1, -1)):
+        last = first.copy()
+        for t in order:
+            present = _present(points[t])
+            if not present:
                 continue
-            distance = np.linalg.norm(points[t, p, both, :2] - last[both, :2], axis=1)
-            scores.append(float(np.median(distance)))
-        best = int(np.argmin(scores))
-        if t > start and not scores[best] <= max(_size(last), 1.0):
-            continue
-        index = present[best]
-        chosen[t] = index
-        found = np.isfinite(points[t, index, :, 0])
-        pixels[t, found] = points[t, index, found, :2]
-        confidence[t] = np.where(found, points[t, index, :, 2], 0.0)
-        last[found] = points[t, index, found]
+            scores = []
+            for p in present:
+                both = np.isfinite(points[t, p, :, 0]) & np.isfinite(last[:, 0])
+                if not both.any():
+                    scores.append(np.inf)
+                    continue
+                distance = np.linalg.norm(points[t, p, both, :2] - last[both, :2], axis=1)
+                scores.append(float(np.median(distance)))
+            best = int(np.argmin(scores))
+            if t != start and not scores[best] <= max(GATE * _size(last), 1.0):
+                continue
+            index = present[best]
+            chosen[t] = index
+            found = np.isfinite(points[t, index, :, 0])
+            pixels[t, found] = points[t, index, found, :2]
+            confidence[t] = np.where(found, points[t, index, :, 2], 0.0)
+            last[found] = points[t, index, found]
     return KeypointTrack(name, detections.layout, pixels, confidence, chosen,
                          fps if fps is not None else detections.fps, detections.source)

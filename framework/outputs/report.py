@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 
-def _mm(value: float) -> str:
-    return f"{value:.1f}"
+def _mm(value: float | None) -> str:
+    """A number as the tables show it; "-" where an estimator has no such value (a metric
+    of the posterior, for an estimate without one)."""
+    if value is None:
+        return "-"
+    return f"{value:.1f}" if abs(value) >= 1 or value == 0 else f"{value:.3f}"
 
 
 def render(results: dict) -> str:
@@ -56,7 +60,7 @@ def render(results: dict) -> str:
               "| estimator | " + " | ".join(headers) + " |",
               "| --- |" + " ---: |" * len(headers)]
     for name, metric in results["metrics"].items():
-        lines.append(f"| {name} | " + " | ".join(_mm(metric[d["key"]]) for d in definitions)
+        lines.append(f"| {name} | " + " | ".join(_mm(metric.get(d["key"])) for d in definitions)
                      + " |")
     names = list(results["metrics"])
     if not names:
@@ -67,7 +71,7 @@ def render(results: dict) -> str:
                   "| sequence | " + " | ".join(names) + " |",
                   "| --- |" + " ---: |" * len(names)]
         for sequence in results["metrics"][names[0]]["per_sequence"]:
-            row = [_mm(results["metrics"][n]["per_sequence"][sequence][first["key"]])
+            row = [_mm(results["metrics"][n]["per_sequence"][sequence].get(first["key"]))
                    for n in names]
             lines.append(f"| {sequence} | " + " | ".join(row) + " |")
     timings = results["timings"]

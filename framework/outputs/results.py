@@ -137,7 +137,8 @@ def _findings(posterior: list[dict], metrics: dict, headline_key: str | None) ->
             [np.sqrt(p["posterior_principal_axes"][0]["posterior_variance"])
              for p in posterior])),
     }
-    if "likelihood_only" in metrics and "bayes" in metrics and headline_key:
+    if "likelihood_only" in metrics and "bayes" in metrics and headline_key \
+            and headline_key in metrics["bayes"] and headline_key in metrics["likelihood_only"]:
         bayes, ml = metrics["bayes"][headline_key], metrics["likelihood_only"][headline_key]
         findings["bayes_no_worse_than_likelihood_only"] = bool(bayes <= ml)
         findings["bayes_vs_likelihood_only"] = {"metric": headline_key, "values": [bayes, ml]}
@@ -170,6 +171,28 @@ def _cameras(folds) -> list[dict]:
                         "pixels_per_metre": float(camera.pixels_per_metre),
                         "centre_m": [float(c) for c in camera.centre]})
     return cameras
+
+
+def _uncertainty(state: RunState) -> dict:
+    """Per test sequence, how well the primary estimate knows each joint (mm): each
+    coordinate's posterior standard deviation (Laplace, at the estimate) averaged over the
+    sequence's segment frames, per marker (the root of its three variances' mean) and per
+    world axis."""
+    layout = state.layout
+    out: dict[str, dict] = {}
+    for fold in state.folds:
+        if fold.posterior_std is None:
+            continue
+        std = layout.unflatten(fold.posterior_std)                           # (N, L, M, 3)
+        for sequence in dict.fromkeys(fold.test.sequence.tolist()):
+            rows = std[fold.test.sequence == sequence]
+            per_marker = np.sqrt(np.mean(rows ** 2, axis=-1)).mean(axis=(0, 1)) * 1000.0
+            out[sequence] = {
+                "mean_mm": float(per_marker.mean()),
+                "per_axis_mm": [float(v) for v in rows.mean(axis=(0, 1, 2)) * 1000.0],
+                "per_marker_mm": {name: float(v) for name, v in
+                                  zip(layout.marker_names, per_marker)}}
+    return out
 
 
 def build_results(state: RunState, metrics: dict) -> dict:
@@ -232,6 +255,7 @@ def build_results(state: RunState, metrics: dict) -> dict:
                   "n_components": n_components[0] if len(n_components) == 1 else n_components,
                   "folds": prior_info},
         "posterior": posterior,
+        "uncertainty": _uncertainty(state),
         "findings": _findings(posterior, metrics,
                               state.metrics[0].key() if state.metrics else None),
         "metric_definitions": metric_definitions(state.metrics),

@@ -133,11 +133,15 @@ def claim_new_directory(base: str) -> str:
 def register_resolvers() -> None:
     """Register ``${bayesmotion.new_dir:BASE}`` with OmegaConf (cached, so that every
     reading of ``hydra.run.dir`` in one command, and every job of a sweep, gets the same
-    folder)."""
+    folder), and ``${bayesmotion.required:KEY}`` (a preset's value the user must give)."""
     from omegaconf import OmegaConf
+
+    from bayesmotion.config.checks import REQUIRED_RESOLVER, required_value
 
     if not OmegaConf.has_resolver(NEW_DIR_RESOLVER):
         OmegaConf.register_new_resolver(NEW_DIR_RESOLVER, claim_new_directory, use_cache=True)
+    if not OmegaConf.has_resolver(REQUIRED_RESOLVER):
+        OmegaConf.register_new_resolver(REQUIRED_RESOLVER, required_value)
 
 
 def _sync_directory(path: Path) -> None:

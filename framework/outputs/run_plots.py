@@ -105,7 +105,8 @@ def write_figures(state: RunState, results: dict, folder: Path) -> list[Path]:
         per_sequence = {}
         for estimator, metric in results["metrics"].items():
             for name, values in metric["per_sequence"].items():
-                per_sequence.setdefault(name, {})[estimator] = values[first["key"]]
+                if first["key"] in values:          # a posterior metric: the primary only
+                    per_sequence.setdefault(name, {})[estimator] = values[first["key"]]
         unit = f" ({first['unit']})" if first["unit"] else ""
         paths.append(plots.plot_mpjpe(per_sequence, folder / "mpjpe_per_sequence.png",
                                       label=f"{first['label']}{unit}"))

@@ -15,20 +15,33 @@ import numpy as np
 from bayesmotion.errors import NumericalError
 from bayesmotion.finite import first_nonfinite
 from bayesmotion.interfaces import Metric, MetricContext
-from bayesmotion.pipeline.state import RunState
+from bayesmotion.pipeline.state import PRIMARY_ESTIMATOR, RunState
 
 
 def metric_summary(metrics: Sequence[Metric], estimate: np.ndarray, truth: np.ndarray,
                    sequence: np.ndarray, context: MetricContext) -> dict:
     """Each metric's mean over all segments and per sequence, for one estimator's
     ``estimate`` against ``truth`` ``(N, L, M, 3)``; ``sequence (N,)`` names each segment's."""
-    values = {}
+    values, joints = {}, {}
     for metric in metrics:
+        if "posterior" in metric.capabilities and context.posterior_std is None:
+            continue
         per_segment = np.asarray(metric.per_segment(estimate, truth, context), dtype=float)
         if per_segment.shape != (len(estimate),):
             raise ValueError(f"metric '{metric.name}' returned shape {per_segment.shape} for "
                              f"{len(estimate)} segments; it must give one value per segment")
         values[metric.key()] = per_segment
+        per_joint = metric.per_joint(estimate, truth, context)
+        if per_joint is not None:
+            per_joint = np.asarray(per_joint, dtype=float)
+            if per_joint.shape != (len(estimate), context.layout.n_markers):
+                raise ValueError(f"metric '{metric.name}' returned per-joint values of shape "
+                                 f"{per_joint.shape}, expected (N, M)")
+            with np.errstate(invalid="ignore"):
+                means = np.nanmean(np.where(np.isfinite(per_joint), per_joint, np.nan),
+                                   axis=0) if len(per_joint) else per_joint[0]
+            joints[metric.key()] = {name: (None if not np.isfinite(v) else float(v))
+                                    for name, v in zip(context.layout.marker_names, means)}
     per_sequence = {}
     for name in dict.fromkeys(sequence.tolist()):
         rows = sequence == name
@@ -37,6 +50,8 @@ def metric_summary(metrics: Sequence[Metric], estimate: np.ndarray, truth: np.nd
         per_sequence[name] = entry
     summary: dict = {key: float(v.mean()) for key, v in values.items()}
     summary["per_sequence"] = per_sequence
+    if joints:
+        summary["per_joint"] = joints
     return summary
 
 
@@ -49,10 +64,15 @@ def estimator_metrics(state: RunState) -> dict:
         return {}
     sequence = np.concatenate([f.test.sequence for f in state.folds])
     names = list(state.folds[0].estimates)
-    context = MetricContext(layout, state.observation.view_direction())
+    view = state.observation.view_direction()
+    stds = [f.posterior_std for f in state.folds]
+    primary_std = (layout.unflatten(np.concatenate(stds)) if all(s is not None for s in stds)
+                   else None)
     metrics = {}
     for name in names:
         estimate = np.concatenate([f.estimates[name] for f in state.folds])
+        context = MetricContext(layout, view, primary_std if name == PRIMARY_ESTIMATOR
+                                else None)
         metrics[name] = metric_summary(state.metrics, layout.unflatten(estimate), truth,
                                        sequence, context)
         where = first_nonfinite(metrics[name])

@@ -7,6 +7,7 @@ than found in the metrics.
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from dataclasses import dataclass, field
@@ -16,7 +17,7 @@ import numpy as np
 
 from bayesmotion.config.schema import ExperimentConfig, SegmentsConfig
 from bayesmotion.data.clip import Clip
-from bayesmotion.errors import ConfigError, NumericalError, ObservationError
+from bayesmotion.errors import CapabilityError, ConfigError, NumericalError, ObservationError
 from bayesmotion.finite import check_array, nonfinite_rows
 from bayesmotion.inference.composite_observation import CompositeObservation
 from bayesmotion.interfaces import (
@@ -30,7 +31,7 @@ from bayesmotion.interfaces import (
     Solver,
 )
 from bayesmotion.pipeline.inputs import Inputs, cut, without_nan
-from bayesmotion.pipeline.keypoint_input import reference_markers
+from bayesmotion.pipeline.keypoint_input import camera_named, reference_markers, view_tracks
 from bayesmotion.pipeline.posterior_analysis import analyse_posterior
 from bayesmotion.pipeline.state import PRIMARY_ESTIMATOR, FoldResult, SelectedPlugin
 from bayesmotion.pipeline.video_input import real_context, synthetic_context
@@ -59,6 +60,7 @@ class FoldModels:
     video_renderer: Renderer | None = None
     image_renderers: str = ""           # the installed ones, for an error's hint
     camera_model: Camera | None = None  # ``camera``: what image points are projected by
+    camera_plugin: SelectedPlugin | None = None   # to make it for another camera (views)
     observes_images: bool = False
     reduced: dict[str, tuple[Observation, Callable]] = field(default_factory=dict)
 
@@ -116,6 +118,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
         analysis = analyse_posterior(
             prior.gaussian_mixture().covariances[0], camera.matrix(layout) @ prior.basis_,
             camera.noise_std(layout) ** 2, prior.basis_, layout, view)
+    posterior_std = marginal_std(prior, observation, batch, layout, solution)
     timings["analysis_s"] += time.perf_counter() - tick
 
     estimates = _estimates(prior, solution, extra)
@@ -123,7 +126,24 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
         check_rows(estimate, f"estimate '{name}' (prior '{prior.name}' decoding solver "
                              f"'{solver.name}''s coefficients)", test, batch)
     return FoldResult(index, fold, prior, n_train, test, batch, solution, analysis, estimates,
-                      dropped, context, extra, agreement)
+                      dropped, context, extra, agreement, posterior_std)
+
+
+def marginal_std(prior: Prior, observation: Observation, batch: ObservationBatch,
+                 layout: SegmentLayout, solution: Solution) -> np.ndarray | None:
+    """Each coordinate's posterior standard deviation at the solution (Laplace), or None
+    where the observation gives no Gauss-Newton terms (no Jacobian) or the curvature is
+    singular."""
+    from bayesmotion.inference.laplace import coefficient_covariance, coordinate_std
+
+    try:
+        covariance = coefficient_covariance(prior, observation, batch, layout,
+                                            solution.coeffs)
+    except (CapabilityError, np.linalg.LinAlgError) as exc:
+        log.info("no posterior standard deviations: %s", exc)
+        return None
+    std = coordinate_std(prior, covariance)
+    return std if np.all(np.isfinite(std)) else None
 
 
 def fold_context(fold: Fold, models: FoldModels, inputs: Inputs, cfg: ExperimentConfig,
@@ -136,12 +156,17 @@ def fold_context(fold: Fold, models: FoldModels, inputs: Inputs, cfg: Experiment
     if models.observes_images:
         return synthetic_context(models.observation, test_clips, cfg.video, models.renderer,
                                  models.video_renderer, models.image_renderers)
+    tracks = {name: inputs.keypoint_tracks[name] for name in fold.test
+              if name in inputs.keypoint_tracks}
     return ObservationContext(
-        renderer=models.renderer, camera_model=models.camera_model,
-        keypoints={name: inputs.keypoint_tracks[name] for name in fold.test
-                   if name in inputs.keypoint_tracks},
+        renderer=models.renderer, camera_model=models.camera_model, keypoints=tracks,
         reference_markers=reference_markers(train_clips) if models.camera_model else None,
-        marker_names=tuple(train_clips[0].marker_names))
+        marker_names=tuple(train_clips[0].marker_names),
+        camera_named=(None if models.camera_plugin is None else
+                      functools.partial(camera_named, models.camera_plugin)),
+        read_keypoints=functools.partial(view_tracks, cfg.keypoints, float(cfg.fps),
+                                         {name: track.n_frames for name, track in
+                                          tracks.items()}))
 
 
 def _estimates(prior: Prior, solution: Solution, extra: dict[str, Solution]

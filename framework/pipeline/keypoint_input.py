@@ -22,38 +22,81 @@ from bayesmotion.keypoints.tracking import KeypointTrack, follow_person
 log = logging.getLogger(__name__)
 
 
+def read_track(options: Any, fps: float, path: str, person: str,
+               point: list[float] | None, camera: Any = None,
+               n_frames: int | None = None, frame: int | None = None) -> KeypointTrack:
+    """The detections at ``path`` (in the ``keypoints`` config's format and layout), one
+    person followed, resampled to the experiment's ``fps`` (the nearest detected frame in
+    time); ``n_frames`` cuts or pads (frames without detections) to a given length."""
+    image_size = options.image_size
+    if image_size is None and camera is not None:
+        image_size = camera.image_size()
+    detections = read_detections(path, str(options.format), options.layout,
+                                 max_frames=int(options.max_frames),
+                                 image_size=None if image_size is None else tuple(image_size))
+    name = Path(str(path)).stem or "keypoints"
+    track = follow_person(detections, name, str(person), point, frame=frame)
+    rate = options.fps or track.fps
+    if rate is None:
+        log.warning("keypoints %s: no frame rate given (keypoints.fps); taken as the "
+                    "experiment's %g fps", path, fps)
+        rate = fps
+    duration = track.n_frames / float(rate)
+    count = max(int(np.ceil(duration * fps - 1e-9)), 1) if n_frames is None else n_frames
+    picks = np.round(np.arange(count) / fps * float(rate)).astype(int)
+    beyond = picks >= track.n_frames
+    picks = np.minimum(picks, track.n_frames - 1)
+    pixels, confidence = track.pixels[picks], track.confidence[picks]
+    chosen = np.where(beyond, -1, track.chosen[picks])
+    pixels[beyond], confidence[beyond] = np.nan, 0.0
+    found = int((track.chosen >= 0).sum())
+    log.info("keypoints %s: %d frames at %g fps (person found on %d), %d at the "
+             "experiment's %g fps; layout %s", path, track.n_frames, rate, found,
+             count, fps, track.layout.name)
+    return KeypointTrack(track.name, track.layout, pixels, confidence, chosen, float(fps),
+                         track.source)
+
+
+def view_tracks(options: Any, fps: float, lengths: dict[str, int], path: str, person: str,
+                point: list[float] | None, camera: Any = None,
+                frame: int | None = None) -> dict[str, KeypointTrack]:
+    """A second view's track of every test sequence (the one user's recording), as long as
+    the first view's."""
+    if len(lengths) != 1:
+        from bayesmotion.errors import ConfigError
+
+        raise ConfigError("observations", "a second view's detections (path) belong to "
+                                          "the one recording of keypoints.path")
+    (sequence, n_frames), = lengths.items()
+    return {sequence: read_track(options, fps, path, person, point, camera, n_frames, frame)}
+
+
+def camera_named(selected: Any, name: str) -> Any:
+    """The experiment's camera plugin (``camera``), made for the camera ``name`` of its
+    calibration file."""
+    import dataclasses
+
+    from bayesmotion.errors import ConfigError
+
+    config = selected.config
+    if not (dataclasses.is_dataclass(config) and hasattr(config, "name")
+            and getattr(config, "path", None)):
+        raise ConfigError("camera.path", f"camera '{selected.cls.name}' is not read from a "
+                                         f"calibration file, so it has no other cameras")
+    return selected.cls(dataclasses.replace(config, name=name))
+
+
 def keypoint_clip(options: Any, fps: float, marker_names: tuple[str, ...],
                   sticks: tuple[tuple[int, int], ...], camera: Any = None
                   ) -> tuple[Clip, KeypointTrack]:
     """The detections at ``options.path`` (the ``keypoints`` config) as a clip without
     truth and the chosen person's track, both at the experiment's ``fps``."""
-    image_size = options.image_size
-    if image_size is None and camera is not None:
-        image_size = camera.image_size()
-    detections = read_detections(options.path, str(options.format), options.layout,
-                                 max_frames=int(options.max_frames),
-                                 image_size=None if image_size is None else tuple(image_size))
-    name = Path(str(options.path)).stem or "keypoints"
-    track = follow_person(detections, name, str(options.person), options.person_point)
-    rate = options.fps or track.fps
-    if rate is None:
-        log.info("keypoints %s: no frame rate given (keypoints.fps); taken as the "
-                 "experiment's %g fps", options.path, fps)
-        rate = fps
-    duration = track.n_frames / float(rate)
-    count = max(int(np.ceil(duration * fps - 1e-9)), 1)
-    picks = np.minimum(np.round(np.arange(count) / fps * float(rate)).astype(int),
-                       track.n_frames - 1)
-    resampled = KeypointTrack(track.name, track.layout, track.pixels[picks],
-                              track.confidence[picks], track.chosen[picks], float(fps),
-                              track.source)
-    found = int((track.chosen >= 0).sum())
-    log.info("keypoints %s: %d frames at %g fps (person found on %d), %d at the "
-             "experiment's %g fps; layout %s", options.path, track.n_frames, rate, found,
-             count, fps, track.layout.name)
+    resampled = read_track(options, fps, str(options.path), str(options.person),
+                           options.person_point, camera, frame=options.person_frame)
+    name, count = resampled.name, resampled.n_frames
     markers = np.full((count, len(marker_names), 3), np.nan)
     clip = Clip(name, markers, float(fps), tuple(marker_names), tuple(sticks),
-                str(options.path), {"keypoints_fps": float(rate)})
+                str(options.path), {"detections": str(options.path)})
     return clip, resampled
 
 

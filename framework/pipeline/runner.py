@@ -112,6 +112,7 @@ def fold_models(cfg: ExperimentConfig, plugins: dict, registry: PluginRegistry
                         else None),
         image_renderers=registry.providing("renderer", "images"),
         camera_model=plugins["camera"].make() if "camera" in plugins else None,
+        camera_plugin=plugins.get("camera"),
         observes_images=needs_images(observation),
         reduced=reduced_observations(cfg, plugins))
 

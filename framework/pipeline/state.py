@@ -62,6 +62,9 @@ class FoldResult:
     # How well the primary observation model's prediction at the truth matches what was
     # observed (Pearson correlation and RMS of the residual over the observed values).
     agreement: dict | None = None
+    # Each coordinate's posterior standard deviation of the primary estimate (N, D), from
+    # the Laplace approximation at it (bayesmotion.inference.laplace), where it exists.
+    posterior_std: np.ndarray | None = None
 
 
 @dataclass

@@ -1,0 +1,169 @@
+"""Lifting 2-D keypoints: the README's tables, from the runs they describe.
+
+    python benchmarks/keypoints.py [--synthetic] [--pose2sim] [--data ../shared/data]
+
+``--synthetic``: experiment=keypoints on the held-out walk (a 1920 x 1080 pinhole camera 4 m
+away, BODY_25B keypoints with 1.5 px noise, 5 % dropped, 2 % outliers, through OpenPose
+JSON) for the closed form (weak perspective), gauss_newton and casadi_ipopt, with the PCA
+Gaussian and the mixture prior: PA-MPJPE, MPJPE, the posterior's standard deviation and its
+calibration (the fraction of true coordinates within one and two standard deviations;
+calibrated: 0.683 and 0.954), and seconds.
+
+``--pose2sim``: the real OpenPose detections of Pose2Sim's demo (two people, four calibrated
+cameras): each person from each camera alone, then fused from every camera, scored against
+the four-camera triangulation (PA-MPJPE over the 15 joints both have), with the posterior's
+mean standard deviation as cameras are added.
+
+Every number comes from ``bayesmotion`` runs as a user would start them (one process each,
+results.json read back); the printed commands reproduce them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: The person each camera shows as P1 and P2, chosen as a user would: an index on the first
+#: frame, or (camera 1, where P2 walks in on frame 10) the nearest to a pixel on a later frame.
+PEOPLE = {
+    "P1": {"01": ["person=0"], "02": ["person=0"], "03": ["person=0"], "04": ["person=1"]},
+    "P2": {"01": ["person=nearest", "person_point=[425,818]", "person_frame=10"],
+           "02": ["person=1"], "03": ["person=1"], "04": ["person=0"]},
+}
+SYNTHETIC = {
+    "closed form, weak perspective": ["observation=keypoints_2d_affine",
+                                      "camera=weak_perspective", "solver=closed_form"],
+    "gauss_newton": [],
+    "gauss_newton, bone lengths": ["solver.constraints=[bone_lengths]"],
+    "casadi_ipopt, bone lengths and hinges": ["solver=casadi_ipopt",
+                                              "solver.constraints=[bone_lengths,hinges]"],
+}
+
+
+def run(overrides: list[str]) -> tuple[dict, Path, float]:
+    folder = Path(tempfile.mkdtemp(prefix="bayesmotion-bench-")) / "run"
+    started = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "bayesmotion", *overrides,
+                           f"hydra.run.dir={folder}"], capture_output=True, text=True)
+    seconds = time.perf_counter() - started
+    if done.returncode:
+        raise SystemExit(f"failed: bayesmotion {' '.join(overrides)}\n{done.stderr[-1500:]}")
+    return json.loads((folder / "results.json").read_text()), folder, seconds
+
+
+def synthetic() -> None:
+    print("experiment=keypoints, walk held out (split.mode=named split.test=[walk])")
+    print(f"{'solver':40s} {'prior':13s} {'PA-MPJPE':>9s} {'MPJPE':>7s} {'std':>6s} "
+          f"{'1 sd':>5s} {'2 sd':>5s} {'s':>6s}")
+    for label, options in SYNTHETIC.items():
+        for prior in ("pca_gaussian", "gmm"):
+            extra = [] if prior == "pca_gaussian" else [
+                "prior=gmm", "prior.n_components=50", "prior.translation_std=10.0"]
+            results, _, seconds = run(["experiment=keypoints", "split.mode=named",
+                                       "split.test=[walk]", *options, *extra])
+            m = results["metrics"]["bayes"]
+            std = m.get("posterior_std_mm", float("nan"))
+            print(f"{label:40s} {prior:13s} {m['pa_mpjpe_mm']:9.1f} {m['mpjpe_mm']:7.1f} "
+                  f"{std:6.1f} {m.get('within_1sd', float('nan')):5.2f} "
+                  f"{m.get('within_2sd', float('nan')):5.2f} {seconds:6.1f}")
+
+
+def _snake(name: str) -> str:
+    side = {"R": "right_", "L": "left_"}
+    match = re.match(r"^([RL])([A-Z].*)$", name)
+    prefix, base = (side[match.group(1)], match.group(2)) if match else ("", name)
+    return prefix + re.sub(r"(?<!^)(?=[A-Z])", "_", base).lower()
+
+
+def triangulated(data: Path, person: str) -> tuple[np.ndarray, list[str]]:
+    """The four-camera triangulation in the calibration's world (TRC (X, Y, Z) is the
+    world's (y, z, x): pose2sim/README.md), with the layouts' keypoint names."""
+    from bayesmotion.plugins.trc import parse_trc
+
+    path = data / "pose2sim" / "two_people" / f"triangulated_{person}.trc"
+    markers, names, _, _ = parse_trc(path.read_text(), path)
+    return markers[..., [2, 0, 1]], [_snake(n) for n in names]
+
+
+def pa_mpjpe(folder: Path, sequence: str, reference: np.ndarray, names: list[str],
+             step: int) -> float:
+    """PA-MPJPE (mm) of the run's track, as the reference's joints (the keypoints the
+    markers make), on the reference's frames the track was resampled to."""
+    from bayesmotion.keypoints.marker_map import KEYPOINT_MARKERS
+    from bayesmotion.plugins.pose_metrics import similarity_align
+
+    track = np.load(folder / "sequences" / f"{sequence}.npz")
+    markers, marker_names = track["markers"], list(track["names"])
+    frames = np.arange(len(markers)) * step
+    keep = frames < len(reference)
+    joints = [n for n in names if n in KEYPOINT_MARKERS and n != "upper_neck"]
+    estimate = np.stack([sum(w * markers[keep][:, marker_names.index(m)]
+                             for m, w in KEYPOINT_MARKERS[n].items()) for n in joints], axis=1)
+    truth = reference[frames[keep]][:, [names.index(n) for n in joints]]
+    seen = np.isfinite(estimate).all(axis=(1, 2))
+    aligned = similarity_align(estimate[seen], truth[seen])
+    return float(np.linalg.norm(aligned - truth[seen], axis=-1).mean() * 1000.0)
+
+
+def pose2sim(data: Path) -> None:
+    root = data / "pose2sim"
+    base = ["experiment=keypoints_file", "keypoints.layout=BODY_25B", "keypoints.fps=60",
+            f"camera.path={root / 'calibration.toml'}"]
+    step = 3                                   # 60 fps detections, 20 fps experiment
+    print("Pose2Sim demo, one camera at a time (experiment=keypoints_file), PA-MPJPE mm")
+    for person, cameras in PEOPLE.items():
+        reference, names = triangulated(data, person)
+        row = []
+        for camera, choice in cameras.items():
+            _, folder, _ = run([*base, f"keypoints.path={root / 'two_people' / f'cam{camera}'}",
+                                f"camera.name=cam_{camera}",
+                                *[f"keypoints.{c}" for c in choice]])
+            row.append(pa_mpjpe(folder, f"cam{camera}", reference, names, step))
+        print(f"  {person}: " + "  ".join(f"cam{c} {v:6.1f}" for c, v in zip(cameras, row)))
+    print("Fused (solver.formulation=segment), PA-MPJPE mm and the posterior's mean std")
+    for person, cameras in PEOPLE.items():
+        reference, names = triangulated(data, person)
+        order = ["02", "03", "04", "01"]
+        for count in range(1, 5):
+            views = order[:count]
+            first = views[0]
+            options = [*base, "solver.formulation=segment",
+                       f"keypoints.path={root / 'two_people' / f'cam{first}'}",
+                       f"camera.name=cam_{first}",
+                       *[f"keypoints.{c}" for c in cameras[first]]]
+            for camera in views[1:]:
+                key = f"observations.cam{camera}"
+                options += [f"+observation@{key}=keypoints_2d",
+                            f"{key}.path={root / 'two_people' / f'cam{camera}'}",
+                            f"{key}.camera_name=cam_{camera}",
+                            *[f"{key}.{c}" for c in cameras[camera]]]
+            results, folder, seconds = run(options)
+            std = results.get("uncertainty", {}).get(f"cam{first}", {}).get("mean_mm")
+            error = pa_mpjpe(folder, f"cam{first}", reference, names, step)
+            print(f"  {person}, cameras {'+'.join(views)}: PA-MPJPE {error:6.1f}, posterior "
+                  f"std {std if std is None else round(std, 1)} mm, {seconds:.1f} s")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--synthetic", action="store_true")
+    parser.add_argument("--pose2sim", action="store_true")
+    parser.add_argument("--data", type=Path,
+                        default=Path(__file__).resolve().parents[1].parent / "shared" / "data")
+    args = parser.parse_args()
+    if args.synthetic or not args.pose2sim:
+        synthetic()
+    if args.pose2sim or not args.synthetic:
+        pose2sim(args.data)
+
+
+if __name__ == "__main__":
+    main()
