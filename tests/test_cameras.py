@@ -221,3 +221,41 @@ def test_a_weak_perspective_camera_without_limbs_asks_for_its_scale():
     pixels = np.full((3, 2, 2), np.nan)
     with pytest.raises(ConfigError, match="camera.pixels_per_metre"):
         camera.fit(FigureReference(pixels, np.zeros((3, 2, 3)), ((0, 1),)))
+
+
+@pytest.fixture(scope="module")
+def calibration_originals(tmp_path_factory):
+    root = tmp_path_factory.mktemp("calibration_fuzz")
+    _write_opencv(root / "calib.yml")
+    _write_opencv(root / "calib.xml")
+    return root, {".toml": TOML.encode(), ".yml": (root / "calib.yml").read_bytes(),
+                  ".xml": (root / "calib.xml").read_bytes()}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("suffix", [".toml", ".yml", ".xml"])
+def test_damaged_calibration_files_read_or_raise_one_error(calibration_originals, suffix):
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    from byte_mutations import mutate
+
+    root, originals = calibration_originals
+    path = root / f"mutant{suffix}"
+
+    @settings(max_examples=300, deadline=2000, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+    @given(data=st.data())
+    def check(data):
+        path.write_bytes(mutate(originals[suffix], data.draw))
+        try:
+            cameras = read_calibration(path)
+        except DataError as error:
+            assert str(path) in str(error) and "\n" not in str(error)
+            return
+        for camera in cameras.values():
+            np.testing.assert_allclose(camera.rotation @ camera.rotation.T, np.eye(3),
+                                       atol=1e-4)
+            assert np.isfinite(camera.matrix).all() and np.isfinite(camera.translation).all()
+
+    check()

@@ -211,13 +211,14 @@ def test_real_detections_are_lifted_in_the_calibrations_world(tmp_path):
 
     camera = PinholeCamera(PinholeConfig(plugin="pinhole", path=str(pose2sim(
         "calibration.toml")), name="cam_02"))
-    centre = camera.project(np.nanmean(track["markers"], axis=1))
+    covered = np.isfinite(track["markers"]).all(axis=(1, 2))    # frames a segment covers
+    centre = camera.project(track["markers"][covered].mean(axis=1))
     gaps = []
     for person in (1, 2):
         trc = pose2sim(f"two_people/triangulated_P{person}.trc")
         reference = parse_trc(trc.read_text(), trc)[0][::3][:34][..., [2, 0, 1]]
-        gaps.append(np.nanmedian(np.linalg.norm(
-            camera.project(reference.mean(axis=1)) - centre, axis=1)))
+        gaps.append(np.median(np.linalg.norm(
+            camera.project(reference[covered].mean(axis=1)) - centre, axis=1)))
     assert gaps[1] < 80.0 and gaps[0] > 3 * gaps[1]
     assert results["solver"]["info"][0]["failures"] == 0
 

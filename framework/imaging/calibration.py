@@ -7,7 +7,8 @@ Two layouts are read, the ones calibration tools write:
   (OpenCV's k1, k2, p1, p2[, k3]), ``rotation`` (a Rodrigues vector) and ``translation``
   (metres), mapping world to camera as OpenCV does: ``x_cam = R x_world + t``; other tables
   (``[metadata]``) are not cameras.
-* OpenCV FileStorage (``.yml``, ``.yaml``, ``.xml``), read by OpenCV itself: per camera a
+* OpenCV FileStorage (``.yml``, ``.yaml``, ``.xml``; :mod:`bayesmotion.imaging.filestorage`,
+  since OpenCV's own reader aborts the process on some damaged files): per camera a
   prefix or none, then ``K`` or ``camera_matrix``, ``dist`` / ``distortion_coefficients``
   (``D``), ``R`` (3 x 3, or a Rodrigues vector ``rvec``), ``T`` / ``tvec``, and optionally
   ``image_width`` / ``image_height``. Several cameras in one file are named by prefixes
@@ -180,69 +181,41 @@ _OPENCV_KEYS = {
 
 
 def _opencv_cameras(path: Path) -> dict[str, Calibration]:
-    import cv2
+    from bayesmotion.imaging.filestorage import read_filestorage
 
-    input_files.read_bytes(path, "calibration file", MAX_CALIBRATION_BYTES)   # checks first
-    try:
-        storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as exc:
-        message = str(exc).strip().splitlines()[-1] if str(exc).strip() else "unreadable"
-        raise DataError(path, f"not an OpenCV FileStorage file ({message})") from None
-    try:
-        if not storage.isOpened():
-            raise DataError(path, "not an OpenCV FileStorage file")
-        root = storage.root()
-        keys = list(root.keys())
-
-        def node(name: str):
-            item = storage.getNode(name)
-            return None if item.empty() else item
-
-        def read(item) -> Any:
-            if item.isMap() and not item.isSeq():
-                matrix = item.mat()
-                if matrix is None:
-                    raise DataError(path, f"'{item.name()}' is not a matrix")
-                return matrix
-            if item.isSeq():
-                return [read(item.at(i)) for i in range(item.size())]
-            if item.isReal() or item.isInt():
-                return item.real()
-            if item.isString():
-                return item.string()
-            matrix = item.mat()
-            return matrix
-
-        names_node = node("names")
-        if names_node is not None:
-            prefixes = [str(n) for n in read(names_node)]
-        else:
-            prefixes = sorted({key[:-len(suffix)] for key in keys
-                               for suffix in _OPENCV_KEYS["matrix"]
-                               if key.endswith(suffix) and len(key) > len(suffix)} | (
-                {""} if any(k in keys for k in _OPENCV_KEYS["matrix"]) else set()))
-        cameras = {}
-        for prefix in prefixes:
-            found = {}
-            for field, candidates in _OPENCV_KEYS.items():
-                for candidate in candidates:
-                    item = node(prefix + candidate)
-                    if item is not None:
-                        found[field] = read(item)
-                        break
-            if "matrix" not in found:
-                raise DataError(path, f"camera '{prefix or 'the only one'}' has no intrinsics "
-                                      f"(K or camera_matrix)")
-            width, height = node(prefix + "image_width"), node(prefix + "image_height")
-            size = None if width is None or height is None else (read(width), read(height))
-            name = prefix.rstrip("_") or path.stem
-            cameras[name] = _checked(
-                name, found["matrix"], found.get("distortion"),
-                found.get("rotation", np.eye(3)), found.get("translation", np.zeros(3)),
-                size, path)
-        return cameras
-    finally:
-        storage.release()
+    text = input_files.read_text(path, "calibration file", MAX_CALIBRATION_BYTES)
+    if not text.strip():
+        raise DataError(path, "the calibration file is empty")
+    values = read_filestorage(path, text)
+    keys = list(values)
+    names = values.get("names")
+    if names is not None:
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise DataError(path, "names must be a sequence of the cameras' prefixes")
+        prefixes = list(names)
+    else:
+        prefixes = sorted({key[:-len(suffix)] for key in keys
+                           for suffix in _OPENCV_KEYS["matrix"]
+                           if key.endswith(suffix) and len(key) > len(suffix)} | (
+            {""} if any(k in keys for k in _OPENCV_KEYS["matrix"]) else set()))
+    cameras = {}
+    for prefix in prefixes:
+        found = {}
+        for field, candidates in _OPENCV_KEYS.items():
+            for candidate in candidates:
+                if prefix + candidate in values:
+                    found[field] = values[prefix + candidate]
+                    break
+        if "matrix" not in found:
+            raise DataError(path, f"camera '{prefix or 'the only one'}' has no intrinsics (K "
+                                  f"or camera_matrix)")
+        width, height = values.get(prefix + "image_width"), values.get(prefix + "image_height")
+        size = None if width is None or height is None else (width, height)
+        name = prefix.rstrip("_") or path.stem
+        cameras[name] = _checked(
+            name, found["matrix"], found.get("distortion"), found.get("rotation", np.eye(3)),
+            found.get("translation", np.zeros(3)), size, path)
+    return cameras
 
 
 def read_calibration(path: Path | str) -> dict[str, Calibration]:

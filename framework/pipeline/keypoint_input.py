@@ -9,6 +9,7 @@ unknown, and the track reaches the observation through its context.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from bayesmotion.data.clip import Clip
+from bayesmotion.errors import ConfigError
 from bayesmotion.keypoints.formats import read_detections
 from bayesmotion.keypoints.tracking import KeypointTrack, follow_person
 
@@ -63,8 +65,6 @@ def view_tracks(options: Any, fps: float, lengths: dict[str, int], path: str, pe
     """A second view's track of every test sequence (the one user's recording), as long as
     the first view's."""
     if len(lengths) != 1:
-        from bayesmotion.errors import ConfigError
-
         raise ConfigError("observations", "a second view's detections (path) belong to "
                                           "the one recording of keypoints.path")
     (sequence, n_frames), = lengths.items()
@@ -74,10 +74,6 @@ def view_tracks(options: Any, fps: float, lengths: dict[str, int], path: str, pe
 def camera_named(selected: Any, name: str) -> Any:
     """The experiment's camera plugin (``camera``), made for the camera ``name`` of its
     calibration file."""
-    import dataclasses
-
-    from bayesmotion.errors import ConfigError
-
     config = selected.config
     if not (dataclasses.is_dataclass(config) and hasattr(config, "name")
             and getattr(config, "path", None)):
