@@ -76,7 +76,13 @@ def synthetic() -> None:
                   f"{m.get('within_2sd', float('nan')):5.2f} {seconds:6.1f}")
 
 
+#: Pose2Sim's BODY_25B skeleton names keypoint 17 (the detector's upper neck) "Neck".
+POSE2SIM_NAMES = {"Neck": "upper_neck", "Head": "head_top"}
+
+
 def _snake(name: str) -> str:
+    if name in POSE2SIM_NAMES:
+        return POSE2SIM_NAMES[name]
     side = {"R": "right_", "L": "left_"}
     match = re.match(r"^([RL])([A-Z].*)$", name)
     prefix, base = (side[match.group(1)], match.group(2)) if match else ("", name)
@@ -104,7 +110,7 @@ def pa_mpjpe(folder: Path, sequence: str, reference: np.ndarray, names: list[str
     markers, marker_names = track["markers"], list(track["names"])
     frames = np.arange(len(markers)) * step
     keep = frames < len(reference)
-    joints = [n for n in names if n in KEYPOINT_MARKERS and n != "upper_neck"]
+    joints = [n for n in names if n in KEYPOINT_MARKERS]
     estimate = np.stack([sum(w * markers[keep][:, marker_names.index(m)]
                              for m, w in KEYPOINT_MARKERS[n].items()) for n in joints], axis=1)
     truth = reference[frames[keep]][:, [names.index(n) for n in joints]]

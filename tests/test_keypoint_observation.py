@@ -240,7 +240,7 @@ def _fused(tmp_path, views: list[str], persons: dict[str, str]) -> dict:
 @pytest.mark.slow
 def test_four_cameras_fused_come_within_15_mm_of_the_triangulation(tmp_path):
     """P1 seen by all four cameras: the views between them see depth, and the lifted track
-    meets the four-camera triangulation (PA-MPJPE over the 15 joints both have); the
+    meets the four-camera triangulation (PA-MPJPE over the 16 joints both have); the
     posterior shrinks as cameras are added."""
     from bayesmotion.keypoints.marker_map import KEYPOINT_MARKERS
     from bayesmotion.plugins.pose_metrics import similarity_align
@@ -259,6 +259,7 @@ def test_four_cameras_fused_come_within_15_mm_of_the_triangulation(tmp_path):
     snake = {"RHip": "right_hip", "RKnee": "right_knee", "RAnkle": "right_ankle",
              "RBigToe": "right_big_toe", "LHip": "left_hip", "LKnee": "left_knee",
              "LAnkle": "left_ankle", "LBigToe": "left_big_toe", "Head": "head_top",
+             "Neck": "upper_neck",                   # Pose2Sim's name of BODY_25B's 17
              "RShoulder": "right_shoulder", "RElbow": "right_elbow", "RWrist": "right_wrist",
              "LShoulder": "left_shoulder", "LElbow": "left_elbow", "LWrist": "left_wrist"}
     joints = [(names.index(n), k) for n, k in snake.items()]
@@ -268,7 +269,7 @@ def test_four_cameras_fused_come_within_15_mm_of_the_triangulation(tmp_path):
     seen = np.isfinite(estimate).all(axis=(1, 2))
     error = np.linalg.norm(similarity_align(estimate[seen], truth[seen]) - truth[seen],
                            axis=-1).mean() * 1000.0
-    assert error < 15.0                                        # measured 8.4 mm
+    assert error < 15.0                                        # measured 3.4 mm
 
 
 def test_a_preset_names_the_values_it_needs(tmp_path):
