@@ -97,9 +97,10 @@ def load_inputs(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin],
             raise ConfigError("recording_camera", "synthetic detections are drawn through "
                                                   "a camera: choose one with "
                                                   "recording_camera=NAME")
-        rng = np.random.default_rng(np.random.SeedSequence([int(cfg.seed), 0x6B70]))
-        test_pool, tracks = synthetic_tracks(test_pool, cfg.keypoints,
-                                             plugins["recording_camera"].make(), rng)
+        tested = {name for fold in folds for name in fold.test}
+        test_pool, tracks = synthetic_tracks(
+            {name: clip for name, clip in test_pool.items() if name in tested},
+            cfg.keypoints, plugins["recording_camera"].make(), int(cfg.seed))
     if cfg.keypoints.path:
         if "test_source" in plugins or cfg.video.source == "file":
             raise ConfigError("keypoints.path", "the detections are the test sequence: "

@@ -97,11 +97,14 @@ def keypoint_clip(options: Any, fps: float, marker_names: tuple[str, ...],
 
 
 def synthetic_tracks(test_pool: dict[str, Clip], options: Any, camera: Any,
-                     rng: np.random.Generator) -> tuple[dict[str, Clip], dict[str, KeypointTrack]]:
+                     seed: int) -> tuple[dict[str, Clip], dict[str, KeypointTrack]]:
     """Every test clip placed at the world's origin (where the recording camera looks) and
     its detections drawn through ``camera`` (:mod:`bayesmotion.keypoints.synthetic`), written
-    as OpenPose JSON to a scratch folder and read back, as a user's files would be."""
+    as OpenPose JSON to a scratch folder and read back, as a user's files would be. Each
+    clip's detector noise comes from its own stream (the run's seed and the clip's name), so
+    a clip is seen the same whichever others are tested with it."""
     import tempfile
+    import zlib
 
     from bayesmotion.keypoints.layouts import layout_named
     from bayesmotion.keypoints.synthetic import (
@@ -119,6 +122,8 @@ def synthetic_tracks(test_pool: dict[str, Clip], options: Any, camera: Any,
     with tempfile.TemporaryDirectory(prefix="bayesmotion-keypoints-") as scratch:
         for name, clip in test_pool.items():
             placed = placed_at_origin(clip)
+            rng = np.random.default_rng(np.random.SeedSequence(
+                [seed, 0x6B70, zlib.crc32(name.encode("utf-8"))]))
             folder = write_openpose(Path(scratch) / name, name,
                                     detected_points(placed, camera, layout, noise, rng))
             detections = read_detections(folder, "openpose", layout.name)
