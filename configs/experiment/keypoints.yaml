@@ -1,7 +1,7 @@
 # @package _global_
 # 2-D keypoints of held-out motion capture, as a detector would give them, lifted to 3-D:
-# every test clip stands 4 m in front of a level 1920 x 1080 pinhole camera (focal length
-# 1500 px, about a 65 degree view; recording_camera), its BODY_25B keypoints drawn with
+# the test clip (the walk) stands 4 m in front of a level 1920 x 1080 pinhole camera (focal
+# length 1500 px, about a 65 degree view; recording_camera), its BODY_25B keypoints drawn with
 # 1.5 px noise growing as 1 / confidence, 5 % dropped and 2 % outliers with low
 # confidence, written as OpenPose JSON and read back through the real reader. The lifting
 # sees them through the same calibrated camera (camera=pinhole) with Gauss-Newton; the
@@ -13,6 +13,10 @@ defaults:
   - override /recording_camera: pinhole
   - override /solver: gauss_newton
 
+# The walk held out, as in the video experiments (split.mode=leave_one_out: every clip).
+split:
+  mode: named
+  test: [walk]
 markers:
   set: common
 segments:
