@@ -46,6 +46,8 @@ _PUBLIC = {
     "Solution": "bayesmotion.interfaces",
     "Metric": "bayesmotion.interfaces",
     "MetricContext": "bayesmotion.interfaces",
+    "segment_distance": "bayesmotion.interfaces",
+    "joint_distance": "bayesmotion.interfaces",
     "Exporter": "bayesmotion.interfaces",
     "MarkerTrack": "bayesmotion.interfaces",
     "Capability": "bayesmotion.capabilities",

@@ -259,13 +259,6 @@ class PinholeCamera(Camera):
         _, jac = self._project_flat(points, jacobian=True)
         return jac.reshape(points.shape[:-1] + (2, 3))
 
-    def project_with_jacobian(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Both at once (one pass of OpenCV)."""
-        points = np.asarray(points, dtype=np.float64)
-        pixels, jac = self._project_flat(points, jacobian=True)
-        return (pixels.reshape(points.shape[:-1] + (2,)),
-                jac.reshape(points.shape[:-1] + (2, 3)))
-
     def casadi_project(self, point: Any) -> Any:
         """OpenCV's formula: ``x' = x / z``, ``r^2``, radial ``1 + k1 r^2 + k2 r^4 + k3 r^6``,
         tangential ``2 p1 x y + p2 (r^2 + 2 x^2)``; then the intrinsics."""

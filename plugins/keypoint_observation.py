@@ -329,9 +329,6 @@ class _FixedAffine:
     def affine(self) -> tuple[np.ndarray, np.ndarray]:
         return self.matrix, self.offset
 
-    def project(self, points: np.ndarray) -> np.ndarray:
-        return np.asarray(points) @ self.matrix.T + self.offset
-
     def view_direction(self) -> np.ndarray:
         return self._view
 

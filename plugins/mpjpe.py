@@ -13,25 +13,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from bayesmotion import Metric, MetricContext, hookimpl
+from bayesmotion import Metric, MetricContext, hookimpl, joint_distance, segment_distance
 
-
-def per_segment_mpjpe(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """Mean per-joint position error of each segment, in the input's units.
-
-    ``estimate`` and ``truth`` are ``(N, L, M, 3)``; markers missing from the truth (NaN) are
-    left out of the mean. Returns ``(N,)``.
-    """
-    distance = np.linalg.norm(np.asarray(estimate) - np.asarray(truth), axis=-1)
-    return np.nanmean(distance.reshape(distance.shape[0], -1), axis=1)
-
-
-def per_joint_mpjpe(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """Each marker's mean error over a segment's frames, ``(N, M)`` (NaN: never seen)."""
-    distance = np.linalg.norm(np.asarray(estimate) - np.asarray(truth), axis=-1)
-    seen = np.isfinite(distance)
-    total = np.where(seen, distance, 0.0).sum(axis=1)
-    return np.where(seen.any(axis=1), total / np.maximum(seen.sum(axis=1), 1), np.nan)
+#: The mean per-joint position error of each segment (the framework's segment distance).
+per_segment_mpjpe = segment_distance
 
 
 def remove_depth_offset(estimate: np.ndarray, truth: np.ndarray,
@@ -56,7 +41,7 @@ class Mpjpe(Metric):
 
     def per_joint(self, estimate: np.ndarray, truth: np.ndarray,
                   context: MetricContext) -> np.ndarray:
-        return per_joint_mpjpe(estimate, truth) * 1000.0
+        return joint_distance(estimate, truth) * 1000.0
 
 
 class DepthAlignedMpjpe(Metric):
@@ -77,7 +62,7 @@ class DepthAlignedMpjpe(Metric):
                   context: MetricContext) -> np.ndarray:
         if context.view_direction is not None:
             estimate = remove_depth_offset(estimate, truth, context.view_direction)
-        return per_joint_mpjpe(estimate, truth) * 1000.0
+        return joint_distance(estimate, truth) * 1000.0
 
 
 @hookimpl

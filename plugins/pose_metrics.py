@@ -25,17 +25,15 @@ from typing import ClassVar
 
 import numpy as np
 
-from bayesmotion import ConfigError, Metric, MetricContext, PluginConfig, hookimpl
-
-
-def _mean_distance(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """Mean over frames and markers of each segment's distances, NaN truth left out;
-    ``(N, L, M, 3)`` -> ``(N,)``, NaN for a segment with nothing to compare."""
-    distance = np.linalg.norm(estimate - truth, axis=-1).reshape(len(truth), -1)
-    seen = np.isfinite(distance)
-    counts = seen.sum(axis=1)
-    total = np.where(seen, distance, 0.0).sum(axis=1)
-    return np.where(counts > 0, total / np.maximum(counts, 1), np.nan)
+from bayesmotion import (
+    ConfigError,
+    Metric,
+    MetricContext,
+    PluginConfig,
+    hookimpl,
+    joint_distance,
+    segment_distance,
+)
 
 
 def similarity_align(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
@@ -72,15 +70,6 @@ def root_aligned(estimate: np.ndarray, truth: np.ndarray, root: int) -> np.ndarr
     return estimate - estimate[..., root:root + 1, :] + truth[..., root:root + 1, :]
 
 
-def _joint_distance(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """Mean over frames of each marker's distance, NaN truth left out: ``(N, M)``."""
-    distance = np.linalg.norm(estimate - truth, axis=-1)                    # (N, L, M)
-    seen = np.isfinite(distance)
-    counts = seen.sum(axis=1)
-    total = np.where(seen, distance, 0.0).sum(axis=1)
-    return np.where(counts > 0, total / np.maximum(counts, 1), np.nan)
-
-
 class _DistanceMetric(Metric):
     """A mean per-joint distance (mm) between an estimate and the truth, each moved as the
     metric says first (:meth:`pair`): per segment, and per joint."""
@@ -91,11 +80,11 @@ class _DistanceMetric(Metric):
 
     def per_segment(self, estimate: np.ndarray, truth: np.ndarray,
                     context: MetricContext) -> np.ndarray:
-        return _mean_distance(*self.pair(estimate, truth, context)) * 1000.0
+        return segment_distance(*self.pair(estimate, truth, context)) * 1000.0
 
     def per_joint(self, estimate: np.ndarray, truth: np.ndarray,
                   context: MetricContext) -> np.ndarray:
-        return _joint_distance(*self.pair(estimate, truth, context)) * 1000.0
+        return joint_distance(*self.pair(estimate, truth, context)) * 1000.0
 
 
 @dataclass

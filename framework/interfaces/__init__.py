@@ -3,7 +3,7 @@
 from bayesmotion.interfaces.base import Plugin, PluginConfig
 from bayesmotion.interfaces.camera import Camera, FigureReference
 from bayesmotion.interfaces.exporter import Exporter, MarkerTrack
-from bayesmotion.interfaces.metric import Metric, MetricContext
+from bayesmotion.interfaces.metric import Metric, MetricContext, joint_distance, segment_distance
 from bayesmotion.interfaces.observation import Observation, ObservationBatch, ObservationContext
 from bayesmotion.interfaces.prior import GaussianMixture, Prior
 from bayesmotion.interfaces.renderer import Renderer, SensorGrid
@@ -34,4 +34,5 @@ CONFIG_GROUPS: dict[str, str] = {
 __all__ = ["CONFIG_GROUPS", "KINDS", "Camera", "Exporter", "FigureReference",
            "GaussianMixture", "MarkerTrack", "Metric",
            "MetricContext", "Observation", "ObservationBatch", "ObservationContext", "Plugin",
-           "PluginConfig", "Prior", "Renderer", "SensorGrid", "Solution", "Solver", "Source"]
+           "PluginConfig", "Prior", "Renderer", "SensorGrid", "Solution", "Solver", "Source",
+           "joint_distance", "segment_distance"]

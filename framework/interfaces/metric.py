@@ -36,6 +36,30 @@ class MetricContext:
     posterior_std: np.ndarray | None = None
 
 
+def segment_distance(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Each segment's mean distance between estimated and true markers over its frames and
+    markers, ``(N, L, M, 3)`` -> ``(N,)`` in the input's units; markers missing from either
+    (NaN) are left out, and a segment with nothing to compare is NaN. What every MPJPE-like
+    metric averages."""
+    distance = np.linalg.norm(np.asarray(estimate) - np.asarray(truth), axis=-1)
+    distance = distance.reshape(len(distance), -1)
+    seen = np.isfinite(distance)
+    counts = seen.sum(axis=1)
+    return np.where(counts > 0, np.where(seen, distance, 0.0).sum(axis=1)
+                    / np.maximum(counts, 1), np.nan)
+
+
+def joint_distance(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Each marker's mean distance over a segment's frames, ``(N, L, M, 3)`` -> ``(N, M)``
+    (NaN where a marker has nothing to compare): what a metric's :meth:`Metric.per_joint`
+    gives."""
+    distance = np.linalg.norm(np.asarray(estimate) - np.asarray(truth), axis=-1)   # N L M
+    seen = np.isfinite(distance)
+    counts = seen.sum(axis=1)
+    return np.where(counts > 0, np.where(seen, distance, 0.0).sum(axis=1)
+                    / np.maximum(counts, 1), np.nan)
+
+
 class Metric(Plugin):
     """An error measure of estimated segments against true ones.
 

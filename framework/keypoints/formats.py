@@ -138,14 +138,19 @@ def _frame_number(path: Path) -> int | None:
     return int(found[-1]) if found else None
 
 
-def _line_of(text: str, key: str, index: int) -> int | None:
-    """The line of the ``index``-th (0-based) occurrence of ``"key"`` in a JSON text."""
-    position = -1
-    for _ in range(index + 1):
-        position = text.find(f'"{key}"', position + 1)
-        if position < 0:
-            return None
-    return text.count("\n", 0, position) + 1
+def _key_lines(text: str, key: str) -> list[int]:
+    """The line of every occurrence of ``"key"`` in a JSON text, in order (one pass: the
+    n-th person's or detection's keypoints are on the n-th line of this list)."""
+    lines, line, position = [], 1, 0
+    for found in re.finditer(re.escape(f'"{key}"'), text):
+        line += text.count("\n", position, found.start())
+        position = found.start()
+        lines.append(line)
+    return lines
+
+
+def _nth(lines: list[int], index: int) -> int | None:
+    return lines[index] if index < len(lines) else None
 
 
 def read_openpose(path: Path, max_frames: int) -> tuple[list[list[np.ndarray]], np.ndarray,
@@ -179,8 +184,9 @@ def read_openpose(path: Path, max_frames: int) -> tuple[list[list[np.ndarray]], 
         if len(data["people"]) > MAX_PEOPLE:
             raise DataError(file, f"{len(data['people'])} people, more than {MAX_PEOPLE}")
         people = []
+        lines = _key_lines(text, "pose_keypoints_2d")
         for index, person in enumerate(data["people"]):
-            line = _line_of(text, "pose_keypoints_2d", index)
+            line = _nth(lines, index)
             if not isinstance(person, dict) or "pose_keypoints_2d" not in person:
                 raise DataError(file, f"person {index} has no pose_keypoints_2d", line=line)
             values = person["pose_keypoints_2d"]
@@ -208,8 +214,9 @@ def read_coco(path: Path, max_frames: int) -> tuple[list[list[np.ndarray]], np.n
         raise DataError(path, 'not COCO keypoint results: expected a list of detections '
                               '(or {"annotations": [...]})')
     by_image: dict[Any, list[np.ndarray]] = {}
+    lines = _key_lines(text, "keypoints")
     for index, entry in enumerate(entries):
-        line = _line_of(text, "keypoints", index)
+        line = _nth(lines, index)
         if not isinstance(entry, dict):
             raise DataError(path, f"detection {index} is not an object", line=line)
         missing = [k for k in ("image_id", "keypoints") if k not in entry]
@@ -295,9 +302,10 @@ def read_mediapipe(path: Path, max_frames: int, image_size: tuple[int, int] | No
                     len(data), max_frames)
         data = data[:max_frames]
     width, height = image_size
+    first_x = _key_lines(text[:text.find('"x"') + 3], "x") if '"x"' in text else []
     frames = []
     for t, frame in enumerate(data):
-        line = _line_of(text, "x", 0) if t == 0 else None
+        line = _nth(first_x, 0) if t == 0 else None
         where = f"frame {t}"
         if isinstance(frame, dict):
             frame = frame.get("landmarks", frame.get("pose_landmarks"))

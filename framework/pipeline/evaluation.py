@@ -37,9 +37,10 @@ def metric_summary(metrics: Sequence[Metric], estimate: np.ndarray, truth: np.nd
             if per_joint.shape != (len(estimate), context.layout.n_markers):
                 raise ValueError(f"metric '{metric.name}' returned per-joint values of shape "
                                  f"{per_joint.shape}, expected (N, M)")
-            with np.errstate(invalid="ignore"):
-                means = np.nanmean(np.where(np.isfinite(per_joint), per_joint, np.nan),
-                                   axis=0) if len(per_joint) else per_joint[0]
+            seen = np.isfinite(per_joint)
+            counts = seen.sum(axis=0)
+            means = np.where(counts > 0, np.where(seen, per_joint, 0.0).sum(axis=0)
+                             / np.maximum(counts, 1), np.nan)
             joints[metric.key()] = {name: (None if not np.isfinite(v) else float(v))
                                     for name, v in zip(context.layout.marker_names, means)}
     per_sequence = {}
