@@ -156,6 +156,31 @@ class KeypointsConfig:
     synthetic: SyntheticKeypointsConfig = field(default_factory=SyntheticKeypointsConfig)
 
 
+class SequenceInference(str, Enum):
+    """How a test sequence's segments are estimated: ``independent``, each alone (the
+    paper's), or ``bone_signs``: what the observations fix kept, every bone at its
+    training length, each bone's depth sign chosen over the whole sequence
+    (bayesmotion.pipeline.sequence_inference)."""
+
+    independent = "independent"
+    bone_signs = "bone_signs"
+
+
+@dataclass
+class SequencesConfig:
+    inference: SequenceInference = SequenceInference.independent
+    # bone_signs: how far the solver's own depth difference of a bone is trusted (metres);
+    # null leaves the solver's depths out (the signs then come from the bone-vector prior
+    # and time alone).
+    estimate_std: Optional[float] = number(0.1, gt=0, le=1e3)
+    # The training frames are turned to this many headings about the vertical for the
+    # bone-vector prior (which must not care where the figure faces).
+    azimuths: int = number(24, ge=1, le=360)
+    # A bone's depth may change between frames by its training step times this: below 1
+    # holds the signs together more firmly than the training frames' own steps would.
+    step_std_scale: float = number(0.5, gt=0, le=1e3)
+
+
 @dataclass
 class OutputsConfig:
     # Blend every test sequence into one track and write it (sequences/NAME.EXT).
@@ -188,6 +213,7 @@ class ExperimentConfig:
     split: SplitConfig = field(default_factory=SplitConfig)
     analysis: AnalysisConfig = field(default_factory=AnalysisConfig)
     outputs: OutputsConfig = field(default_factory=OutputsConfig)
+    sequences: SequencesConfig = field(default_factory=SequencesConfig)
     source: Any = MISSING
     # A second source to test on: the prior is trained on every clip of `source` and
     # tested on every clip of `test_source` (split.test may pick some of them).

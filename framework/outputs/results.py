@@ -96,6 +96,11 @@ def estimate_arrays(state: RunState) -> dict[str, np.ndarray]:
         arrays[f"{name}_coeffs"] = np.concatenate(
             [_padded([f.solution.alternatives[name]], k_max)[0] for f in folds])
         arrays[f"{name}_estimate"] = np.concatenate([f.estimates[name] for f in folds])
+    for name in folds[0].estimates:
+        # The other estimators (compare_without's, and sequences.inference's `independent`:
+        # then `estimate` is the rebuilt one and `coeffs` decode to this).
+        if name != "bayes" and f"{name}_estimate" not in arrays:
+            arrays[f"{name}_estimate"] = np.concatenate([f.estimates[name] for f in folds])
     return arrays
 
 
@@ -195,6 +200,25 @@ def _uncertainty(state: RunState) -> dict:
     return out
 
 
+def _sequence_inference(state: RunState) -> dict:
+    """``sequences.inference`` and, for bone_signs, per test sequence what was chosen and
+    the fraction of bone-frames whose depth sign matches the truth before and after (over
+    every sequence too)."""
+    chosen = {name: signs for fold in state.folds
+              for name, signs in fold.sequence_signs.items()}
+    out: dict = {"inference": state.cfg.sequences.inference.value}
+    if not chosen:
+        return out
+    out["sequences"] = {name: signs.summary() for name, signs in chosen.items()}
+    for when in ("before", "after"):
+        pairs = [getattr(signs, f"agreement_{when}") for signs in chosen.values()]
+        pairs = [pair for pair in pairs if pair is not None]
+        counted = sum(pair[1] for pair in pairs)
+        out[f"sign_agreement_{when}"] = (sum(pair[0] for pair in pairs) / counted
+                                         if counted else None)
+    return out
+
+
 def build_results(state: RunState, metrics: dict) -> dict:
     """The content of results.json (docs/file-formats.md)."""
     cfg = state.cfg
@@ -256,6 +280,7 @@ def build_results(state: RunState, metrics: dict) -> dict:
                   "folds": prior_info},
         "posterior": posterior,
         "uncertainty": _uncertainty(state),
+        "sequence_inference": _sequence_inference(state),
         "findings": _findings(posterior, metrics,
                               state.metrics[0].key() if state.metrics else None),
         "metric_definitions": metric_definitions(state.metrics),

@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from bayesmotion.config.schema import ExperimentConfig, SegmentsConfig
+from bayesmotion.config.schema import ExperimentConfig, SegmentsConfig, SequenceInference
 from bayesmotion.data.clip import Clip
 from bayesmotion.errors import CapabilityError, ConfigError, NumericalError, ObservationError
 from bayesmotion.finite import check_array, nonfinite_rows
@@ -33,6 +33,7 @@ from bayesmotion.interfaces import (
 from bayesmotion.pipeline.inputs import Inputs, cut, without_nan
 from bayesmotion.pipeline.keypoint_input import camera_named, reference_markers, view_tracks
 from bayesmotion.pipeline.posterior_analysis import analyse_posterior
+from bayesmotion.pipeline.sequence_inference import INDEPENDENT_ESTIMATOR, infer_signs
 from bayesmotion.pipeline.state import PRIMARY_ESTIMATOR, FoldResult, SelectedPlugin
 from bayesmotion.pipeline.video_input import real_context, synthetic_context
 from bayesmotion.progress import progress
@@ -125,8 +126,19 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
     for name, estimate in estimates.items():
         check_rows(estimate, f"estimate '{name}' (prior '{prior.name}' decoding solver "
                              f"'{solver.name}''s coefficients)", test, batch)
+    signs = {}
+    if cfg.sequences.inference is not SequenceInference.independent:
+        tick = time.perf_counter()
+        estimates[INDEPENDENT_ESTIMATOR] = estimates[PRIMARY_ESTIMATOR]
+        estimates[PRIMARY_ESTIMATOR], signs = infer_signs(
+            estimates[PRIMARY_ESTIMATOR], test, batch, observation, train_clips, cfg.sequences)
+        check_rows(estimates[PRIMARY_ESTIMATOR], "estimate after sequences.inference",
+                   test, batch)
+        # The Laplace deviations belong to the per-segment solution, not to the rebuilt one.
+        posterior_std = None
+        timings["sequence_s"] = timings.get("sequence_s", 0.0) + time.perf_counter() - tick
     return FoldResult(index, fold, prior, n_train, test, batch, solution, analysis, estimates,
-                      dropped, context, extra, agreement, posterior_std)
+                      dropped, context, extra, agreement, posterior_std, signs)
 
 
 def marginal_std(prior: Prior, observation: Observation, batch: ObservationBatch,

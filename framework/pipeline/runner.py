@@ -39,6 +39,7 @@ from bayesmotion.pipeline.selection import (
     observation_parts,
     select_plugins,
 )
+from bayesmotion.pipeline.sequence_inference import check_sequence_inference
 from bayesmotion.pipeline.state import FoldResult, RunState
 from bayesmotion.pipeline.video_input import needs_images
 from bayesmotion.plugin_manager import PluginRegistry
@@ -76,6 +77,7 @@ def _run_folds(cfg: ExperimentConfig, registry: PluginRegistry, started: float,
     check_exporters(exporters, bool(cfg.outputs.figure_fit))
     check_run_options(cfg, plugins, registry)
     models = fold_models(cfg, plugins, registry)
+    check_sequence_inference(cfg.sequences, models.observation)
 
     tick = time.perf_counter()
     inputs = load_inputs(cfg, plugins, registry, models.observes_images,

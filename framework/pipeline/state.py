@@ -65,6 +65,8 @@ class FoldResult:
     # Each coordinate's posterior standard deviation of the primary estimate (N, D), from
     # the Laplace approximation at it (bayesmotion.inference.laplace), where it exists.
     posterior_std: np.ndarray | None = None
+    # sequences.inference=bone_signs: what was chosen per test sequence.
+    sequence_signs: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass

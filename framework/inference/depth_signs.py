@@ -1,0 +1,244 @@
+"""Each bone's depth sign, chosen over a whole sequence.
+
+One view fixes every bone's image-plane part; with the bone's length known, its depth part
+is known up to a sign, ``d = s * sqrt(L^2 - |v_image|^2)`` (Taylor's reconstruction). The
+signs are what a single view leaves open, and a segment-by-segment solve chooses them alone.
+Here they are chosen jointly, for every bone on every frame of a sequence, as the minimum
+of one energy (in nats) over the sign field ``s (T, B)``:
+
+- a Gaussian over a frame's bone vectors (:class:`BoneVectorGaussian`, learnt from the
+  training frames turned about the vertical, so it knows that the two hips point apart and
+  which way a knee bends relative to the hips, whatever the figure's heading): for fixed
+  image-plane parts it is a quadratic in the signs, an Ising model of the frame's bones;
+- a bone's depth does not jump between frames: ``(s_t m_t - s_{t-1} m_{t-1})^2 / 2
+  sigma_b^2`` with ``sigma_b`` the training frames' step of that bone, so a sign flips
+  only where the bone passes through the image plane (``m`` near 0);
+- optionally, the solver's own estimate of each depth difference, ``(s m - mu)^2 /
+  2 sigma_hint^2``.
+
+The minimum is found by block coordinate descent: each bone's signs over the whole
+sequence are the exact minimum of a chain (Viterbi) given the other bones', sweeping
+until nothing changes, from two starts (the estimate's signs, and each frame's exact
+minimum by enumeration when the bones are few enough); the lower is kept. How sure the
+choice is: for every bone and frame the min-marginal gap (forward-backward min-sum on the
+final chains), the energy the best field with that one sign changed costs more.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from bayesmotion.data.bones import stick_tree
+from bayesmotion.segments.cutting import rotation_about_vertical
+
+#: Each frame's signs are enumerated exactly (2^B fields) up to this many bones.
+MAX_ENUMERATED_BONES = 18
+#: A bone whose depth part is below this fraction of its length has no sign worth counting.
+SIGNIFICANT_DEPTH = 0.1
+
+
+@dataclass(frozen=True)
+class BoneVectorGaussian:
+    """A Gaussian over one frame's bone vectors ``(B, 3)`` flattened, with each bone's
+    length and frame-to-frame step.
+
+    ``mean (3B,)``, ``precision (3B, 3B)``, ``lengths (B,)`` (median over the training
+    frames), ``step_std (B,)`` (the standard deviation of a bone vector's component
+    between consecutive frames, pooled over its three axes).
+    """
+
+    mean: np.ndarray
+    precision: np.ndarray
+    lengths: np.ndarray
+    step_std: np.ndarray
+
+    @classmethod
+    def fit(cls, tracks: list[np.ndarray], sticks: tuple[tuple[int, int], ...],
+            n_azimuths: int) -> "BoneVectorGaussian":
+        """Learn from training tracks ``(T, M, 3)`` turned to ``n_azimuths`` headings about
+        the vertical (evenly spaced): frames missing a marker are left out."""
+        parent, child = np.array(sticks, dtype=np.int64).T
+        vectors, steps = [], []
+        for track in tracks:
+            bones = track[:, child] - track[:, parent]                        # (T, B, 3)
+            whole = np.isfinite(bones).all(axis=(1, 2))
+            vectors.append(bones[whole])
+            step = np.diff(bones, axis=0)
+            steps.append(step[np.isfinite(step).all(axis=(1, 2))])
+        frames = np.concatenate(vectors)
+        if len(frames) < 2:
+            raise ValueError("the training tracks hold fewer than 2 frames with every marker")
+        angles = np.arange(n_azimuths) * 360.0 / n_azimuths
+        turned = np.concatenate([frames @ rotation_about_vertical(a).T for a in angles])
+        flat = turned.reshape(len(turned), -1)
+        covariance = np.cov(flat, rowvar=False)
+        # A ridge of a millionth of the mean variance: the hips' vectors are often exact
+        # opposites, which leaves the covariance singular.
+        covariance += np.eye(len(covariance)) * 1e-6 * np.trace(covariance) / len(covariance)
+        step_frames = np.concatenate(steps) if steps else np.zeros((0,) + frames.shape[1:])
+        step_std = (np.sqrt(np.mean(step_frames ** 2, axis=(0, 2))) if len(step_frames)
+                    else np.full(frames.shape[1], np.inf))
+        lengths = np.median(np.linalg.norm(frames, axis=-1), axis=0)
+        return cls(flat.mean(axis=0), np.linalg.inv(covariance), lengths,
+                   np.maximum(step_std, 1e-6 * np.maximum(lengths, 1e-9)))
+
+    @property
+    def n_bones(self) -> int:
+        return len(self.lengths)
+
+
+@dataclass(frozen=True)
+class SignChoice:
+    """The chosen sign field and how sure it is.
+
+    ``signs (T, B)`` of +-1 (along the line of sight), ``energy`` (nats), ``gaps (T, B)``
+    (min-marginal gaps: how many nats the best field with that one sign changed costs
+    more; 0 where the sign does not matter), ``starts`` (each start's final energy).
+    """
+
+    signs: np.ndarray
+    energy: float
+    gaps: np.ndarray
+    starts: dict[str, float]
+
+
+def depth_lengths(image_vectors: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """``sqrt(L^2 - |v|^2)`` per frame and bone, 0 where the image part is longer than the
+    bone (noise)."""
+    return np.sqrt(np.maximum(lengths ** 2 - np.sum(image_vectors ** 2, axis=-1), 0.0))
+
+
+def _frame_terms(image_vectors: np.ndarray, depth: np.ndarray, view: np.ndarray,
+                 model: BoneVectorGaussian) -> tuple[np.ndarray, np.ndarray]:
+    """The pose energy as ``sum_a s_a h_a + sum_{a != b} s_a s_b J_ab / 2`` per frame:
+    ``h (T, B)``, ``J (T, B, B)`` with a zero diagonal (``s_a^2 = 1`` is a constant)."""
+    n_frames, n_bones = depth.shape
+    along = depth[..., None] * view                                        # (T, B, 3)
+    precision = model.precision.reshape(n_bones, 3, n_bones, 3)
+    offset = image_vectors - model.mean.reshape(n_bones, 3)
+    linear = np.einsum("tai,aibj,tbj->ta", along, precision, offset)
+    coupling = np.einsum("tai,aibj,tbj->tab", along, precision, along)
+    coupling[:, np.arange(n_bones), np.arange(n_bones)] = 0.0
+    return linear, coupling
+
+
+def _field_energy(signs: np.ndarray, linear: np.ndarray, coupling: np.ndarray,
+                  depth: np.ndarray, step_std: np.ndarray) -> float:
+    pose = np.sum(signs * linear) + 0.5 * np.einsum("ta,tab,tb->", signs, coupling, signs)
+    moved = np.diff(signs * depth, axis=0)
+    return float(pose + 0.5 * np.sum((moved / step_std) ** 2))
+
+
+def _chain(local: np.ndarray, depth: np.ndarray, step_std: float
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """One bone's exact best signs over the frames, ``local (T,)`` being the coefficient of
+    its sign on each frame; returns the signs and the min-marginal gaps."""
+    n_frames = len(local)
+    states = np.array([1.0, -1.0])
+    unary = states[None, :] * local[:, None]                              # (T, 2)
+    pair = [(states[None, :] * depth[t] - states[:, None] * depth[t - 1]) ** 2
+            / (2 * step_std ** 2) for t in range(1, n_frames)]            # prev x current
+    forward = np.zeros((n_frames, 2))
+    forward[0] = unary[0]
+    back = np.zeros((n_frames, 2), dtype=np.int64)
+    for t in range(1, n_frames):
+        total = forward[t - 1][:, None] + pair[t - 1]
+        back[t] = total.argmin(axis=0)
+        forward[t] = total.min(axis=0) + unary[t]
+    backward = np.zeros((n_frames, 2))
+    for t in range(n_frames - 2, -1, -1):
+        backward[t] = (pair[t] + (backward[t + 1] + unary[t + 1])[None, :]).min(axis=1)
+    chosen = np.zeros(n_frames, dtype=np.int64)
+    chosen[-1] = int(forward[-1].argmin())
+    for t in range(n_frames - 1, 0, -1):
+        chosen[t - 1] = back[t, chosen[t]]
+    marginal = forward + backward                                         # (T, 2)
+    best = marginal[np.arange(n_frames), chosen]
+    return states[chosen], marginal[np.arange(n_frames), 1 - chosen] - best
+
+
+def _descend(signs: np.ndarray, linear: np.ndarray, coupling: np.ndarray,
+             depth: np.ndarray, step_std: np.ndarray, max_sweeps: int
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Block coordinate descent from ``signs``: each bone's chain exactly, given the
+    others, until a sweep changes nothing; returns the signs and the last gaps."""
+    signs = signs.copy()
+    gaps = np.zeros_like(signs)
+    for _ in range(max_sweeps):
+        changed = False
+        for bone in range(signs.shape[1]):
+            local = linear[:, bone] + np.einsum("tc,tc->t", coupling[:, bone], signs)
+            new, gaps[:, bone] = _chain(local, depth[:, bone], float(step_std[bone]))
+            changed |= bool(np.any(new != signs[:, bone]))
+            signs[:, bone] = new
+        if not changed:
+            break
+    return signs, gaps
+
+
+def _frame_minima(linear: np.ndarray, coupling: np.ndarray) -> np.ndarray:
+    """Each frame's exact best signs, ignoring time: every one of the 2^B fields."""
+    n_bones = linear.shape[1]
+    fields = np.array(list(itertools.product([1.0, -1.0], repeat=n_bones)))
+    out = np.empty_like(linear)
+    for t in range(len(linear)):
+        energy = fields @ linear[t] + 0.5 * np.sum((fields @ coupling[t]) * fields, axis=1)
+        out[t] = fields[int(energy.argmin())]
+    return out
+
+
+def choose_signs(image_vectors: np.ndarray, view: np.ndarray, model: BoneVectorGaussian,
+                 hint: np.ndarray | None = None, hint_std: float | None = None,
+                 max_sweeps: int = 50) -> SignChoice:
+    """The sign field of least energy for bones whose image-plane parts are
+    ``image_vectors (T, B, 3)`` (orthogonal to the unit ``view``).
+
+    ``hint (T, B)``: an estimate of each bone's depth part (the solver's), trusted to
+    ``hint_std`` metres; None leaves it out (and starts from all signs +1).
+    """
+    depth = depth_lengths(image_vectors, model.lengths)
+    linear, coupling = _frame_terms(image_vectors, depth, view, model)
+    starts = {}
+    if hint is not None:
+        linear = linear - depth * hint / hint_std ** 2
+        starts["estimate"] = np.where(hint < 0, -1.0, 1.0)
+    else:
+        starts["plus"] = np.ones_like(depth)
+    if model.n_bones <= MAX_ENUMERATED_BONES:
+        starts["frames"] = _frame_minima(linear, coupling)
+    results = {name: _descend(start, linear, coupling, depth, model.step_std, max_sweeps)
+               for name, start in starts.items()}
+    energies = {name: _field_energy(signs, linear, coupling, depth, model.step_std)
+                for name, (signs, _) in results.items()}
+    best = min(energies, key=energies.get)
+    signs, gaps = results[best]
+    return SignChoice(signs, energies[best], gaps, energies)
+
+
+def rebuild(image_markers: np.ndarray, signs: np.ndarray, depth: np.ndarray,
+            sticks: tuple[tuple[int, int], ...], view: np.ndarray,
+            root_depth: np.ndarray) -> np.ndarray:
+    """The track ``(T, M, 3)`` with every bone at its length: each child its parent plus
+    the bone's image part and ``sign * depth`` along ``view``; the roots (and markers on
+    no stick) at their image-plane place and ``root_depth (M,)`` along ``view``, constant
+    over the frames: one view cannot see the figure move along its line of sight."""
+    flat = image_markers - (image_markers @ view)[..., None] * view
+    out = flat + root_depth[None, :, None] * view
+    for parent, child, index in stick_tree(sticks, image_markers.shape[1]):
+        image_part = flat[:, child] - flat[:, parent]
+        out[:, child] = out[:, parent] + image_part + (signs[:, index] * depth[:, index]
+                                                       )[:, None] * view
+    return out
+
+
+def sign_agreement(signs: np.ndarray, truth_depth: np.ndarray, lengths: np.ndarray
+                   ) -> tuple[int, int]:
+    """How many of the bone-frames whose true depth part exceeds ``SIGNIFICANT_DEPTH`` of
+    the bone's length have the true sign: ``(agreeing, counted)``."""
+    counted = np.isfinite(truth_depth) & (np.abs(np.nan_to_num(truth_depth))
+                                          > SIGNIFICANT_DEPTH * lengths)
+    agreeing = counted & (np.sign(np.nan_to_num(truth_depth)) == signs)
+    return int(agreeing.sum()), int(counted.sum())

@@ -1,0 +1,197 @@
+"""Bone depth signs chosen over a whole sequence (bayesmotion.inference.depth_signs) and
+``sequences.inference=bone_signs`` in a run."""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+from bayesmotion.inference.depth_signs import (
+    BoneVectorGaussian,
+    _chain,
+    _descend,
+    _field_energy,
+    _frame_terms,
+    choose_signs,
+    depth_lengths,
+    rebuild,
+    sign_agreement,
+)
+from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+from bayesmotion.segments.cutting import rotation_about_vertical
+
+VIEW = np.array([0.0, 1.0, 0.0])
+TRAIN = ["run", "jump", "kick", "punch", "dance_a", "spin"]
+
+
+@pytest.fixture(scope="module")
+def clips():
+    loaded = DeepMimicSource(DeepMimicConfig(plugin="deepmimic",
+                                             clips=TRAIN + ["walk"])).load(20.0)
+    return {clip.name: clip for clip in loaded}
+
+
+@pytest.fixture(scope="module")
+def model(clips):
+    walk = clips["walk"]
+    return BoneVectorGaussian.fit([clips[name].markers for name in TRAIN], walk.sticks, 24)
+
+
+def image_parts(markers, sticks):
+    parent, child = np.array(sticks).T
+    bones = markers[:, child] - markers[:, parent]
+    return bones - (bones @ VIEW)[..., None] * VIEW, bones @ VIEW
+
+
+def test_the_prior_knows_bone_lengths_and_is_indifferent_to_heading(clips, model):
+    walk = clips["walk"]
+    parent, child = np.array(walk.sticks).T
+    lengths = np.linalg.norm(walk.markers[:, child] - walk.markers[:, parent], axis=-1)
+    # The DeepMimic humanoid is one figure: every clip's bones are the same.
+    np.testing.assert_allclose(model.lengths, np.median(lengths, axis=0), atol=1e-9)
+    bones = (walk.markers[:, child] - walk.markers[:, parent])
+    energy = []
+    for angle in (0.0, 15.0, 37.5):     # multiples of 15 degrees: the 24 training headings
+        turned = (bones @ rotation_about_vertical(angle).T).reshape(len(bones), -1)
+        offset = turned - model.mean
+        energy.append(np.einsum("ti,ij,tj->t", offset, model.precision, offset))
+    np.testing.assert_allclose(energy[1], energy[0], rtol=1e-6)
+    # Between the training headings (37.5 degrees) only a little differs.
+    assert np.median(np.abs(energy[2] / energy[0] - 1)) < 0.05
+
+
+def test_each_chain_is_the_exact_minimum_with_exact_gaps():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        local = rng.normal(size=6)
+        depth = rng.uniform(0, 0.3, size=6)
+        signs, gaps = _chain(local, depth, 0.05)
+
+        def energy(field):
+            field = np.asarray(field, dtype=float)
+            moved = np.diff(field * depth)
+            return np.sum(field * local) + 0.5 * np.sum((moved / 0.05) ** 2)
+
+        fields = list(itertools.product([1.0, -1.0], repeat=6))
+        energies = np.array([energy(f) for f in fields])
+        assert energy(signs) == pytest.approx(energies.min(), abs=1e-9)
+        for t in range(6):
+            other = energies[[f[t] != signs[t] for f in fields]].min()
+            assert gaps[t] == pytest.approx(other - energies.min(), abs=1e-9)
+
+
+def test_descent_ends_in_a_minimum_no_single_flip_improves():
+    rng = np.random.default_rng(5)
+    model = BoneVectorGaussian(np.zeros(9), np.linalg.inv(np.cov(rng.normal(size=(50, 9)).T)),
+                               np.ones(3), np.full(3, 0.2))
+    image = rng.normal(scale=0.5, size=(7, 3, 3)) * (1 - VIEW)
+    depth = depth_lengths(image, model.lengths)
+    linear, coupling = _frame_terms(image, depth, VIEW, model)
+    signs, _ = _descend(np.ones((7, 3)), linear, coupling, depth, model.step_std, 50)
+    best = _field_energy(signs, linear, coupling, depth, model.step_std)
+    for t, b in itertools.product(range(7), range(3)):
+        flipped = signs.copy()
+        flipped[t, b] *= -1
+        assert _field_energy(flipped, linear, coupling, depth, model.step_std) >= best - 1e-9
+    # The energy is the Gaussian's quadratic form up to a constant: two fields differ by
+    # exactly the difference of their bone vectors' Mahalanobis terms.
+    def mahalanobis(field):
+        bones = (image + (field * depth)[..., None] * VIEW).reshape(7, -1)
+        return 0.5 * np.einsum("ti,ij,tj->", bones, model.precision, bones)
+
+    other = -signs
+    pose_difference = (_field_energy(other, linear, coupling, depth, np.full(3, np.inf))
+                       - _field_energy(signs, linear, coupling, depth, np.full(3, np.inf)))
+    assert pose_difference == pytest.approx(mahalanobis(other) - mahalanobis(signs),
+                                            rel=1e-9, abs=1e-9)
+
+
+def test_a_confident_estimate_decides_and_the_prior_alone_does_better_than_chance(
+        clips, model):
+    walk = clips["walk"]
+    image, true_depth = image_parts(walk.markers, walk.sticks)
+    truth = np.where(true_depth < 0, -1.0, 1.0)
+    followed = choose_signs(image, VIEW, model, hint=true_depth, hint_std=0.01)
+    agreeing, counted = sign_agreement(followed.signs, true_depth, model.lengths)
+    assert counted > 0.5 * true_depth.size and agreeing == counted
+    mirrored = choose_signs(image, VIEW, model, hint=-true_depth, hint_std=0.01)
+    # A hint is evidence, not a constraint: where the mirrored pose is very improbable
+    # (a knee bent the wrong way) the prior still wins, on a few bone-frames.
+    assert sign_agreement(mirrored.signs, true_depth, model.lengths)[0] < 0.05 * counted
+    alone = choose_signs(image, VIEW, model)
+    agreeing, counted = sign_agreement(alone.signs, true_depth, model.lengths)
+    # Without an estimate, the mirror image of the whole figure is as likely: the signs
+    # agree with the truth or with its mirror.
+    fraction = max(agreeing, counted - agreeing) / counted
+    assert fraction > 0.75
+    assert np.all(alone.gaps >= -1e-9) and np.all(followed.gaps >= -1e-9)
+    assert np.mean(truth == followed.signs) > 0.9
+
+
+def test_the_rebuilt_track_keeps_the_image_and_the_bone_lengths(clips, model):
+    walk = clips["walk"]
+    image, true_depth = image_parts(walk.markers, walk.sticks)
+    depth = depth_lengths(image, model.lengths)
+    signs = np.where(true_depth < 0, -1.0, 1.0)
+    root_depth = np.full(walk.markers.shape[1], 0.7)
+    track = rebuild(walk.markers, signs, depth, walk.sticks, VIEW, root_depth)
+    flat = walk.markers - (walk.markers @ VIEW)[..., None] * VIEW
+    np.testing.assert_allclose(track - (track @ VIEW)[..., None] * VIEW, flat, atol=1e-12)
+    parent, child = np.array(walk.sticks).T
+    lengths = np.linalg.norm(track[:, child] - track[:, parent], axis=-1)
+    np.testing.assert_allclose(lengths, np.broadcast_to(model.lengths, lengths.shape),
+                               atol=1e-9)
+    # True signs and lengths give the truth back but for the figure's motion along the
+    # line of sight: every marker's error is the root's depth error.
+    error = (track - walk.markers) @ VIEW
+    np.testing.assert_allclose(error, error[:, :1].repeat(error.shape[1], axis=1),
+                               atol=1e-9)
+
+
+def test_agreement_counts_only_bones_out_of_the_image_plane():
+    lengths = np.array([1.0, 1.0])
+    true_depth = np.array([[0.5, 0.05], [-0.5, np.nan]])
+    signs = np.array([[1.0, -1.0], [1.0, 1.0]])
+    assert sign_agreement(signs, true_depth, lengths) == (1, 2)
+
+
+def results(run_dir):
+    return json.loads((run_dir / "results.json").read_text())
+
+
+def test_a_run_with_bone_signs_reports_agreement_and_beats_independent_segments(cli):
+    done = cli(["experiment=quick", "sequences.inference=bone_signs"])
+    assert done.returncode == 0, done.output
+    out = results(done.run_dir)
+    inference = out["sequence_inference"]
+    assert inference["inference"] == "bone_signs"
+    assert set(inference["sequences"]) == {"walk", "run", "jump", "kick"}
+    before, after = inference["sign_agreement_before"], inference["sign_agreement_after"]
+    assert 0.5 < before < after <= 1.0
+    metrics = out["metrics"]
+    chosen = metrics["bayes"]["mpjpe_depth_aligned_mm"]
+    alone = metrics["independent"]["mpjpe_depth_aligned_mm"]
+    assert chosen < 0.75 * alone
+    walk = inference["sequences"]["walk"]
+    assert walk["runner_up_nats"] >= 0 and walk["median_gap_nats"] >= walk["runner_up_nats"]
+    estimates = np.load(done.run_dir / "estimates.npz")
+    # The coefficients decode to the per-segment estimate, kept beside the rebuilt one.
+    prior = np.load(done.run_dir / "prior.npz")
+    fold = estimates["fold"]
+    decoded = np.stack([prior["mean"][f] + prior["basis"][f] @ c
+                        for f, c in zip(fold, estimates["coeffs"])])
+    np.testing.assert_allclose(decoded, estimates["independent_estimate"], atol=1e-9)
+    assert np.abs(estimates["estimate"] - decoded).max() > 0.01
+
+
+def test_bone_signs_is_refused_where_a_camera_sees_depth(cli):
+    done = cli(["experiment=keypoints", "sequences.inference=bone_signs",
+                "split.mode=named", "split.test=[walk]"])
+    assert done.returncode != 0
+    lines = [line for line in done.stderr.strip().splitlines() if line.strip()]
+    assert lines[-1].startswith("bayesmotion: ") and "sequences.inference" in lines[-1]
+    assert "Traceback" not in done.output
+    assert not (done.run_dir / "results.json").exists()
