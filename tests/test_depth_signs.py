@@ -195,3 +195,15 @@ def test_bone_signs_is_refused_where_a_camera_sees_depth(cli):
     assert lines[-1].startswith("bayesmotion: ") and "sequences.inference" in lines[-1]
     assert "Traceback" not in done.output
     assert not (done.run_dir / "results.json").exists()
+
+
+def test_a_long_clip_is_not_enumerated_frame_by_frame(clips, model, monkeypatch):
+    import bayesmotion.inference.depth_signs as depth_signs
+
+    walk = clips["walk"]
+    image, true_depth = image_parts(walk.markers, walk.sticks)
+    assert "frames" in choose_signs(image, VIEW, model, true_depth, 0.1).starts
+    # The enumeration costs T 2^B: past the budget only the estimate's signs start.
+    monkeypatch.setattr(depth_signs, "MAX_ENUMERATED_FIELDS", len(image) * 2 ** 17 - 1)
+    choice = choose_signs(image, VIEW, model, true_depth, 0.1)
+    assert set(choice.starts) == {"estimate"}

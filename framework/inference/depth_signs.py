@@ -34,8 +34,11 @@ import numpy as np
 from bayesmotion.data.bones import stick_tree
 from bayesmotion.segments.cutting import rotation_about_vertical
 
-#: Each frame's signs are enumerated exactly (2^B fields) up to this many bones.
+#: Each frame's signs are enumerated exactly (2^B fields) up to this many bones, and while
+#: the sequence's frames times 2^B stay within MAX_ENUMERATED_FIELDS (a long clip then
+#: starts from the estimate's signs alone: the enumeration's time grows as T 2^B B^2).
 MAX_ENUMERATED_BONES = 18
+MAX_ENUMERATED_FIELDS = 2 ** 26
 #: A bone whose depth part is below this fraction of its length has no sign worth counting.
 SIGNIFICANT_DEPTH = 0.1
 
@@ -207,7 +210,8 @@ def choose_signs(image_vectors: np.ndarray, view: np.ndarray, model: BoneVectorG
         starts["estimate"] = np.where(hint < 0, -1.0, 1.0)
     else:
         starts["plus"] = np.ones_like(depth)
-    if model.n_bones <= MAX_ENUMERATED_BONES:
+    if (model.n_bones <= MAX_ENUMERATED_BONES
+            and len(depth) * 2 ** model.n_bones <= MAX_ENUMERATED_FIELDS):
         starts["frames"] = _frame_minima(linear, coupling)
     results = {name: _descend(start, linear, coupling, depth, model.step_std, max_sweeps)
                for name, start in starts.items()}
