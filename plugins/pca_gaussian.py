@@ -3,7 +3,11 @@
 The basis is :class:`bayesmotion.PcaBasis` (the thin SVD of the centred training segments,
 K modes kept); the coefficients are Gaussian with the modes' variances ``s_k^2 / (N - 1)``.
 ``partial_fit`` gets the same prior from a stream of chunks, for training sets too large to
-stack.
+stack. With ``residual`` it is probabilistic PCA (Tipping and Bishop, 1999): the ``D - K``
+directions the modes leave out get one variance, the mean the training segments have there
+(the maximum-likelihood ``sigma^2``), so the covariance is ``W W^T + sigma^2 I`` with the ML
+``W``; its basis is then complete (``D`` columns: the modes, then an orthonormal basis of
+the rest), which every solver takes as it is, the closed form still exact.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from dataclasses import dataclass
 from typing import ClassVar, Optional
 
 import numpy as np
+import scipy.linalg
 
 from bayesmotion import GaussianMixture, PcaBasis, PluginConfig, Prior, hookimpl, number
 from bayesmotion.inference.free_position import centred, translation_modes
@@ -30,6 +35,10 @@ class PcaGaussianConfig(PluginConfig):
     # world) costs the prior nothing. null: the position is learnt with the rest (the
     # paper's prior).
     translation_std: Optional[float] = number(None, gt=0, le=1e4)
+    # Probabilistic PCA: the directions the K modes leave out get the training segments'
+    # mean variance there instead of none, so a motion outside the modes is unlikely rather
+    # than impossible. The prior then has D coefficients (slower iterative solves).
+    residual: bool = False
 
 
 class PcaGaussianPrior(Prior):
@@ -84,10 +93,34 @@ class PcaGaussianPrior(Prior):
                                                  self.config.translation_std)
             self.basis_ = np.hstack([self.basis_, moves])
             self.variances_ = np.concatenate([self.variances_, variances])
+        self.residual_variance_ = None
+        if self.config.residual:
+            self._add_residual(pca)
         return self
 
+    def _add_residual(self, pca: PcaBasis) -> None:
+        """The complement of the basis as more modes of one variance: the mean of the
+        sample covariance's eigenvalues left out (Tipping and Bishop's ML ``sigma^2``)."""
+        n_samples = int(pca.n_samples_)
+        eigenvalues = np.asarray(pca.singular_values_, dtype=np.float64) ** 2 / max(
+            n_samples - 1, 1)
+        kept = int(pca.basis_.shape[1])
+        complement = scipy.linalg.null_space(self.basis_.T)
+        if complement.shape[1] == 0:
+            return
+        # Eigenvalues past the data's rank are zero: the mean is over every direction left.
+        variance = float(eigenvalues[kept:].sum() / complement.shape[1])
+        variance = max(variance, 1e-12 * float(np.max(self.variances_)))
+        self.residual_variance_ = variance
+        self.basis_ = np.hstack([self.basis_, complement])
+        self.variances_ = np.concatenate([self.variances_,
+                                          np.full(complement.shape[1], variance)])
+
     def learnt_arrays(self) -> dict[str, np.ndarray]:
-        return {"variances": self.variances_, "singular_values": self.singular_values_}
+        arrays = {"variances": self.variances_, "singular_values": self.singular_values_}
+        if self.residual_variance_ is not None:
+            arrays["residual_variance"] = np.array([self.residual_variance_])
+        return arrays
 
     def min_fit_segments(self) -> int:
         """A fixed K needs K + 1 segments (rank at most N - 1); K by explained variance

@@ -169,3 +169,60 @@ def test_degenerate_training_data_with_explained_variance_is_refused():
     identical = np.ones((5, 6))
     with pytest.raises(ConfigError):
         prior(n_components=None, explained_variance=0.9).fit(identical)
+
+
+# Probabilistic PCA (residual=true). Both sides are exact float64 formulas on 30-dimensional
+# problems; 1e-9 relative is rounding with room, while a wrong sigma^2 (the mean over the
+# kept directions, or over the data's rank only) moves the covariance by 1e-2 or more.
+def test_residual_is_tipping_and_bishops_maximum_likelihood_covariance():
+    x = training(n=60, dim=30)
+    k = 5
+    p = prior(n_components=k, residual=True).fit(x)
+    assert p.basis_.shape == (30, 30)
+    np.testing.assert_allclose(p.basis_.T @ p.basis_, np.eye(30), atol=1e-10)
+    covariance = p.basis_ @ np.diag(p.variances_) @ p.basis_.T
+    eigenvalues, vectors = np.linalg.eigh(np.cov(x, rowvar=False))
+    eigenvalues, vectors = eigenvalues[::-1], vectors[:, ::-1]
+    sigma2 = eigenvalues[k:].mean()
+    w = vectors[:, :k] * np.sqrt(eigenvalues[:k] - sigma2)
+    np.testing.assert_allclose(covariance, w @ w.T + sigma2 * np.eye(30), rtol=1e-9,
+                               atol=1e-9 * eigenvalues[0])
+    assert p.learnt_arrays()["residual_variance"][0] == pytest.approx(sigma2, rel=1e-9)
+    # The density of the coefficients is the full Gaussian's of the segments.
+    coeffs = p.encode(x[:5])
+    reference = scipy.stats.multivariate_normal(p.mean_, w @ w.T + sigma2 * np.eye(30))
+    np.testing.assert_allclose(p.log_density(coeffs), reference.logpdf(x[:5]), rtol=1e-9)
+
+
+def test_residual_below_the_data_rank_averages_over_every_direction_left():
+    x = training(n=12, dim=30)          # rank 11 < 30: the last 19 eigenvalues are zero
+    p = prior(n_components=4, residual=True).fit(x)
+    eigenvalues = np.sort(np.linalg.eigvalsh(np.cov(x, rowvar=False)))[::-1]
+    assert p.residual_variance_ == pytest.approx(eigenvalues[4:].sum() / 26, rel=1e-9)
+
+
+def test_the_closed_form_with_a_residual_is_the_full_gaussians_posterior_mean():
+    from bayesmotion.interfaces import ObservationBatch
+    from bayesmotion.plugins.closed_form import ClosedFormConfig, ClosedFormSolver
+    from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
+    from bayesmotion.segments.cutting import SegmentLayout
+
+    layout = SegmentLayout(2, ("a", "b", "c", "d", "e"))
+    x = training(n=40, dim=layout.dim)
+    p = prior(n_components=3, residual=True).fit(x)
+    camera = OrthographicObservation(OrthographicConfig(plugin="orthographic",
+                                                        noise_std=0.05))
+    values = camera.predict(x[:4], layout) + 0.05
+    batch = ObservationBatch(values, np.ones_like(values, dtype=bool))
+    solution = ClosedFormSolver(ClosedFormConfig(plugin="closed_form")).solve(
+        p, camera, batch, layout)
+    a = camera.matrix(layout)
+    covariance = p.basis_ @ np.diag(p.variances_) @ p.basis_.T
+    gain = covariance @ a.T @ np.linalg.inv(a @ covariance @ a.T + 0.05 ** 2 * np.eye(len(a)))
+    expected = p.mean_ + (values - p.mean_ @ a.T) @ gain.T
+    np.testing.assert_allclose(p.decode(solution.coeffs), expected, rtol=1e-9, atol=1e-9)
+    # Without the residual the unseen depth follows the K modes alone: a different answer.
+    plain = prior(n_components=3).fit(x)
+    alone = ClosedFormSolver(ClosedFormConfig(plugin="closed_form")).solve(
+        plain, camera, batch, layout)
+    assert np.abs(plain.decode(alone.coeffs) - expected).max() > 1e-3
