@@ -1,17 +1,21 @@
 """Depth signs chosen over whole sequences: the README's table, from the runs it describes.
 
-    python benchmarks/sequences.py
+    python benchmarks/sequences.py [--data ../shared/data]
 
 Two runs of the default experiment (15 DeepMimic clips, leave-one-clip-out, orthographic
 markers with 5 mm noise), each scored before sequence inference (``independent``: every
 segment alone, the paper's) and after (``bone_signs``): the closed form (Eq. 5), and
-``experiment=best`` (Gauss-Newton with bone lengths and hinges). Printed per row:
+``experiment=best`` (Gauss-Newton with bone lengths and hinges); then the same closed form
+on CMU motion capture (``markers.set=common``): leave-one-file-out on the four BVH files,
+and across datasets (trained on DeepMimic, tested on CMU 01_01 and 131_01-03, each test
+figure rescaled to the training bone lengths). Printed per row:
 depth-aligned MPJPE, MPJPE and PA-MPJPE (mm), the fraction of bone-frames with the true
 depth sign, and the run's seconds (one process each, results.json read back).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -19,11 +23,21 @@ import tempfile
 import time
 from pathlib import Path
 
-RUNS = {
-    "closed form": ["sequences.inference=bone_signs",
-                    "metrics=[mpjpe_depth_aligned,mpjpe,pa_mpjpe]"],
-    "gauss_newton, bone lengths + hinges (experiment=best)": ["experiment=best"],
-}
+METRICS = "metrics=[mpjpe_depth_aligned,mpjpe,pa_mpjpe]"
+
+
+def runs(data: Path) -> dict[str, list[str]]:
+    cmu = f"[{data / 'cmu'}/*.bvh]"
+    return {
+        "closed form": ["sequences.inference=bone_signs", METRICS],
+        "gauss_newton, bone lengths + hinges (experiment=best)": ["experiment=best"],
+        "CMU leave-one-file-out, closed form": [
+            "source=bvh", f"source.paths={cmu}", "markers.set=common",
+            "sequences.inference=bone_signs", METRICS],
+        "DeepMimic -> CMU, closed form": [
+            "test_source=bvh", f"test_source.paths={cmu}", "markers.set=common",
+            "markers.normalize_bones=true", "sequences.inference=bone_signs", METRICS],
+    }
 
 
 def run(args: list[str], folder: Path) -> tuple[dict, float]:
@@ -35,11 +49,15 @@ def run(args: list[str], folder: Path) -> tuple[dict, float]:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path,
+                        default=Path(__file__).resolve().parents[1] / ".." / "shared" / "data")
+    data = parser.parse_args().data.resolve()
     print("| solve | sequence inference | depth-aligned MPJPE | MPJPE | PA-MPJPE | "
           "true signs | seconds |")
     print("| --- | --- | ---: | ---: | ---: | ---: | ---: |")
     with tempfile.TemporaryDirectory() as scratch:
-        for index, (label, args) in enumerate(RUNS.items()):
+        for index, (label, args) in enumerate(runs(data).items()):
             results, seconds = run(args, Path(scratch) / f"run{index}")
             signs = results["sequence_inference"]
             for estimator, inference, agreement in (
