@@ -185,6 +185,16 @@ def test_a_run_with_bone_signs_reports_agreement_and_beats_independent_segments(
                         for f, c in zip(fold, estimates["coeffs"])])
     np.testing.assert_allclose(decoded, estimates["independent_estimate"], atol=1e-9)
     assert np.abs(estimates["estimate"] - decoded).max() > 0.01
+    # The chosen signs per sequence: the rebuilt segments' bones point that way.
+    signs = estimates["depth_signs_walk"]
+    rows = estimates["sequence"] == "walk"
+    frames = estimates["estimate"][rows].reshape(rows.sum(), 10, -1, 3)
+    sticks = np.array(json.loads((done.run_dir / "results.json").read_text())
+                      ["sequence_inference"]["sticks"])
+    first = frames[0][:, sticks[:, 1]] - frames[0][:, sticks[:, 0]]
+    along = first[..., 1]                 # the default camera looks along +y
+    significant = np.abs(along) > 1e-3
+    assert np.array_equal(np.sign(along)[significant], signs[:10][significant])
 
 
 def test_bone_signs_is_refused_where_a_camera_sees_depth(cli):

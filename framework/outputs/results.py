@@ -101,6 +101,11 @@ def estimate_arrays(state: RunState) -> dict[str, np.ndarray]:
         # then `estimate` is the rebuilt one and `coeffs` decode to this).
         if name != "bayes" and f"{name}_estimate" not in arrays:
             arrays[f"{name}_estimate"] = np.concatenate([f.estimates[name] for f in folds])
+    for fold in folds:
+        # sequences.inference=bone_signs: each sequence's chosen signs (T, B), +1 where the
+        # stick's second marker is farther along the line of sight than its first.
+        for sequence, chosen in fold.sequence_signs.items():
+            arrays[f"depth_signs_{sequence}"] = np.asarray(chosen.signs, dtype=np.int8)
     return arrays
 
 
@@ -210,6 +215,9 @@ def _sequence_inference(state: RunState) -> dict:
     if not chosen:
         return out
     out["sequences"] = {name: signs.summary() for name, signs in chosen.items()}
+    # The bones the signs are of (estimates.npz depth_signs_NAME columns), as marker pairs.
+    out["sticks"] = [list(map(int, stick)) for stick in state.clips[next(iter(
+        state.clips))].sticks]
     for when in ("before", "after"):
         pairs = [getattr(signs, f"agreement_{when}") for signs in chosen.values()]
         pairs = [pair for pair in pairs if pair is not None]
