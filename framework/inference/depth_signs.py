@@ -97,12 +97,14 @@ class BoneVectorGaussian:
 class SignChoice:
     """The chosen sign field and how sure it is.
 
-    ``signs (T, B)`` of +-1 (along the line of sight), ``energy`` (nats), ``gaps (T, B)``
+    ``signs (T, B)`` of +-1 (along the line of sight), ``depth (T, B)`` (each bone's
+    depth part's size, :func:`depth_lengths`), ``energy`` (nats), ``gaps (T, B)``
     (min-marginal gaps: how many nats the best field with that one sign changed costs
     more; 0 where the sign does not matter), ``starts`` (each start's final energy).
     """
 
     signs: np.ndarray
+    depth: np.ndarray
     energy: float
     gaps: np.ndarray
     starts: dict[str, float]
@@ -118,12 +120,13 @@ def _frame_terms(image_vectors: np.ndarray, depth: np.ndarray, view: np.ndarray,
                  model: BoneVectorGaussian) -> tuple[np.ndarray, np.ndarray]:
     """The pose energy as ``sum_a s_a h_a + sum_{a != b} s_a s_b J_ab / 2`` per frame:
     ``h (T, B)``, ``J (T, B, B)`` with a zero diagonal (``s_a^2 = 1`` is a constant)."""
-    n_frames, n_bones = depth.shape
-    along = depth[..., None] * view                                        # (T, B, 3)
+    n_bones = depth.shape[1]
     precision = model.precision.reshape(n_bones, 3, n_bones, 3)
+    # Only the precision's view-direction rows enter: n^T Lambda_ab (3-vectors, (B, B, 3)).
+    along_view = np.einsum("i,aibj->abj", view, precision)
     offset = image_vectors - model.mean.reshape(n_bones, 3)
-    linear = np.einsum("tai,aibj,tbj->ta", along, precision, offset)
-    coupling = np.einsum("tai,aibj,tbj->tab", along, precision, along)
+    linear = depth * np.einsum("abj,tbj->ta", along_view, offset)
+    coupling = depth[:, :, None] * depth[:, None, :] * (along_view @ view)[None]
     coupling[:, np.arange(n_bones), np.arange(n_bones)] = 0.0
     return linear, coupling
 
@@ -219,7 +222,7 @@ def choose_signs(image_vectors: np.ndarray, view: np.ndarray, model: BoneVectorG
                 for name, (signs, _) in results.items()}
     best = min(energies, key=energies.get)
     signs, gaps = results[best]
-    return SignChoice(signs, energies[best], gaps, energies)
+    return SignChoice(signs, depth, energies[best], gaps, energies)
 
 
 def rebuild(image_markers: np.ndarray, signs: np.ndarray, depth: np.ndarray,

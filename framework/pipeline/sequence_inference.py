@@ -25,7 +25,6 @@ from bayesmotion.inference.depth_signs import (
     SIGNIFICANT_DEPTH,
     BoneVectorGaussian,
     choose_signs,
-    depth_lengths,
     rebuild,
     sign_agreement,
 )
@@ -121,12 +120,11 @@ def infer_signs(estimate: np.ndarray, test: SegmentSet, batch: ObservationBatch,
                               f"estimate of every marker, so its bones cannot be rebuilt")
         flat = track - (track @ view)[..., None] * view
         image_vectors = flat[:, child] - flat[:, parent]
-        hint = None
-        if options.estimate_std is not None:
-            hint = (track[:, child] - track[:, parent]) @ view
+        # The solve's own depth differences (the correction moves only the image plane).
+        solved_depth = (track[:, child] - track[:, parent]) @ view
+        hint = None if options.estimate_std is None else solved_depth
         choice = choose_signs(image_vectors, view, model, hint, options.estimate_std)
-        depth = depth_lengths(image_vectors, model.lengths)
-        rebuilt = rebuild(track, choice.signs, depth, sticks, view,
+        rebuilt = rebuild(track, choice.signs, choice.depth, sticks, view,
                           np.mean(track @ view, axis=0))
         for row, start in zip(rows, starts):
             piece = rebuilt[start:start + layout.n_frames]
@@ -134,7 +132,7 @@ def infer_signs(estimate: np.ndarray, test: SegmentSet, batch: ObservationBatch,
             # line of sight is unobservable, and the blend's (its first segment's) drifts.
             shift = np.nanmean(frames[row] @ view) - np.mean(piece @ view)
             out[row] = piece + shift * view
-        chosen[name] = _report(choice, depth, model, rows, starts, n_frames, truth, frames,
+        chosen[name] = _report(choice, solved_depth, model, rows, starts, n_frames, truth,
                                parent, child, view)
         log.info("sequence '%s': bone signs chosen (%d flips; runner-up %s nats worse)",
                  name, chosen[name].sign_changes, chosen[name].runner_up_nats)
@@ -171,16 +169,15 @@ def _fit_image_plane(estimate: np.ndarray, batch: ObservationBatch, observation:
     return out
 
 
-def _report(choice, depth, model, rows, starts, n_frames, truth, estimate, parent, child,
+def _report(choice, solved_depth, model, rows, starts, n_frames, truth, parent, child,
             view) -> SequenceSigns:
-    significant = depth > SIGNIFICANT_DEPTH * model.lengths
+    significant = choice.depth > SIGNIFICANT_DEPTH * model.lengths
     gaps = choice.gaps[significant]
     agreement_before = agreement_after = None
     if np.isfinite(truth[rows]).any():
         true_track = assemble_sequence(truth[rows], starts, n_frames, None)
         true_depth = (true_track[:, child] - true_track[:, parent]) @ view
-        solved = assemble_sequence(estimate[rows], starts, n_frames, view)
-        before = np.where((solved[:, child] - solved[:, parent]) @ view < 0, -1.0, 1.0)
+        before = np.where(solved_depth < 0, -1.0, 1.0)
         agreement_before = sign_agreement(before, true_depth, model.lengths)
         agreement_after = sign_agreement(choice.signs, true_depth, model.lengths)
     return SequenceSigns(
