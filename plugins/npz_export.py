@@ -1,7 +1,10 @@
 """Exporter ``npz``: a marker track as NumPy arrays, exact.
 
 Arrays ``markers (T, M, 3)`` float64 metres, ``names (M,)`` unicode strings and ``fps`` (a
-0-d float64), readable with ``np.load`` without ``allow_pickle``.
+0-d float64), readable with ``np.load`` without ``allow_pickle``; with the track's
+whole-sequence posterior also ``posterior_mean`` and ``posterior_sigma (T, M, 3)`` (metres)
+and, where it was asked for, ``posterior_covariance (T, 3M, 3M)`` (metres^2, coordinates in
+the order x, y, z of marker 0, then marker 1, ...).
 """
 
 from __future__ import annotations
@@ -21,9 +24,12 @@ class NpzExporter(Exporter):
     capabilities: ClassVar[frozenset[str]] = frozenset({"markers"})
 
     def write(self, path: Path, track: MarkerTrack) -> Path:
-        return write_npz(path, {"markers": track.markers,
-                                "names": np.array(track.names, dtype=str),
-                                "fps": np.array(track.fps, dtype=np.float64)})
+        arrays = {"markers": track.markers, "names": np.array(track.names, dtype=str),
+                  "fps": np.array(track.fps, dtype=np.float64)}
+        for name in ("posterior_mean", "posterior_sigma", "posterior_covariance"):
+            if getattr(track, name) is not None:
+                arrays[name] = getattr(track, name)
+        return write_npz(path, arrays)
 
 
 @hookimpl

@@ -166,9 +166,26 @@ class SequenceInference(str, Enum):
     bone_signs = "bone_signs"
 
 
+class SequencePosteriorKind(str, Enum):
+    """Which whole-sequence posterior the blended tracks carry
+    (bayesmotion.inference.sequence_posterior): ``none``; ``blended``, each frame the
+    mixture of the segments covering it; ``smoothed``, those frames given the whole clip
+    (Kalman filter forward, Rauch-Tung-Striebel backward)."""
+
+    none = "none"
+    blended = "blended"
+    smoothed = "smoothed"
+
+
 @dataclass
 class SequencesConfig:
     inference: SequenceInference = SequenceInference.independent
+    # The posterior every blended track is exported with (sequences/NAME.npz
+    # posterior_std; results.json sequences.NAME.posterior), where the segments have one.
+    posterior: SequencePosteriorKind = SequencePosteriorKind.blended
+    # Also export each frame's full covariance (T, 3M, 3M) over its marker coordinates:
+    # (3M)^2 numbers a frame, so off unless asked for.
+    export_covariance: bool = False
     # bone_signs: how far the solver's own depth difference of a bone is trusted (metres);
     # null leaves the solver's depths out (the signs then come from the bone-vector prior
     # and time alone).

@@ -23,17 +23,25 @@ from bayesmotion.interfaces.base import Plugin
 class MarkerTrack:
     """A sequence to export: ``markers (T, M, 3)`` in metres in the project's axes (x
     right, y depth, z up; NaN = a marker not seen in a frame), their ``names``, ``fps``,
-    the ``sticks`` joining them (index pairs), and the fitted ``body``
-    (:class:`bayesmotion.outputs.body_fit.FittedFigure`) when one was fitted.
+    the ``sticks`` joining them (index pairs), the fitted ``body``
+    (:class:`bayesmotion.outputs.body_fit.FittedFigure`) when one was fitted, and the
+    whole-sequence posterior where the run has one (``posterior_mean`` and
+    ``posterior_sigma (T, M, 3)``, ``posterior_covariance (T, 3M, 3M)`` when asked for;
+    :mod:`bayesmotion.inference.sequence_posterior`): exporters whose format has no place
+    for it leave it out.
 
     Checked on construction (``ValueError``): the shape, one non-empty distinct name per
-    marker, no infinite coordinate, a positive finite frame rate."""
+    marker, no infinite coordinate, a positive finite frame rate, the posterior's shapes
+    and no negative deviation."""
 
     markers: np.ndarray
     names: tuple[str, ...]
     fps: float
     sticks: tuple[tuple[int, int], ...] = ()
     body: Any = None
+    posterior_mean: np.ndarray | None = None
+    posterior_sigma: np.ndarray | None = None
+    posterior_covariance: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         markers = np.asarray(self.markers, dtype=np.float64)
@@ -62,6 +70,25 @@ class MarkerTrack:
         object.__setattr__(self, "markers", markers)
         object.__setattr__(self, "names", names)
         object.__setattr__(self, "fps", fps)
+        self._check_posterior()
+
+    def _check_posterior(self) -> None:
+        n_coords = self.markers.shape[1] * 3
+        shapes = {"posterior_mean": self.markers.shape, "posterior_sigma": self.markers.shape,
+                  "posterior_covariance": (len(self.markers), n_coords, n_coords)}
+        for name, shape in shapes.items():
+            value = getattr(self, name)
+            if value is None:
+                continue
+            value = np.asarray(value, dtype=np.float64)
+            if value.shape != shape:
+                raise ValueError(f"{name} must be {shape} for {self.markers.shape[0]} frames "
+                                 f"of {self.markers.shape[1]} markers, got {value.shape}")
+            if np.isinf(value).any():
+                raise ValueError(f"{name} holds an infinite value")
+            object.__setattr__(self, name, value)
+        if self.posterior_sigma is not None and (self.posterior_sigma < 0).any():
+            raise ValueError("posterior_sigma holds a negative standard deviation")
 
 
 class Exporter(Plugin):

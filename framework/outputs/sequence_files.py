@@ -100,7 +100,14 @@ def write_sequence_outputs(state: RunState, run_dir: Path) -> tuple[dict, list[P
                         figure_fit_rms_mm=1000.0 * fitted.rms,
                         figure_lengths_m=fitted.lengths.tolist(),
                         figure_fit_s=fitted.seconds)
-        exported = MarkerTrack(track, clip.marker_names, clip.fps, state.layout.sticks, fitted)
+        posterior = fold.sequence_posteriors.get(sequence)
+        extra = {}
+        if posterior is not None:
+            item["posterior"] = _posterior_summary(posterior, track, truth, view)
+            extra = {"posterior_mean": posterior.mean, "posterior_sigma": posterior.std,
+                     "posterior_covariance": posterior.covariance}
+        exported = MarkerTrack(track, clip.marker_names, clip.fps, state.layout.sticks, fitted,
+                               **extra)
         for exporter in state.exporters:
             if "markers" in exporter.capabilities or fitted is not None:
                 exporter.write(folder / f"{sequence}{exporter.extension}", exported)
@@ -110,6 +117,27 @@ def write_sequence_outputs(state: RunState, run_dir: Path) -> tuple[dict, list[P
                                       figure_markers, truth)
         summary[sequence] = item
     return summary, figures
+
+
+def _posterior_summary(posterior, track: np.ndarray, truth: np.ndarray,
+                       view: np.ndarray | None) -> dict[str, Any]:
+    """results.json ``sequences.NAME.posterior``: the kind, the mean standard deviation
+    (mm), the MPJPE of the posterior's mean, and the calibration of the exported posterior
+    and of the blend's own (:func:`~bayesmotion.inference.sequence_posterior.coverage`)."""
+    from bayesmotion.inference.sequence_posterior import coverage
+
+    raw, aligned = _depth_aligned_error_mm(posterior.mean, truth, view)
+    summary: dict[str, Any] = {
+        "kind": posterior.kind.value,
+        "mean_std_mm": float(np.nanmean(posterior.std) * 1000.0),
+        "mean_mpjpe_mm": raw, "mean_mpjpe_sequence_aligned_mm": aligned,
+        **coverage(posterior.mean, posterior.std, truth, view)}
+    if posterior.kind.value != "blended":
+        blended = coverage(track, posterior.blended_std, truth, view)
+        blended.pop("coordinates_counted")
+        summary["blended"] = {"mean_std_mm": float(np.nanmean(posterior.blended_std) * 1000.0),
+                              **blended}
+    return summary
 
 
 def _video_figures(state: RunState, run_dir: Path, sequence: str, context, track: np.ndarray,

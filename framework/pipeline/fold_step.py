@@ -36,6 +36,7 @@ from bayesmotion.pipeline.posterior_analysis import analyse_posterior
 from bayesmotion.pipeline.sequence_inference import INDEPENDENT_ESTIMATOR, infer_signs
 from bayesmotion.pipeline.state import PRIMARY_ESTIMATOR, FoldResult, SelectedPlugin
 from bayesmotion.pipeline.video_input import real_context, synthetic_context
+from bayesmotion.pipeline.whole_sequence import sequence_posteriors
 from bayesmotion.progress import progress
 from bayesmotion.segments.cutting import (
     SegmentLayout,
@@ -119,13 +120,22 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
         analysis = analyse_posterior(
             prior.gaussian_mixture().covariances[0], camera.matrix(layout) @ prior.basis_,
             camera.noise_std(layout) ** 2, prior.basis_, layout, view)
-    posterior_std = marginal_std(prior, observation, batch, layout, solution)
+    posterior_std, posterior_covariance = laplace_posterior(prior, observation, batch,
+                                                            layout, solution)
     timings["analysis_s"] += time.perf_counter() - tick
 
     estimates = _estimates(prior, solution, extra)
     for name, estimate in estimates.items():
         check_rows(estimate, f"estimate '{name}' (prior '{prior.name}' decoding solver "
                              f"'{solver.name}''s coefficients)", test, batch)
+    whole = {}
+    if posterior_covariance is not None:
+        tick = time.perf_counter()
+        whole = sequence_posteriors(
+            estimates[PRIMARY_ESTIMATOR], posterior_covariance, prior, test,
+            observation.unseen_offset(), train_clips,
+            {clip.name: clip.n_frames for clip in test_clips}, cfg.sequences)
+        timings["analysis_s"] += time.perf_counter() - tick
     signs = {}
     if cfg.sequences.inference is not SequenceInference.independent:
         tick = time.perf_counter()
@@ -134,18 +144,20 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
             estimates[PRIMARY_ESTIMATOR], test, batch, observation, train_clips, cfg.sequences)
         check_rows(estimates[PRIMARY_ESTIMATOR], "estimate after sequences.inference",
                    test, batch)
-        # The Laplace deviations belong to the per-segment solution, not to the rebuilt one.
+        # The Laplace posterior belongs to the per-segment solution, not to the rebuilt one.
         posterior_std = None
+        whole = {}
         timings["sequence_s"] = timings.get("sequence_s", 0.0) + time.perf_counter() - tick
     return FoldResult(index, fold, prior, n_train, test, batch, solution, analysis, estimates,
-                      dropped, context, extra, agreement, posterior_std, signs)
+                      dropped, context, extra, agreement, posterior_std, signs, whole)
 
 
-def marginal_std(prior: Prior, observation: Observation, batch: ObservationBatch,
-                 layout: SegmentLayout, solution: Solution) -> np.ndarray | None:
-    """Each coordinate's posterior standard deviation at the solution (Laplace), or None
-    where the observation gives no Gauss-Newton terms (no Jacobian) or the curvature is
-    singular."""
+def laplace_posterior(prior: Prior, observation: Observation, batch: ObservationBatch,
+                      layout: SegmentLayout, solution: Solution
+                      ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Each coordinate's posterior standard deviation ``(N, D)`` at the solution and the
+    coefficients' posterior covariance ``(N, K, K)`` (Laplace); None, None where the
+    observation gives no Gauss-Newton terms (no Jacobian) or the curvature is singular."""
     from bayesmotion.inference.laplace import coefficient_covariance, coordinate_std
 
     try:
@@ -153,9 +165,9 @@ def marginal_std(prior: Prior, observation: Observation, batch: ObservationBatch
                                             solution.coeffs)
     except (CapabilityError, np.linalg.LinAlgError) as exc:
         log.info("no posterior standard deviations: %s", exc)
-        return None
+        return None, None
     std = coordinate_std(prior, covariance)
-    return std if np.all(np.isfinite(std)) else None
+    return (std, covariance) if np.all(np.isfinite(std)) else (None, None)
 
 
 def fold_context(fold: Fold, models: FoldModels, inputs: Inputs, cfg: ExperimentConfig,

@@ -67,6 +67,9 @@ class FoldResult:
     posterior_std: np.ndarray | None = None
     # sequences.inference=bone_signs: what was chosen per test sequence.
     sequence_signs: dict[str, Any] = field(default_factory=dict)
+    # Each test sequence's posterior (bayesmotion.pipeline.whole_sequence), by name, where
+    # the per-segment solution has one and sequences.posterior asks for it.
+    sequence_posteriors: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass

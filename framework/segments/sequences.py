@@ -89,11 +89,27 @@ def assemble_sequence(segment_frames: np.ndarray, starts: np.ndarray, n_frames: 
     n_frames = int(n_frames)
     if np.isinf(frames).any():
         raise ValueError("segment_frames hold an infinite value; only NaN may be missing")
-    n_segments, length = frames.shape[:2]
-    first = _checked_starts(starts, n_segments, length, n_frames)
+    first = _checked_starts(starts, frames.shape[0], frames.shape[1], n_frames)
+    placed = align_depths(frames, first, view_direction)
+    seen = np.isfinite(placed)
+    total = blend_segments(np.where(seen, placed, 0.0), first, n_frames)
+    weight = blend_segments(seen.astype(np.float64), first, n_frames)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = total / weight
+    out[~(weight > 0)] = np.nan
+    return out
+
+
+def align_depths(segment_frames: np.ndarray, starts: np.ndarray,
+                 view_direction: np.ndarray | None) -> np.ndarray:
+    """The segments ``(S, L, M, 3)`` as :func:`assemble_sequence` places them before the
+    blend: each later one shifted along ``view_direction`` by the least-squares depth offset
+    to the previous one over the frames they share (``starts`` already checked)."""
+    frames = np.asarray(segment_frames, dtype=np.float64)
+    length = frames.shape[1]
+    first = np.asarray(starts)
     # None: the observations fix every offset (a perspective camera), nothing to align.
     direction = None if view_direction is None else _unit_direction(view_direction)
-
     placed = frames.copy()
     order = np.argsort(first, kind="stable")
     for previous, current in zip(order[:-1], order[1:] if direction is not None else []):
@@ -109,14 +125,7 @@ def assemble_sequence(segment_frames: np.ndarray, starts: np.ndarray, n_frames: 
                          "depth is kept", first[current], first[previous])
             continue
         placed[current] += shift * direction
-
-    seen = np.isfinite(placed)
-    total = blend_segments(np.where(seen, placed, 0.0), first, n_frames)
-    weight = blend_segments(seen.astype(np.float64), first, n_frames)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = total / weight
-    out[~(weight > 0)] = np.nan
-    return out
+    return placed
 
 
 def assemble_all(estimates: np.ndarray, sequences: Sequence[str], starts: np.ndarray,
