@@ -1,7 +1,9 @@
 """Capabilities: one vocabulary of what a plugin can do, and the combination checks.
 
-A plugin declares ``capabilities`` (the words it offers) and ``requires`` (per other kind,
-the words it needs from the plugin selected there). Every word comes from one vocabulary,
+A plugin declares ``capabilities`` (the words it offers), ``requires`` (per other kind,
+the words it needs from the plugin selected there) and ``refuses`` (per other kind, the
+words it cannot work with: a solver that needs the prior's decode to be linear refuses
+``nonlinear_decode``). Every word comes from one vocabulary,
 :data:`BUILT_IN` plus what plugins add through the hook ``bayesmotion_capabilities``, so a
 misspelt word (``"gaussain"``) makes its plugin broken, naming the word, instead of
 silently never matching. The checks then refuse an impossible combination before any work.
@@ -36,6 +38,9 @@ BUILT_IN: tuple[Capability, ...] = (
     Capability("prior", "gradient", "energy_gradient() is analytic"),
     Capability("prior", "casadi", "casadi_energy() gives the energy as a CasADi expression"),
     Capability("prior", "partial_fit", "partial_fit() learns from a stream of chunks"),
+    Capability("prior", "nonlinear_decode", "decode() is not mean_ + basis_ @ coeffs: "
+                                            "decode_jacobian() gives its Jacobian, basis_ "
+                                            "is only its linearisation at the mean"),
     Capability("observation", "linear", "y = P x + e with a constant matrix()"),
     Capability("observation", "gaussian_noise", "independent Gaussian noise of noise_std() "
                                                 "per observed value"),
@@ -113,11 +118,12 @@ class Vocabulary:
         if unknown:
             return (f"{cls.__name__} declares unknown {cls.kind} capabilities "
                     f"{_listing(unknown)}; known: {_listing(self._words[cls.kind])}")
-        for other, needed in cls.requires.items():
-            unknown = self.unknown(other, needed)
-            if unknown:
-                return (f"{cls.__name__} requires unknown {other} capabilities "
-                        f"{_listing(unknown)}; known: {_listing(self._words[other])}")
+        for verb, wanted in (("requires", cls.requires), ("refuses", cls.refuses)):
+            for other, needed in wanted.items():
+                unknown = self.unknown(other, needed)
+                if unknown:
+                    return (f"{cls.__name__} {verb} unknown {other} capabilities "
+                            f"{_listing(unknown)}; known: {_listing(self._words[other])}")
         return None
 
 
@@ -142,6 +148,13 @@ def combination_problems(selected: Mapping[str, type[Plugin]]) -> list[str]:
                     f"{kind} '{cls.name}' cannot work with {other_kind} '{other.name}': "
                     f"it needs {_listing(missing)}, which '{other.name}' does not declare "
                     f"(it declares: {offered})")
+        for other_kind, refused in getattr(cls, "refuses", {}).items():
+            other = selected.get(other_kind)
+            clash = frozenset(refused) & frozenset(getattr(other, "capabilities", ()))
+            if other is not None and clash:
+                problems.append(
+                    f"{kind} '{cls.name}' cannot work with {other_kind} '{other.name}': "
+                    f"'{other.name}' declares {_listing(clash)}, which '{cls.name}' refuses")
     return problems
 
 

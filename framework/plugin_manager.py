@@ -246,6 +246,11 @@ def _class_problem(cls: Any) -> str | None:
             kind in KINDS and _is_string_set(caps) for kind, caps in requires.items()):
         return (f"{cls.__name__}.requires must map plugin kinds ({', '.join(KINDS)}) to "
                 f"sets of strings, got {requires!r}")
+    refuses = getattr(cls, "refuses", None)
+    if not isinstance(refuses, Mapping) or not all(
+            kind in KINDS and _is_string_set(caps) for kind, caps in refuses.items()):
+        return (f"{cls.__name__}.refuses must map plugin kinds ({', '.join(KINDS)}) to "
+                f"sets of strings, got {refuses!r}")
     return _config_problem(cls)
 
 

@@ -130,6 +130,8 @@ class ClosedFormSolver(Solver):
         "prior": frozenset({"gaussian_mixture"}),
         "observation": frozenset({"linear", "gaussian_noise"}),
     }
+    # Eq. 5 is exact only where the segments are linear in the coefficients.
+    refuses: ClassVar[dict] = {"prior": frozenset({"nonlinear_decode"})}
 
     def solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
               layout: SegmentLayout) -> Solution:

@@ -169,6 +169,12 @@ class GaussNewtonSolver(Solver):
         used, self.skipped_ = constraint_plan(list(cfg.constraints), self.learnt_, layout)
         segment_space = (Formulation(cfg.formulation).resolve(used)
                          is Formulation.segment)
+        if segment_space and "nonlinear_decode" in prior.capabilities:
+            raise ConfigError("solver.constraints", f"bone_lengths solves whole segments "
+                                                    f"under a Gaussian over positions; prior "
+                                                    f"'{prior.name}' is not one (its decode is "
+                                                    f"not linear): leave bone_lengths out of "
+                                                    f"solver.constraints")
         if segment_space and "gaussian" not in prior.capabilities:
             raise ConfigError("solver.mixture", f"the segment formulation (bone lengths) "
                                                 f"solves one Gaussian at a time; prior "

@@ -8,7 +8,8 @@ with :func:`scipy.optimize.minimize` (L-BFGS-B by default). It needs nothing fro
 beyond that energy API, so it serves any prior and any observation model, nonlinear ones
 included; on a Gaussian prior with a linear Gaussian observation it agrees with
 ``closed_form``. The gradient is analytic (``prior.energy_gradient(alpha) +
-observation.energy_gradient(x) @ prior.basis_``) when both plugins declare ``"gradient"``,
+observation.energy_gradient(x) @ prior.basis_``, the prior's ``decode_jacobian`` in place of
+``basis_`` where its decode is not linear) when both plugins declare ``"gradient"``,
 central differences of E otherwise.
 
 Why several starts: under orthography every bone's depth is ambiguous in sign (docs/math.md,
@@ -70,6 +71,7 @@ from bayesmotion.inference.forms import (
     observation_jacobian,
     prior_energy_gradient,
 )
+from bayesmotion.inference.laplace import decode_jacobian
 from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
 from bayesmotion.inference.solver_starts import (
     closed_form_estimates,
@@ -299,9 +301,11 @@ class _SegmentEnergy:
         segments = self.prior.decode(alpha)
         # The gradient first: a model that renders (edge sensors) then computes its
         # predictions and their Jacobian in one pass and the energy reuses the predictions.
+        data = observation_energy_gradient(self.observation, segments, self.row, self.layout)
+        jacobian = decode_jacobian(self.prior, alpha)
         gradient = (prior_energy_gradient(self.prior, alpha)
-                    + observation_energy_gradient(self.observation, segments, self.row,
-                                                  self.layout) @ self.prior.basis_)[0]
+                    + (data @ jacobian if jacobian.ndim == 2
+                       else np.einsum("nd,ndk->nk", data, jacobian)))[0]
         energy = (self.prior.energy(alpha)
                   + self.observation.energy(segments, self.row, self.layout))[0]
         return float(energy), gradient @ self.transform.forward     # chain rule

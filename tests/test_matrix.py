@@ -27,6 +27,7 @@ BUILTIN = [row for row in compatibility_matrix(REGISTRY)
 SMALL = ["source.clips=[walk,run,kick]", "split.test=[run]", "segments.augment_angles_deg=[0]",
          "analysis.figures=false"]
 OPTIONS = {"prior": {"pca_gaussian": ["prior.n_components=8"],
+                     "bone_directions": ["prior.n_components=8"],
                      "gmm": ["prior.n_components=8", "prior.mixture_components=2"]},
            "observation": {"springs": ["observation.every_n_frames=2"],
                            "keypoints_2d": ["camera=pinhole", "markers.set=common"],

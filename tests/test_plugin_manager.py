@@ -166,6 +166,8 @@ def test_capabilities_come_from_one_vocabulary(helper_path):
     assert reasons["misspelt"].startswith(
         "MisspeltPrior declares unknown prior capabilities 'gaussain'; known: 'casadi', ")
     assert "requires unknown prior capabilities 'telepathy'" in reasons["unknown_need"]
+    assert "refuses unknown prior capabilities 'telekinesis'" in reasons["unknown_refusal"]
+    assert "refuses must map plugin kinds" in reasons["malformed_refusal"]
     assert "already means 'one Gaussian" in reasons["gaussian"]
     assert "unknown plugin kind 'nonsense_kind'" in reasons["x"]
     assert registry.get("solver", "perspective_ready").name == "perspective_ready"

@@ -42,8 +42,10 @@ def _print_plugins(registry: PluginRegistry, stream=None) -> None:
     stream = stream or sys.stdout
     rows = [(info.kind, info.name, info.distribution,
              ", ".join(sorted(info.capabilities)) or "-",
-             "; ".join(f"{kind}: {', '.join(sorted(caps))}"
-                       for kind, caps in info.cls.requires.items()) or "-")
+             "; ".join([f"{kind}: {', '.join(sorted(caps))}"
+                        for kind, caps in info.cls.requires.items()]
+                       + [f"{kind}: not {', '.join(sorted(caps))}"
+                          for kind, caps in getattr(info.cls, "refuses", {}).items()]) or "-")
             for info in registry]
     rows = [tuple(printable(cell) for cell in row) for row in rows]
     header = ("kind", "name", "distribution", "capabilities", "requires")

@@ -64,6 +64,8 @@ class CoefficientProblem:
 
     Curvature: the prior's (:func:`bayesmotion.inference.forms.prior_curvature`, exact for a
     Gaussian) plus ``U^T J^T W J U`` from the frame blocks, plus the penalties' ``U^T G U``.
+    For a prior that declares ``nonlinear_decode``, ``U`` is its ``decode_jacobian`` at
+    each row, taken afresh at every step.
     """
 
     def __init__(self, prior: Prior, observation: ObservationTerms, batch: ObservationBatch,
@@ -72,6 +74,7 @@ class CoefficientProblem:
         self.penalties = penalties
         k = prior.n_components
         self.basis_by_frame = prior.basis_.reshape(layout.n_frames, layout.n_markers * 3, k)
+        self.nonlinear = "nonlinear_decode" in prior.capabilities
         # A single Gaussian's curvature is its precision everywhere: found once, not at
         # every step.
         self.prior_precision = (prior_curvature(prior, np.zeros((1, k)))[0]
@@ -89,9 +92,18 @@ class CoefficientProblem:
     def linearise(self, theta, rows):
         terms = self._terms(self.prior.decode(theta), rows)
         energy = self.prior.energy(theta) + terms.energy
-        gradient = prior_energy_gradient(self.prior, theta) + terms.gradient @ self.prior.basis_
         prior_part = (self.prior_precision if self.prior_precision is not None
                       else prior_curvature(self.prior, theta))
+        if self.nonlinear:
+            # The decode's own Jacobian at every row (Gauss-Newton: its second derivative
+            # is left out, as the observations' is).
+            jacobian = self.prior.decode_jacobian(theta)                    # (n, D, K)
+            gradient = prior_energy_gradient(self.prior, theta) + np.einsum(
+                "nd,ndk->nk", terms.gradient, jacobian)
+            by_frame = jacobian.reshape(len(theta), self.layout.n_frames, -1,
+                                        jacobian.shape[-1])
+            return energy, gradient, prior_part + terms.reduced_curvature(by_frame)
+        gradient = prior_energy_gradient(self.prior, theta) + terms.gradient @ self.prior.basis_
         curvature = prior_part + terms.reduced_curvature(self.basis_by_frame)
         return energy, gradient, curvature
 

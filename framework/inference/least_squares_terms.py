@@ -48,15 +48,17 @@ class Terms:
                      jacobian)
 
     def reduced_curvature(self, basis_by_frame: np.ndarray) -> np.ndarray:
-        """``(N, K, K)``: ``U^T J^T W J U`` for the basis ``U`` as ``(L, M * 3, K)``."""
+        """``(N, K, K)``: ``U^T J^T W J U`` for the basis ``U`` as ``(L, M * 3, K)``, or one
+        per segment as ``(N, L, M * 3, K)`` (a decode that is not linear)."""
         n = len(self.energy)
         k = basis_by_frame.shape[-1]
         out = np.zeros((n, k, k))
         if self.blocks is not None:
             inner = self.blocks @ basis_by_frame                           # (N, L, M3, K)
-            out += np.sum(np.swapaxes(basis_by_frame, 1, 2) @ inner, axis=1)
+            out += np.sum(np.swapaxes(basis_by_frame, -1, -2) @ inner, axis=-3)
         if self.jacobian is not None:
-            reduced = self.jacobian @ basis_by_frame.reshape(-1, k)
+            flat = basis_by_frame.reshape(basis_by_frame.shape[:-3] + (-1, k))
+            reduced = self.jacobian @ flat
             out += np.swapaxes(reduced, 1, 2) @ reduced
         return out
 

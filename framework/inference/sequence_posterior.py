@@ -85,12 +85,20 @@ def frame_blocks(basis: np.ndarray, coefficient_covariance: np.ndarray,
                  n_frames: int) -> tuple[np.ndarray, np.ndarray]:
     """Each segment's posterior covariance of each of its frames ``(N, L, 3M, 3M)`` and of
     each frame t+1 with frame t ``(N, L - 1, 3M, 3M)``: blocks of ``U S U^T`` for ``basis U
-    (D, K)`` and coefficient covariances ``S (N, K, K)``."""
-    by_frame = basis.reshape(n_frames, -1, basis.shape[1])               # (L, 3M, K)
-    own = np.einsum("lak,nkj,lbj->nlab", by_frame, coefficient_covariance, by_frame,
+    (D, K)``, or one per segment ``(N, D, K)``, and coefficient covariances ``S (N, K, K)``."""
+    k = basis.shape[-1]
+    if basis.ndim == 2:
+        by_frame = basis.reshape(n_frames, -1, k)                         # (L, 3M, K)
+        own = np.einsum("lak,nkj,lbj->nlab", by_frame, coefficient_covariance, by_frame,
+                        optimize=True)
+        lag = np.einsum("lak,nkj,lbj->nlab", by_frame[1:], coefficient_covariance,
+                        by_frame[:-1], optimize=True)
+        return own, lag
+    by_frame = basis.reshape(len(basis), n_frames, -1, k)                 # (N, L, 3M, K)
+    own = np.einsum("nlak,nkj,nlbj->nlab", by_frame, coefficient_covariance, by_frame,
                     optimize=True)
-    lag = np.einsum("lak,nkj,lbj->nlab", by_frame[1:], coefficient_covariance,
-                    by_frame[:-1], optimize=True)
+    lag = np.einsum("nlak,nkj,nlbj->nlab", by_frame[:, 1:], coefficient_covariance,
+                    by_frame[:, :-1], optimize=True)
     return own, lag
 
 

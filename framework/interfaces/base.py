@@ -34,6 +34,8 @@ class Plugin(ABC):
         requires: per other kind, the capabilities it needs from the plugin of that kind.
             ``{"observation": frozenset({"linear"})}`` makes the framework refuse any
             observation model that does not declare ``"linear"`` before any work is done.
+        refuses: per other kind, capabilities it cannot work with: ``{"prior":
+            frozenset({"nonlinear_decode"})}`` refuses a prior whose decode is not linear.
 
     Instances follow scikit-learn's conventions: the constructor only stores the config;
     learnt state gets a trailing underscore and appears in ``fit``.
@@ -44,6 +46,7 @@ class Plugin(ABC):
     Config: ClassVar[type[PluginConfig]] = PluginConfig
     capabilities: ClassVar[frozenset[str]] = frozenset()
     requires: ClassVar[Mapping[str, frozenset[str]]] = {}
+    refuses: ClassVar[Mapping[str, frozenset[str]]] = {}
 
     def __init__(self, config: Any = None) -> None:
         if config is None:

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 from abc import abstractmethod
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
 from bayesmotion.interfaces.base import Plugin
+
+if TYPE_CHECKING:
+    from bayesmotion.segments.cutting import SegmentLayout
 
 
 @dataclass(frozen=True)
@@ -107,3 +110,16 @@ class Prior(Plugin):
     def decode(self, coeffs: np.ndarray) -> np.ndarray:
         """Segments ``(N, D)`` from coefficients ``(N, K)``."""
         return self.mean_ + np.asarray(coeffs) @ self.basis_.T
+
+    def prepare(self, layout: SegmentLayout) -> None:
+        """Optional: learn what the segments' layout says before :meth:`fit` (the frames,
+        the markers, the sticks joining them); the runner calls it first. A prior whose
+        coefficients describe the figure's bones needs it; the default: nothing."""
+
+    def decode_jacobian(self, coeffs: np.ndarray) -> np.ndarray:
+        """``(N, D, K)``: the derivative of :meth:`decode` at each row of ``coeffs``.
+
+        ``basis_`` for every row here; a prior that declares ``"nonlinear_decode"``
+        overrides it (and the solvers that take a prior's Jacobian call it only then)."""
+        coeffs = np.atleast_2d(np.asarray(coeffs, dtype=np.float64))
+        return np.broadcast_to(self.basis_, (len(coeffs),) + self.basis_.shape)

@@ -116,7 +116,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
     analysis = None
     camera, view = models.camera, observation.view_direction()
     if "gaussian" in prior.capabilities and "linear" in camera.capabilities \
-            and view is not None:
+            and view is not None and "nonlinear_decode" not in prior.capabilities:
         analysis = analyse_posterior(
             prior.gaussian_mixture().covariances[0], camera.matrix(layout) @ prior.basis_,
             camera.noise_std(layout) ** 2, prior.basis_, layout, view)
@@ -132,7 +132,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
     if posterior_covariance is not None:
         tick = time.perf_counter()
         whole = sequence_posteriors(
-            estimates[PRIMARY_ESTIMATOR], posterior_covariance, prior, test,
+            estimates[PRIMARY_ESTIMATOR], solution.coeffs, posterior_covariance, prior, test,
             observation.unseen_offset(), train_clips,
             {clip.name: clip.n_frames for clip in test_clips}, cfg.sequences)
         timings["analysis_s"] += time.perf_counter() - tick
@@ -166,7 +166,7 @@ def laplace_posterior(prior: Prior, observation: Observation, batch: Observation
     except (CapabilityError, np.linalg.LinAlgError) as exc:
         log.info("no posterior standard deviations: %s", exc)
         return None, None
-    std = coordinate_std(prior, covariance)
+    std = coordinate_std(prior, covariance, solution.coeffs)
     return (std, covariance) if np.all(np.isfinite(std)) else (None, None)
 
 
@@ -234,6 +234,7 @@ def fit_prior(prior: Prior, solver: Solver, clips: list[Clip], angles: list[floa
     residual std), which needs them stacked: they are then cut at once for it, and the
     prior still gets them in chunks.
     """
+    prior.prepare(layout)
     chunk_rows = options.fit_chunk
     if chunk_rows is None:
         train, dropped = without_nan(cut(augment_by_rotation(clips, angles), options))

@@ -16,6 +16,7 @@ import numpy as np
 
 from bayesmotion.config.schema import SequencePosteriorKind, SequencesConfig
 from bayesmotion.data.clip import Clip
+from bayesmotion.inference.laplace import decode_jacobian
 from bayesmotion.inference.sequence_posterior import (
     blend_posterior,
     frame_blocks,
@@ -45,12 +46,13 @@ class SequencePosterior:
     covariance: np.ndarray | None
 
 
-def sequence_posteriors(estimate: np.ndarray, coefficient_covariance: np.ndarray,
-                        prior: Prior, test: SegmentSet, unseen_offset: np.ndarray | None,
-                        train_clips: list[Clip], n_frames: dict[str, int],
+def sequence_posteriors(estimate: np.ndarray, coeffs: np.ndarray,
+                        coefficient_covariance: np.ndarray, prior: Prior, test: SegmentSet,
+                        unseen_offset: np.ndarray | None, train_clips: list[Clip], n_frames: dict[str, int],
                         options: SequencesConfig) -> dict[str, SequencePosterior]:
-    """Each test sequence's posterior from the segments' estimates ``(N, D)`` and their
-    coefficients' covariances ``(N, K, K)``; empty when ``sequences.posterior=none``."""
+    """Each test sequence's posterior from the segments' estimates ``(N, D)``, their
+    coefficients ``(N, K)`` and the coefficients' covariances ``(N, K, K)``; empty when
+    ``sequences.posterior=none``."""
     if options.posterior is SequencePosteriorKind.none:
         return {}
     layout = test.layout
@@ -61,11 +63,13 @@ def sequence_posteriors(estimate: np.ndarray, coefficient_covariance: np.ndarray
     step = None
     if options.posterior is SequencePosteriorKind.smoothed:
         step = step_covariance([clip.markers for clip in train_clips])
+    jacobian = decode_jacobian(prior, coeffs)
     out = {}
     for name in dict.fromkeys(test.sequence.tolist()):
         rows = np.flatnonzero(test.sequence == name)
         starts = test.start[rows]
-        own, lag = frame_blocks(prior.basis_, coefficient_covariance[rows], layout.n_frames)
+        own, lag = frame_blocks(jacobian if jacobian.ndim == 2 else jacobian[rows],
+                                coefficient_covariance[rows], layout.n_frames)
         placed = align_depths(frames[rows], starts, unseen_offset)
         blended = blend_posterior(placed, own, lag, starts, n_frames[name])
         chosen = blended if step is None else smooth(blended, step)

@@ -253,6 +253,8 @@ class CasadiIpoptSolver(Solver):
         "prior": frozenset({"casadi"}),
         "observation": frozenset({"casadi"}),
     }
+    # The segments are built as mean_ + basis_ @ coeffs in the CasADi graph.
+    refuses: ClassVar[dict] = {"prior": frozenset({"nonlinear_decode"})}
 
     def __init__(self, config: CasadiIpoptConfig | None = None) -> None:
         super().__init__(config)

@@ -18,6 +18,16 @@ class UnknownNeedSolver(ScipySolver):
     requires: ClassVar[dict] = {"prior": frozenset({"telepathy"})}
 
 
+class UnknownRefusalSolver(ScipySolver):
+    name: ClassVar[str] = "unknown_refusal"
+    refuses: ClassVar[dict] = {"prior": frozenset({"telekinesis"})}
+
+
+class MalformedRefusalSolver(ScipySolver):
+    name: ClassVar[str] = "malformed_refusal"
+    refuses: ClassVar[dict] = {"prior": "nonlinear_decode"}
+
+
 class PerspectiveReadySolver(ScipySolver):
     """Requires a word that this module adds to the vocabulary."""
 
@@ -34,4 +44,5 @@ def bayesmotion_capabilities():
 
 @hookimpl
 def bayesmotion_plugins():
-    return [MisspeltPrior, UnknownNeedSolver, PerspectiveReadySolver]
+    return [MisspeltPrior, UnknownNeedSolver, UnknownRefusalSolver, MalformedRefusalSolver,
+            PerspectiveReadySolver]

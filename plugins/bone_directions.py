@@ -1,0 +1,145 @@
+"""Prior ``bone_directions``: a Gaussian over the figure's bone directions, lengths fixed.
+
+The marker-position PCA (``pca_gaussian``) lets a solution stretch a limb: nothing in a
+Gaussian over positions holds a bone at its length. Here each training frame is written in
+chain coordinates (:mod:`bayesmotion.inference.bone_chain`: the roots' positions, and
+every bone as its unit direction times the training figure's length), a segment's chain
+coordinates get the PCA Gaussian of the paper (K modes, variances ``s_k^2 / (N - 1)``), and
+a segment is decoded by putting every bone back at its length along the direction the
+coefficients give. So whatever the coefficients, no bone stretches.
+
+The decode is not linear (it normalises each bone vector), so the prior declares
+``nonlinear_decode``: its ``decode_jacobian`` is exact, ``basis_`` is the decode's
+linearisation at the mean coefficients, and the closed form (Eq. 5 needs a linear decode)
+and IPOPT (built on ``mean_ + basis_ @ coeffs``) refuse it; Gauss-Newton and scipy take it
+through its Jacobian. Needs the figure's sticks to form a tree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar, Optional
+
+import numpy as np
+
+from bayesmotion import GaussianMixture, PcaBasis, PluginConfig, Prior, hookimpl, number
+from bayesmotion.errors import ConfigError
+from bayesmotion.inference.bone_chain import BoneChain
+
+
+@dataclass
+class BoneDirectionsConfig(PluginConfig):
+    # K, the number of modes of the chain coordinates kept ...
+    n_components: Optional[int] = number(50, ge=1, le=100_000)
+    # ... or, when set, the smallest K that explains this fraction of their variance.
+    explained_variance: Optional[float] = number(None, gt=0, le=1)
+
+
+class BoneDirectionsPrior(Prior):
+    """Gaussian prior over the PCA coefficients of segments in chain coordinates.
+
+    Learnt state: ``chain_`` (the :class:`~bayesmotion.inference.bone_chain.BoneChain`,
+    with each bone's median training length), ``chain_mean_ (D,)`` and ``chain_basis_
+    (D, K)`` (the PCA of the chain coordinates), ``variances_ (K,)``, ``singular_values_``,
+    ``explained_variance_ratio_``; and, as every prior, ``mean_`` (the decoded mean) and
+    ``basis_`` (the decode's Jacobian there).
+    """
+
+    name: ClassVar[str] = "bone_directions"
+    Config: ClassVar[type] = BoneDirectionsConfig
+    capabilities: ClassVar[frozenset[str]] = frozenset(
+        {"gaussian", "gaussian_mixture", "sampling", "density", "gradient",
+         "nonlinear_decode"})
+
+    def prepare(self, layout) -> None:
+        """Keep the segments' layout: the chain needs the sticks, which must form a tree."""
+        if not layout.sticks:
+            raise ConfigError("prior", "bone_directions needs the figure's sticks (bones); "
+                                       "the marker set has none")
+        self.layout_ = layout
+
+    def fit(self, segments: np.ndarray, rng: np.random.Generator | None = None
+            ) -> "BoneDirectionsPrior":
+        """Bone lengths (the median over the training frames), then the PCA of the
+        training segments ``(N, D)`` in chain coordinates; returns ``self``."""
+        layout = getattr(self, "layout_", None)
+        if layout is None:
+            raise ConfigError("prior", "bone_directions must be prepared with the segments' "
+                                       "layout (Prior.prepare) before fit")
+        frames = layout.unflatten(np.asarray(segments, dtype=np.float64))
+        parent, child = np.array(layout.sticks, dtype=np.int64).T
+        lengths = np.median(np.linalg.norm(frames[..., child, :] - frames[..., parent, :],
+                                           axis=-1).reshape(-1, len(parent)), axis=0)
+        if np.any(lengths <= 0):
+            raise ConfigError("prior", "bone_directions: a bone has length zero in the "
+                                       "training segments")
+        try:
+            self.chain_ = BoneChain.from_sticks(layout.sticks, layout.n_markers, lengths)
+        except ConfigError as error:
+            raise ConfigError("prior", f"bone_directions: {error.reason}") from None
+        pca = PcaBasis(self.config.n_components, self.config.explained_variance,
+                       key="prior").fit(layout.flatten(self.chain_.to_chain(frames)))
+        self.chain_mean_, self.chain_basis_ = pca.mean_, pca.basis_
+        self.variances_ = pca.variances_
+        self.singular_values_ = pca.singular_values_
+        self.explained_variance_ratio_ = pca.explained_variance_ratio_
+        zero = np.zeros((1, self.chain_basis_.shape[1]))
+        self.mean_ = self.decode(zero)[0]
+        self.basis_ = np.array(self.decode_jacobian(zero)[0])
+        return self
+
+    @property
+    def n_components(self) -> int:
+        return int(self.chain_basis_.shape[1])
+
+    def _chain(self, coeffs: np.ndarray) -> np.ndarray:
+        coeffs = np.atleast_2d(np.asarray(coeffs, dtype=np.float64))
+        return self.layout_.unflatten(self.chain_mean_ + coeffs @ self.chain_basis_.T)
+
+    def encode(self, segments: np.ndarray) -> np.ndarray:
+        """The coefficients of segments ``(N, D)``: their chain coordinates projected on
+        the modes (a segment's bones at other lengths come back at the prior's)."""
+        chain = self.chain_.to_chain(self.layout_.unflatten(np.asarray(segments)))
+        return (self.layout_.flatten(chain) - self.chain_mean_) @ self.chain_basis_
+
+    def decode(self, coeffs: np.ndarray) -> np.ndarray:
+        return self.layout_.flatten(self.chain_.from_chain(self._chain(coeffs)))
+
+    def decode_jacobian(self, coeffs: np.ndarray) -> np.ndarray:
+        """``(N, D, K)``, exact: each mode moved through every bone's normalisation."""
+        layout = self.layout_
+        modes = self.chain_basis_.reshape(layout.n_frames, layout.n_markers, 3, -1)
+        moved = self.chain_.jacobian(self._chain(coeffs), modes)      # (N, L, M, 3, K)
+        return moved.reshape(len(moved), layout.dim, -1)
+
+    def learnt_arrays(self) -> dict[str, np.ndarray]:
+        return {"variances": self.variances_, "singular_values": self.singular_values_,
+                "bone_lengths": self.chain_.lengths, "chain_mean": self.chain_mean_,
+                "chain_basis": self.chain_basis_}
+
+    def min_fit_segments(self) -> int:
+        fixed = self.config.explained_variance is None and self.config.n_components
+        return max(2, int(self.config.n_components) + 1) if fixed else 2
+
+    def log_density(self, coeffs: np.ndarray) -> np.ndarray:
+        coeffs = np.atleast_2d(coeffs)
+        return -0.5 * (np.sum(coeffs**2 / self.variances_, axis=1)
+                       + np.sum(np.log(2 * np.pi * self.variances_)))
+
+    def energy(self, coeffs: np.ndarray) -> np.ndarray:
+        return 0.5 * np.sum(np.atleast_2d(coeffs) ** 2 / self.variances_, axis=1)
+
+    def energy_gradient(self, coeffs: np.ndarray) -> np.ndarray:
+        return np.atleast_2d(coeffs) / self.variances_
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return rng.standard_normal((n, self.n_components)) * np.sqrt(self.variances_)
+
+    def gaussian_mixture(self) -> GaussianMixture:
+        k = self.n_components
+        return GaussianMixture(np.ones(1), np.zeros((1, k)), np.diag(self.variances_)[None])
+
+
+@hookimpl
+def bayesmotion_plugins() -> list[type]:
+    return [BoneDirectionsPrior]
