@@ -91,14 +91,15 @@ def test_same_seed_same_numbers(cli):
 def test_unknown_plugin_lists_the_available(cli):
     result = cli(QUICK + ["prior=pca_gausian"])
     assert_clean_failure(result, "config key 'prior': no option 'pca_gausian'; did you mean "
-                                 "prior=pca_gaussian? (available: gmm, pca_gaussian)",
-                         returncode=2)
+                                 "prior=pca_gaussian? (available: bone_directions, gmm, "
+                                 "pca_gaussian)", returncode=2)
 
 
 def test_unknown_plugin_in_a_config_node_lists_the_available(cli):
     result = cli(QUICK + ["prior.plugin=nonexistent"])
     assert_clean_failure(result, "unknown prior plugin 'nonexistent'",
-                         "available prior plugins: gmm, pca_gaussian", returncode=2)
+                         "available prior plugins: bone_directions, gmm, pca_gaussian",
+                         returncode=2)
 
 
 def test_misspelt_key_is_refused(cli):

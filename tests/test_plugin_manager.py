@@ -41,7 +41,8 @@ def test_builtins_come_through_this_projects_entry_points():
 
 def test_unknown_name_lists_the_available():
     registry = discover(os.environ)
-    with pytest.raises(PluginError, match="available prior plugins: gmm, pca_gaussian"):
+    with pytest.raises(PluginError,
+                       match="available prior plugins: bone_directions, gmm, pca_gaussian"):
         registry.get("prior", "pca")
 
 

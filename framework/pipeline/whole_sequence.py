@@ -48,7 +48,8 @@ class SequencePosterior:
 
 def sequence_posteriors(estimate: np.ndarray, coeffs: np.ndarray,
                         coefficient_covariance: np.ndarray, prior: Prior, test: SegmentSet,
-                        unseen_offset: np.ndarray | None, train_clips: list[Clip], n_frames: dict[str, int],
+                        unseen_offset: np.ndarray | None, train_clips: list[Clip],
+                        n_frames: dict[str, int],
                         options: SequencesConfig) -> dict[str, SequencePosterior]:
     """Each test sequence's posterior from the segments' estimates ``(N, D)``, their
     coefficients ``(N, K)`` and the coefficients' covariances ``(N, K, K)``; empty when
