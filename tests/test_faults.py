@@ -243,8 +243,8 @@ FAULTS = [
           "config key 'prior.n_componets': no such key in 'prior'; did you mean "
           "prior.n_components?", after="untouched"),
     Fault("unknown_option", ["prior=gmmm"],
-          "config key 'prior': no option 'gmmm'; did you mean prior=gmm? (available: gmm, "
-          "pca_gaussian)", after="untouched"),
+          "config key 'prior': no option 'gmmm'; did you mean prior=gmm? (available: "
+          "bone_directions, gmm, pca_gaussian)", after="untouched"),
     Fault("value_of_the_wrong_type", ["fps=fast"], "config key 'fps': Value 'fast'",
           after="untouched"),
     Fault("bad_override_syntax", ["prior.n_components=[1,"], "cannot be parsed as an override",
