@@ -170,11 +170,13 @@ class GaussNewtonSolver(Solver):
         segment_space = (Formulation(cfg.formulation).resolve(used)
                          is Formulation.segment)
         if segment_space and "nonlinear_decode" in prior.capabilities:
-            raise ConfigError("solver.constraints", f"bone_lengths solves whole segments "
-                                                    f"under a Gaussian over positions; prior "
+            raise ConfigError("solver.constraints", f"bone_lengths (the segment "
+                                                    f"formulation) solves whole segments under "
+                                                    f"a Gaussian over positions; prior "
                                                     f"'{prior.name}' is not one (its decode is "
                                                     f"not linear): leave bone_lengths out of "
-                                                    f"solver.constraints")
+                                                    f"solver.constraints and "
+                                                    f"solver.formulation at auto")
         if segment_space and "gaussian" not in prior.capabilities:
             raise ConfigError("solver.mixture", f"the segment formulation (bone lengths) "
                                                 f"solves one Gaussian at a time; prior "

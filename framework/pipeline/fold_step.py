@@ -129,7 +129,9 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
         check_rows(estimate, f"estimate '{name}' (prior '{prior.name}' decoding solver "
                              f"'{solver.name}''s coefficients)", test, batch)
     whole = {}
-    if posterior_covariance is not None:
+    # A track rebuilt by sequence inference does not carry the segments' posterior.
+    if posterior_covariance is not None and \
+            cfg.sequences.inference is SequenceInference.independent:
         tick = time.perf_counter()
         whole = sequence_posteriors(
             estimates[PRIMARY_ESTIMATOR], solution.coeffs, posterior_covariance, prior, test,
@@ -146,7 +148,6 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
                    test, batch)
         # The Laplace posterior belongs to the per-segment solution, not to the rebuilt one.
         posterior_std = None
-        whole = {}
         timings["sequence_s"] = timings.get("sequence_s", 0.0) + time.perf_counter() - tick
     return FoldResult(index, fold, prior, n_train, test, batch, solution, analysis, estimates,
                       dropped, context, extra, agreement, posterior_std, signs, whole)
