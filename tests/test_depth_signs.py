@@ -10,16 +10,19 @@ import numpy as np
 import pytest
 
 from bayesmotion.inference.depth_signs import (
+    MAX_HINGE_SHARE,
     BoneVectorGaussian,
     _chain,
     _descend,
     _field_energy,
     _frame_terms,
+    _Hinges,
     choose_signs,
     depth_lengths,
     rebuild,
     sign_agreement,
 )
+from bayesmotion.inference.kinematic_constraints import hinge_values, learn_hinges
 from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
 from bayesmotion.segments.cutting import rotation_about_vertical
 
@@ -217,3 +220,60 @@ def test_a_long_clip_is_not_enumerated_frame_by_frame(clips, model, monkeypatch)
     monkeypatch.setattr(depth_signs, "MAX_ENUMERATED_FIELDS", len(image) * 2 ** 17 - 1)
     choice = choose_signs(image, VIEW, model, true_depth, 0.1)
     assert set(choice.starts) == {"estimate"}
+
+
+def test_hinges_are_learnt_as_bone_paths_with_their_log_odds(clips):
+    walk = clips["walk"]
+    model = BoneVectorGaussian.fit([clips[name].markers for name in TRAIN], walk.sticks, 24,
+                                   walk.marker_names)
+    frames = np.concatenate([clips[name].markers for name in TRAIN])
+    learnt = {h.name: h for h in learn_hinges(frames, walk.marker_names, {})}
+    assert {side.name for side in model.hinges} == set(learnt) == {
+        "left_knee", "right_knee", "left_elbow", "right_elbow"}
+    image, true_depth = image_parts(walk.markers, walk.sticks)
+    for side in model.hinges:
+        hinge = learnt[side.name]
+        # The bone paths give the hinge's own value from the markers (tree sums).
+        np.testing.assert_allclose(
+            side.values(image, true_depth, VIEW),
+            hinge_values(walk.markers, hinge.proximal, hinge.joint, hinge.distal,
+                         hinge.reference), atol=1e-12)
+        share = min(hinge.consistency, MAX_HINGE_SHARE)
+        assert side.cost == pytest.approx(np.log(share / (1 - share)), rel=1e-12)
+        assert side.sign == hinge.sign
+    # Knees bend one way in nearly every training frame, elbows less surely.
+    costs = {side.name: side.cost for side in model.hinges}
+    assert costs["left_knee"] > costs["left_elbow"] > 0
+
+
+def test_the_hinge_terms_enter_the_energy_and_the_descent(clips, model):
+    walk = clips["walk"]
+    hinged = BoneVectorGaussian.fit([clips[name].markers for name in TRAIN], walk.sticks, 24,
+                                    walk.marker_names)
+    image, true_depth = image_parts(walk.markers[:12], walk.sticks)
+    depth = np.abs(true_depth)
+    linear, coupling = _frame_terms(image, depth, VIEW, hinged)
+    hinges = _Hinges(hinged.hinges, image, VIEW)
+    signs = np.where(true_depth < 0, -1.0, 1.0)
+    signs[3:6, 13] *= -1                                  # a forearm folded the wrong way
+    bent = sum(np.sum(np.where(side.values(image, signs * depth, VIEW) * side.sign < 0,
+                               side.cost, 0.0)) for side in hinged.hinges)
+    assert bent > 0
+    assert _field_energy(signs, linear, coupling, depth, hinged.step_std, hinges) == \
+        pytest.approx(_field_energy(signs, linear, coupling, depth, hinged.step_std) + bent,
+                      rel=1e-12)
+    found, _ = _descend(signs, linear, coupling, depth, hinged.step_std, 50, hinges)
+    best = _field_energy(found, linear, coupling, depth, hinged.step_std, hinges)
+    for t, b in itertools.product(range(12), range(found.shape[1])):
+        flipped = found.copy()
+        flipped[t, b] *= -1
+        assert _field_energy(flipped, linear, coupling, depth, hinged.step_std,
+                             hinges) >= best - 1e-9
+    # With the hinges alone deciding (no pose terms, no time), the descent bends every
+    # hinge at least as the truth does.
+    free = np.full(found.shape[1], np.inf)
+    alone, _ = _descend(np.ones_like(signs), np.zeros_like(linear), np.zeros_like(coupling),
+                        depth, free, 50, hinges)
+    truth = np.where(true_depth < 0, -1.0, 1.0)
+    assert hinges.penalty(alone, depth) <= hinges.penalty(truth, depth) + 1e-12
+    assert hinges.penalty(np.ones_like(signs), depth) > hinges.penalty(alone, depth)

@@ -196,6 +196,10 @@ class SequencesConfig:
     # A bone's depth may change between frames by its training step times this: below 1
     # holds the signs together more firmly than the training frames' own steps would.
     step_std_scale: float = number(0.5, gt=0, le=1e3)
+    # bone_signs: a frame that bends a knee or elbow (found by marker name) the other way
+    # from the training frames' costs the log-odds of the training share; false leaves the
+    # hinges out.
+    hinges: bool = True
 
 
 @dataclass

@@ -14,7 +14,11 @@ of one energy (in nats) over the sign field ``s (T, B)``:
   sigma_b^2`` with ``sigma_b`` the training frames' step of that bone, so a sign flips
   only where the bone passes through the image plane (``m`` near 0);
 - optionally, the solver's own estimate of each depth difference, ``(s m - mu)^2 /
-  2 sigma_hint^2``.
+  2 sigma_hint^2``;
+- the hinges (knees, elbows, found by marker name): the training frames bend each one way
+  in a share ``p`` of frames (the sign of ``((a - j) x (b - j)) . r``, ``r`` the hips' or
+  shoulders' axis), so a frame that bends it the other way costs ``log(p / (1 - p))``
+  nats: the log-odds of that Bernoulli, no free weight.
 
 The minimum is found by block coordinate descent: each bone's signs over the whole
 sequence are the exact minimum of a chain (Viterbi) given the other bones', sweeping
@@ -32,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bayesmotion.data.bones import stick_tree
+from bayesmotion.inference.kinematic_constraints import learn_hinges
 from bayesmotion.segments.cutting import rotation_about_vertical
 
 #: Each frame's signs are enumerated exactly (2^B fields) up to this many bones, and while
@@ -41,6 +46,85 @@ MAX_ENUMERATED_BONES = 18
 MAX_ENUMERATED_FIELDS = 2 ** 26
 #: A bone whose depth part is below this fraction of its length has no sign worth counting.
 SIGNIFICANT_DEPTH = 0.1
+#: A hinge's training share is held within [1/2, this] before its log-odds is taken: a hinge
+#: never seen bent the other way costs at most log(199), 5.3 nats, not infinitely many.
+MAX_HINGE_SHARE = 0.995
+
+
+@dataclass(frozen=True)
+class HingeSide:
+    """Which way one hinge bends in the training frames, in bone terms.
+
+    ``paths``: the three differences ``a - j``, ``b - j`` and ``r`` as lists of
+    ``(bone, +-1)`` (each a sum of bone vectors along the figure's tree); ``sign``: the
+    training majority of ``((a - j) x (b - j)) . r``; ``cost``: the nats a frame bent the
+    other way costs, ``log(p / (1 - p))`` for the training share ``p``.
+    """
+
+    name: str
+    paths: tuple[tuple[tuple[int, float], ...], ...]
+    sign: float
+    cost: float
+
+    @property
+    def bones(self) -> frozenset[int]:
+        return frozenset(bone for path in self.paths for bone, _ in path)
+
+    def values(self, image_vectors: np.ndarray, signed_depth: np.ndarray,
+               view: np.ndarray) -> np.ndarray:
+        """``((a - j) x (b - j)) . r`` per frame for bone vectors ``v + s m n``."""
+        bones = image_vectors + signed_depth[..., None] * view
+        a, b, r = (sum(sense * bones[:, bone] for bone, sense in path) for path in self.paths)
+        return np.einsum("ti,ti->t", np.cross(a, b), r)
+
+    def penalty(self, image_vectors: np.ndarray, signed_depth: np.ndarray,
+                view: np.ndarray) -> np.ndarray:
+        """``(T,)``: ``cost`` where the frame bends the hinge the other way, else 0."""
+        bent = self.values(image_vectors, signed_depth, view) * self.sign < 0
+        return np.where(bent, self.cost, 0.0)
+
+
+def _tree_path(sticks: tuple[tuple[int, int], ...], start: int, end: int
+               ) -> tuple[tuple[int, float], ...] | None:
+    """``x_end - x_start`` as ``(stick, +-1)`` along the sticks' tree, or None when the
+    two markers are not joined."""
+    neighbours: dict[int, list[tuple[int, int, float]]] = {}
+    for index, (a, b) in enumerate(sticks):
+        neighbours.setdefault(a, []).append((b, index, 1.0))    # x_b - x_a = +bone
+        neighbours.setdefault(b, []).append((a, index, -1.0))
+    came: dict[int, tuple[int, int, float] | None] = {start: None}
+    queue = [start]
+    while queue:
+        node = queue.pop(0)
+        for other, index, sense in neighbours.get(node, []):
+            if other not in came:
+                came[other] = (node, index, sense)
+                queue.append(other)
+    if end not in came:
+        return None
+    path = []
+    node = end
+    while came[node] is not None:
+        previous, index, sense = came[node]
+        path.append((index, sense))
+        node = previous
+    return tuple(reversed(path))
+
+
+def learn_hinge_sides(frames: np.ndarray, names: tuple[str, ...],
+                      sticks: tuple[tuple[int, int], ...]) -> tuple[HingeSide, ...]:
+    """The figure's hinges (:func:`~bayesmotion.inference.kinematic_constraints.learn_hinges`
+    by marker name) from training frames ``(F, M, 3)``, as bone paths with their cost."""
+    sides = []
+    for hinge in learn_hinges(frames, names, {}):
+        ends = ((hinge.joint, hinge.proximal), (hinge.joint, hinge.distal), hinge.reference[::-1])
+        paths = tuple(_tree_path(sticks, start, end) for start, end in ends)
+        if any(path is None or not path for path in paths):
+            continue
+        share = min(max(hinge.consistency, 0.5), MAX_HINGE_SHARE)
+        sides.append(HingeSide(hinge.name, paths, float(hinge.sign),
+                               float(np.log(share / (1.0 - share)))))
+    return tuple(sides)
 
 
 @dataclass(frozen=True)
@@ -50,19 +134,23 @@ class BoneVectorGaussian:
 
     ``mean (3B,)``, ``precision (3B, 3B)``, ``lengths (B,)`` (median over the training
     frames), ``step_std (B,)`` (the standard deviation of a bone vector's component
-    between consecutive frames, pooled over its three axes).
+    between consecutive frames, pooled over its three axes), ``hinges`` (which way each of
+    the figure's hinges bends, :class:`HingeSide`; empty without marker names).
     """
 
     mean: np.ndarray
     precision: np.ndarray
     lengths: np.ndarray
     step_std: np.ndarray
+    hinges: tuple[HingeSide, ...] = ()
 
     @classmethod
     def fit(cls, tracks: list[np.ndarray], sticks: tuple[tuple[int, int], ...],
-            n_azimuths: int) -> "BoneVectorGaussian":
+            n_azimuths: int, marker_names: tuple[str, ...] | None = None
+            ) -> "BoneVectorGaussian":
         """Learn from training tracks ``(T, M, 3)`` turned to ``n_azimuths`` headings about
-        the vertical (evenly spaced): frames missing a marker are left out."""
+        the vertical (evenly spaced): frames missing a marker are left out. With the
+        markers' names, the hinges found by name are learnt too."""
         parent, child = np.array(sticks, dtype=np.int64).T
         vectors, steps = [], []
         for track in tracks:
@@ -85,8 +173,12 @@ class BoneVectorGaussian:
         step_std = (np.sqrt(np.mean(step_frames ** 2, axis=(0, 2))) if len(step_frames)
                     else np.full(frames.shape[1], np.inf))
         lengths = np.median(np.linalg.norm(frames, axis=-1), axis=0)
+        hinges = ()
+        if marker_names is not None:
+            whole = [t[np.isfinite(t).all(axis=(1, 2))] for t in tracks]
+            hinges = learn_hinge_sides(np.concatenate(whole), tuple(marker_names), sticks)
         return cls(flat.mean(axis=0), np.linalg.inv(covariance), lengths,
-                   np.maximum(step_std, 1e-6 * np.maximum(lengths, 1e-9)))
+                   np.maximum(step_std, 1e-6 * np.maximum(lengths, 1e-9)), hinges)
 
     @property
     def n_bones(self) -> int:
@@ -131,11 +223,41 @@ def _frame_terms(image_vectors: np.ndarray, depth: np.ndarray, view: np.ndarray,
     return linear, coupling
 
 
+@dataclass(frozen=True)
+class _Hinges:
+    """The hinge terms of one sequence: its sides and what their values are made of."""
+
+    sides: tuple[HingeSide, ...]
+    image_vectors: np.ndarray
+    view: np.ndarray
+
+    def penalty(self, signs: np.ndarray, depth: np.ndarray) -> float:
+        return float(sum(side.penalty(self.image_vectors, signs * depth, self.view).sum()
+                         for side in self.sides))
+
+    def local(self, bone: int, signs: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """``(T,)``: half the cost of bone ``bone`` at +1 less at -1, the others as they
+        are: the hinges' part of the coefficient of its sign in the chain."""
+        out = np.zeros(len(signs))
+        for side in self.sides:
+            if bone not in side.bones:
+                continue
+            trial = signs.copy()
+            cost = []
+            for state in (1.0, -1.0):
+                trial[:, bone] = state
+                cost.append(side.penalty(self.image_vectors, trial * depth, self.view))
+            out += 0.5 * (cost[0] - cost[1])
+        return out
+
+
 def _field_energy(signs: np.ndarray, linear: np.ndarray, coupling: np.ndarray,
-                  depth: np.ndarray, step_std: np.ndarray) -> float:
+                  depth: np.ndarray, step_std: np.ndarray,
+                  hinges: _Hinges | None = None) -> float:
     pose = np.sum(signs * linear) + 0.5 * np.einsum("ta,tab,tb->", signs, coupling, signs)
     moved = np.diff(signs * depth, axis=0)
-    return float(pose + 0.5 * np.sum((moved / step_std) ** 2))
+    bent = 0.0 if hinges is None else hinges.penalty(signs, depth)
+    return float(pose + 0.5 * np.sum((moved / step_std) ** 2) + bent)
 
 
 def _chain(local: np.ndarray, depth: np.ndarray, step_std: float
@@ -167,8 +289,8 @@ def _chain(local: np.ndarray, depth: np.ndarray, step_std: float
 
 
 def _descend(signs: np.ndarray, linear: np.ndarray, coupling: np.ndarray,
-             depth: np.ndarray, step_std: np.ndarray, max_sweeps: int
-             ) -> tuple[np.ndarray, np.ndarray]:
+             depth: np.ndarray, step_std: np.ndarray, max_sweeps: int,
+             hinges: _Hinges | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Block coordinate descent from ``signs``: each bone's chain exactly, given the
     others, until a sweep changes nothing; returns the signs and the last gaps."""
     signs = signs.copy()
@@ -177,6 +299,8 @@ def _descend(signs: np.ndarray, linear: np.ndarray, coupling: np.ndarray,
         changed = False
         for bone in range(signs.shape[1]):
             local = linear[:, bone] + np.einsum("tc,tc->t", coupling[:, bone], signs)
+            if hinges is not None:
+                local = local + hinges.local(bone, signs, depth)
             new, gaps[:, bone] = _chain(local, depth[:, bone], float(step_std[bone]))
             changed |= bool(np.any(new != signs[:, bone]))
             signs[:, bone] = new
@@ -216,9 +340,11 @@ def choose_signs(image_vectors: np.ndarray, view: np.ndarray, model: BoneVectorG
     if (model.n_bones <= MAX_ENUMERATED_BONES
             and len(depth) * 2 ** model.n_bones <= MAX_ENUMERATED_FIELDS):
         starts["frames"] = _frame_minima(linear, coupling)
-    results = {name: _descend(start, linear, coupling, depth, model.step_std, max_sweeps)
+    hinges = _Hinges(model.hinges, image_vectors, view) if model.hinges else None
+    results = {name: _descend(start, linear, coupling, depth, model.step_std, max_sweeps,
+                              hinges)
                for name, start in starts.items()}
-    energies = {name: _field_energy(signs, linear, coupling, depth, model.step_std)
+    energies = {name: _field_energy(signs, linear, coupling, depth, model.step_std, hinges)
                 for name, (signs, _) in results.items()}
     best = min(energies, key=energies.get)
     signs, gaps = results[best]

@@ -99,7 +99,8 @@ def infer_signs(estimate: np.ndarray, test: SegmentSet, batch: ObservationBatch,
     view = np.asarray(observation.view_direction(), dtype=np.float64)
     view = view / np.linalg.norm(view)
     model = BoneVectorGaussian.fit([clip.markers for clip in train_clips], sticks,
-                                   int(options.azimuths))
+                                   int(options.azimuths),
+                                   train_clips[0].marker_names if options.hinges else None)
     model = dataclasses.replace(model, step_std=model.step_std * float(options.step_std_scale))
     fitted = _fit_image_plane(estimate, batch, observation, layout)
     frames = estimate.reshape(len(estimate), layout.n_frames, layout.n_markers, 3)
