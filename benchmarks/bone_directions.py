@@ -14,16 +14,12 @@ run's seconds (one process each, results.json and estimates.npz read back).
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from sequences import METRICS, run  # the sibling benchmark's: one run in its own process
 
-METRICS = "metrics=[mpjpe_depth_aligned,mpjpe,pa_mpjpe]"
 RUNS = {
     "pca_gaussian": ["solver=gauss_newton"],
     "pca_gaussian (bone lengths, hinges)": ["solver=gauss_newton",
@@ -56,11 +52,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as scratch:
         for index, (label, args) in enumerate(RUNS.items()):
             folder = Path(scratch) / str(index)
-            tick = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "bayesmotion", *args, METRICS,
-                            f"hydra.run.dir={folder}"], check=True, capture_output=True)
-            seconds = time.perf_counter() - tick
-            metrics = json.loads((folder / "results.json").read_text())["metrics"]["bayes"]
+            results, seconds = run([*args, METRICS], folder)
+            metrics = results["metrics"]["bayes"]
             estimates = np.load(folder / "estimates.npz")["estimate"]
             mean, largest = bone_error_mm(estimates)
             print(f"| {label} | {metrics['mpjpe_depth_aligned_mm']:.1f} | "

@@ -16,13 +16,11 @@ along y).
 from __future__ import annotations
 
 import argparse
-import json
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
+from sequences import run  # the sibling benchmark's: one run in its own process
 
 DEPTH_AXIS = 1
 
@@ -50,18 +48,15 @@ def main() -> None:
     print("| --- | --- | ---: | ---: | ---: | ---: |")
     with tempfile.TemporaryDirectory() as scratch:
         for index, (label, args) in enumerate(runs(data).items()):
-            folder = Path(scratch) / str(index)
-            subprocess.run([sys.executable, "-m", "bayesmotion", *args,
-                            "sequences.posterior=smoothed", "outputs.formats=[npz]",
-                            f"hydra.run.dir={folder}"], check=True, capture_output=True)
-            results = json.loads((folder / "results.json").read_text())
+            results, _ = run([*args, "sequences.posterior=smoothed", "outputs.formats=[npz]"],
+                             Path(scratch) / str(index))
             sequences = [item for item in results["sequences"].values()
                          if isinstance(item, dict) and item.get("posterior")
                          and item["posterior"]["coordinates_counted"]]
             smoothed = [item["posterior"] for item in sequences]
             blended = [dict(item["posterior"]["blended"],
-                            coordinates_counted=item["posterior"]["coordinates_counted"],
-                            frames=item["frames"]) for item in sequences]
+                            coordinates_counted=item["posterior"]["coordinates_counted"])
+                       for item in sequences]
             track = [dict(coordinates_counted=item["posterior"]["coordinates_counted"],
                           error=item["track_mpjpe_sequence_aligned_mm"]) for item in sequences]
             rows = {"blended": (pooled(track, "error"), blended),

@@ -22,9 +22,10 @@ from typing import ClassVar, Optional
 
 import numpy as np
 
-from bayesmotion import GaussianMixture, PcaBasis, PluginConfig, Prior, hookimpl, number
+from bayesmotion import PcaBasis, PluginConfig, Prior, hookimpl, number
 from bayesmotion.errors import ConfigError
 from bayesmotion.inference.bone_chain import BoneChain
+from bayesmotion.inference.mode_gaussian import ModeGaussian
 
 
 @dataclass
@@ -35,7 +36,7 @@ class BoneDirectionsConfig(PluginConfig):
     explained_variance: Optional[float] = number(None, gt=0, le=1)
 
 
-class BoneDirectionsPrior(Prior):
+class BoneDirectionsPrior(ModeGaussian, Prior):
     """Gaussian prior over the PCA coefficients of segments in chain coordinates.
 
     Learnt state: ``chain_`` (the :class:`~bayesmotion.inference.bone_chain.BoneChain`,
@@ -116,28 +117,6 @@ class BoneDirectionsPrior(Prior):
         return {"variances": self.variances_, "singular_values": self.singular_values_,
                 "bone_lengths": self.chain_.lengths, "chain_mean": self.chain_mean_,
                 "chain_basis": self.chain_basis_}
-
-    def min_fit_segments(self) -> int:
-        fixed = self.config.explained_variance is None and self.config.n_components
-        return max(2, int(self.config.n_components) + 1) if fixed else 2
-
-    def log_density(self, coeffs: np.ndarray) -> np.ndarray:
-        coeffs = np.atleast_2d(coeffs)
-        return -0.5 * (np.sum(coeffs**2 / self.variances_, axis=1)
-                       + np.sum(np.log(2 * np.pi * self.variances_)))
-
-    def energy(self, coeffs: np.ndarray) -> np.ndarray:
-        return 0.5 * np.sum(np.atleast_2d(coeffs) ** 2 / self.variances_, axis=1)
-
-    def energy_gradient(self, coeffs: np.ndarray) -> np.ndarray:
-        return np.atleast_2d(coeffs) / self.variances_
-
-    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        return rng.standard_normal((n, self.n_components)) * np.sqrt(self.variances_)
-
-    def gaussian_mixture(self) -> GaussianMixture:
-        k = self.n_components
-        return GaussianMixture(np.ones(1), np.zeros((1, k)), np.diag(self.variances_)[None])
 
 
 @hookimpl

@@ -18,8 +18,9 @@ from typing import ClassVar, Optional
 import numpy as np
 import scipy.linalg
 
-from bayesmotion import GaussianMixture, PcaBasis, PluginConfig, Prior, hookimpl, number
+from bayesmotion import PcaBasis, PluginConfig, Prior, hookimpl, number
 from bayesmotion.inference.free_position import centred, translation_modes
+from bayesmotion.inference.mode_gaussian import ModeGaussian
 
 
 @dataclass
@@ -41,7 +42,7 @@ class PcaGaussianConfig(PluginConfig):
     residual: bool = False
 
 
-class PcaGaussianPrior(Prior):
+class PcaGaussianPrior(ModeGaussian, Prior):
     """Gaussian prior over the coefficients of a PCA basis of motion segments.
 
     Learnt state: the basis's (``mean_ (D,)``, ``basis_ (D, K)``, ``variances_ (K,)``,
@@ -122,35 +123,10 @@ class PcaGaussianPrior(Prior):
             arrays["residual_variance"] = np.array([self.residual_variance_])
         return arrays
 
-    def min_fit_segments(self) -> int:
-        """A fixed K needs K + 1 segments (rank at most N - 1); K by explained variance
-        follows the data, so any two do."""
-        fixed = self.config.explained_variance is None and self.config.n_components
-        return max(2, int(self.config.n_components) + 1) if fixed else 2
-
-    def log_density(self, coeffs: np.ndarray) -> np.ndarray:
-        coeffs = np.atleast_2d(coeffs)
-        return -0.5 * (np.sum(coeffs**2 / self.variances_, axis=1)
-                       + np.sum(np.log(2 * np.pi * self.variances_)))
-
-    def energy(self, coeffs: np.ndarray) -> np.ndarray:
-        """``alpha^T Lam^-1 alpha / 2``, the prior term of paper Eq. 7."""
-        return 0.5 * np.sum(np.atleast_2d(coeffs) ** 2 / self.variances_, axis=1)
-
-    def energy_gradient(self, coeffs: np.ndarray) -> np.ndarray:
-        return np.atleast_2d(coeffs) / self.variances_
-
     def casadi_energy(self, coeffs):
         import casadi
 
         return 0.5 * casadi.sumsqr(coeffs / casadi.DM(np.sqrt(self.variances_)))
-
-    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        return rng.standard_normal((n, self.n_components)) * np.sqrt(self.variances_)
-
-    def gaussian_mixture(self) -> GaussianMixture:
-        k = self.n_components
-        return GaussianMixture(np.ones(1), np.zeros((1, k)), np.diag(self.variances_)[None])
 
 
 @hookimpl

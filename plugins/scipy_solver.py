@@ -69,9 +69,9 @@ from bayesmotion.inference.forms import (
     has_linear_form,
     observation_energy_gradient,
     observation_jacobian,
+    prior_decode_jacobian,
     prior_energy_gradient,
 )
-from bayesmotion.inference.laplace import decode_jacobian
 from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
 from bayesmotion.inference.solver_starts import (
     closed_form_estimates,
@@ -302,7 +302,7 @@ class _SegmentEnergy:
         # The gradient first: a model that renders (edge sensors) then computes its
         # predictions and their Jacobian in one pass and the energy reuses the predictions.
         data = observation_energy_gradient(self.observation, segments, self.row, self.layout)
-        jacobian = decode_jacobian(self.prior, alpha)
+        jacobian = prior_decode_jacobian(self.prior, alpha)
         gradient = (prior_energy_gradient(self.prior, alpha)
                     + (data @ jacobian if jacobian.ndim == 2
                        else np.einsum("nd,ndk->nk", data, jacobian)))[0]

@@ -140,6 +140,15 @@ def prior_energy_gradient(prior: Prior, coeffs: np.ndarray) -> np.ndarray:
     return numerical_gradient(prior.energy, coeffs)
 
 
+def prior_decode_jacobian(prior: Prior, coeffs: np.ndarray) -> np.ndarray:
+    """The decode's Jacobian at coefficients ``(N, K)``: ``basis_ (D, K)`` itself for a
+    linear prior (the same for every row, never broadcast), ``(N, D, K)`` from the prior's
+    ``decode_jacobian`` for one that declares ``"nonlinear_decode"``."""
+    if "nonlinear_decode" in prior.capabilities:
+        return np.asarray(prior.decode_jacobian(np.atleast_2d(coeffs)))
+    return prior.basis_
+
+
 def prior_curvature(prior: Prior, coeffs: np.ndarray) -> np.ndarray:
     """``(N, K, K)``: the Hessian of the prior's energy at coefficients ``(N, K)``, or a
     positive definite stand-in where the exact one is not.

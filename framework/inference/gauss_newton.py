@@ -29,7 +29,11 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from bayesmotion.inference.forms import prior_curvature, prior_energy_gradient
+from bayesmotion.inference.forms import (
+    prior_curvature,
+    prior_decode_jacobian,
+    prior_energy_gradient,
+)
 from bayesmotion.inference.kinematic_constraints import Penalties
 from bayesmotion.inference.least_squares_terms import ObservationTerms, Terms
 from bayesmotion.inference.segment_prior import SegmentGaussian
@@ -74,7 +78,6 @@ class CoefficientProblem:
         self.penalties = penalties
         k = prior.n_components
         self.basis_by_frame = prior.basis_.reshape(layout.n_frames, layout.n_markers * 3, k)
-        self.nonlinear = "nonlinear_decode" in prior.capabilities
         # A single Gaussian's curvature is its precision everywhere: found once, not at
         # every step.
         self.prior_precision = (prior_curvature(prior, np.zeros((1, k)))[0]
@@ -94,10 +97,10 @@ class CoefficientProblem:
         energy = self.prior.energy(theta) + terms.energy
         prior_part = (self.prior_precision if self.prior_precision is not None
                       else prior_curvature(self.prior, theta))
-        if self.nonlinear:
+        jacobian = prior_decode_jacobian(self.prior, theta)
+        if jacobian.ndim == 3:
             # The decode's own Jacobian at every row (Gauss-Newton: its second derivative
             # is left out, as the observations' is).
-            jacobian = self.prior.decode_jacobian(theta)                    # (n, D, K)
             gradient = prior_energy_gradient(self.prior, theta) + np.einsum(
                 "nd,ndk->nk", terms.gradient, jacobian)
             by_frame = jacobian.reshape(len(theta), self.layout.n_frames, -1,

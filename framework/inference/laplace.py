@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bayesmotion.inference.forms import prior_curvature
+from bayesmotion.inference.forms import prior_curvature, prior_decode_jacobian
 from bayesmotion.inference.least_squares_terms import ObservationTerms
 from bayesmotion.interfaces import Observation, ObservationBatch, Prior
 from bayesmotion.segments.cutting import SegmentLayout
@@ -26,7 +26,7 @@ def coefficient_covariance(prior: Prior, observation: Observation, batch: Observ
     coeffs = np.atleast_2d(np.asarray(coeffs, dtype=np.float64))
     segments = prior.decode(coeffs)
     terms = ObservationTerms(observation, layout)(segments, batch)
-    basis_by_frame = decode_jacobian(prior, coeffs).reshape(
+    basis_by_frame = prior_decode_jacobian(prior, coeffs).reshape(
         (-1, layout.n_frames, layout.n_markers * 3, prior.n_components))
     curvature = terms.reduced_curvature(basis_by_frame) + prior_curvature(prior, coeffs)
     curvature = 0.5 * (curvature + np.swapaxes(curvature, 1, 2))
@@ -37,18 +37,10 @@ def coordinate_std(prior: Prior, covariance: np.ndarray,
                    coeffs: np.ndarray | None = None) -> np.ndarray:
     """``(N, D)``: each coordinate's posterior standard deviation, ``sqrt(diag(U S U^T))``
     (``U`` the decode's Jacobian at ``coeffs`` for a prior whose decode is not linear)."""
-    if "nonlinear_decode" in prior.capabilities and coeffs is not None:
-        jacobian = prior.decode_jacobian(coeffs)
+    jacobian = prior.basis_ if coeffs is None else prior_decode_jacobian(prior, coeffs)
+    if jacobian.ndim == 3:
         variance = np.einsum("ndk,nkl,ndl->nd", jacobian, covariance, jacobian, optimize=True)
     else:
-        basis = prior.basis_
-        variance = np.einsum("dk,nkl,dl->nd", basis, covariance, basis, optimize=True)
+        variance = np.einsum("dk,nkl,dl->nd", jacobian, covariance, jacobian, optimize=True)
     return np.sqrt(np.maximum(variance, 0.0))
 
-
-def decode_jacobian(prior: Prior, coeffs: np.ndarray) -> np.ndarray:
-    """The decode's Jacobian: ``basis_ (D, K)`` for a linear prior (one for every row),
-    ``(N, D, K)`` from ``decode_jacobian`` for one that declares ``nonlinear_decode``."""
-    if "nonlinear_decode" in prior.capabilities:
-        return np.asarray(prior.decode_jacobian(coeffs))
-    return prior.basis_

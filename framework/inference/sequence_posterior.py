@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bayesmotion.segments.cutting import rotation_about_vertical
+from bayesmotion.segments.cutting import blend_segments, blend_weights, rotation_about_vertical
 
 #: A floor on every error variance (metres^2): the segments' posteriors live in the prior's
 #: K-dimensional subspace, so a frame's covariance can be singular; a tenth of a millimetre
@@ -110,18 +110,14 @@ def blend_posterior(placed: np.ndarray, own: np.ndarray, lag: np.ndarray,
     (the same triangular weights)."""
     n_segments, length, n_markers, _ = placed.shape
     n_coords = n_markers * 3
-    ramp = np.minimum(np.arange(1, length + 1), np.arange(length, 0, -1)).astype(np.float64)
+    ramp = blend_weights(length)
     weight = np.zeros(n_frames)
     pair_weight = np.zeros(max(n_frames - 1, 0))
     for start in starts:
         weight[start:start + length] += ramp
         pair_weight[start:start + length - 1] += ramp[:-1]
     flat = placed.reshape(n_segments, length, n_coords)
-    mean = np.zeros((n_frames, n_coords))
-    for segment, start in zip(flat, starts):
-        mean[start:start + length] += ramp[:, None] * segment
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean /= weight[:, None]
+    mean = blend_segments(placed, starts, n_frames).reshape(n_frames, n_coords)
     covariance = np.zeros((n_frames, n_coords, n_coords))
     lag_covariance = np.zeros((max(n_frames - 1, 0), n_coords, n_coords))
     for segment, block, cross, start in zip(flat, own, lag, starts):
@@ -132,7 +128,6 @@ def blend_posterior(placed: np.ndarray, own: np.ndarray, lag: np.ndarray,
         pair = ramp[:-1] / pair_weight[start:start + length - 1]
         lag_covariance[start:start + length - 1] += pair[:, None, None] * (
             cross + spread[1:, :, None] * spread[:-1, None, :])
-    mean[weight == 0] = np.nan
     covariance[weight == 0] = np.nan
     lag_covariance[~(pair_weight > 0)] = np.nan
     return FramePosterior(mean.reshape(n_frames, n_markers, 3), covariance, lag_covariance)

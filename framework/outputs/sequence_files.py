@@ -124,6 +124,7 @@ def _posterior_summary(posterior, track: np.ndarray, truth: np.ndarray,
     """results.json ``sequences.NAME.posterior``: the kind, the mean standard deviation
     (mm), the MPJPE of the posterior's mean, and the calibration of the exported posterior
     and of the blend's own (:func:`~bayesmotion.inference.sequence_posterior.coverage`)."""
+    from bayesmotion.config.schema import SequencePosteriorKind
     from bayesmotion.inference.sequence_posterior import coverage
 
     raw, aligned = _depth_aligned_error_mm(posterior.mean, truth, view)
@@ -132,7 +133,7 @@ def _posterior_summary(posterior, track: np.ndarray, truth: np.ndarray,
         "mean_std_mm": float(np.nanmean(posterior.std) * 1000.0),
         "mean_mpjpe_mm": raw, "mean_mpjpe_sequence_aligned_mm": aligned,
         **coverage(posterior.mean, posterior.std, truth, view)}
-    if posterior.kind.value != "blended":
+    if posterior.kind is not SequencePosteriorKind.blended:
         blended = coverage(track, posterior.blended_std, truth, view)
         blended.pop("coordinates_counted")
         summary["blended"] = {"mean_std_mm": float(np.nanmean(posterior.blended_std) * 1000.0),

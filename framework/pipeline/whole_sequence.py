@@ -16,7 +16,7 @@ import numpy as np
 
 from bayesmotion.config.schema import SequencePosteriorKind, SequencesConfig
 from bayesmotion.data.clip import Clip
-from bayesmotion.inference.laplace import decode_jacobian
+from bayesmotion.inference.forms import prior_decode_jacobian
 from bayesmotion.inference.sequence_posterior import (
     blend_posterior,
     frame_blocks,
@@ -64,7 +64,7 @@ def sequence_posteriors(estimate: np.ndarray, coeffs: np.ndarray,
     step = None
     if options.posterior is SequencePosteriorKind.smoothed:
         step = step_covariance([clip.markers for clip in train_clips])
-    jacobian = decode_jacobian(prior, coeffs)
+    jacobian = prior_decode_jacobian(prior, coeffs)
     out = {}
     for name in dict.fromkeys(test.sequence.tolist()):
         rows = np.flatnonzero(test.sequence == name)

@@ -203,6 +203,12 @@ def normalize_segments(segments: np.ndarray, layout: SegmentLayout, mode: str) -
     raise ValueError(f"unknown normalisation '{mode}', expected one of {NORMALIZATIONS}")
 
 
+def blend_weights(length: int) -> np.ndarray:
+    """``(length,)``: the triangular window a segment's frames are blended with, 1 at
+    either end rising linearly to the centre."""
+    return np.minimum(np.arange(1, length + 1), np.arange(length, 0, -1)).astype(np.float64)
+
+
 def blend_segments(segment_frames: np.ndarray, starts: np.ndarray, n_frames: int) -> np.ndarray:
     """Blend overlapping segments ``(S, L, M, 3)`` starting at ``starts`` into ``(T, M, 3)``.
 
@@ -212,7 +218,7 @@ def blend_segments(segment_frames: np.ndarray, starts: np.ndarray, n_frames: int
     """
     segment_frames = np.asarray(segment_frames, dtype=np.float64)
     length = segment_frames.shape[1]
-    ramp = np.minimum(np.arange(1, length + 1), np.arange(length, 0, -1)).astype(np.float64)
+    ramp = blend_weights(length)
     total = np.zeros((n_frames,) + segment_frames.shape[2:])
     weight = np.zeros(n_frames)
     for frames, start in zip(segment_frames, starts):
