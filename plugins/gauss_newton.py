@@ -265,7 +265,8 @@ class GaussNewtonSolver(Solver):
                  "converged, %.3g s", n, found.tally["tried"], found.tally["pruned"],
                  found.iterations.sum(), failures, elapsed)
         return Solution(coeffs, {}, converged, info,
-                        segments if plan.segment_space else None)
+                        segments if plan.segment_space else None,
+                        plan.log_evidence(segments))
 
 
 @hookimpl

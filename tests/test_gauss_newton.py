@@ -187,6 +187,92 @@ def test_the_segment_prior_is_the_ppca_gaussian(fold):
     expected = np.linalg.solve(dense, rhs[..., None])[..., 0]
     np.testing.assert_allclose(prior.solve_inplace(blocks.copy(), rhs), expected, rtol=1e-7,
                                atol=1e-9 * np.abs(expected).max())
+    # The Laplace evidence's determinants: the covariance's and the curvature's (the
+    # determinant lemma) against dense ones.
+    assert prior.log_normaliser() == pytest.approx(-0.5 * np.linalg.slogdet(covariance)[1],
+                                                   rel=1e-10)
+    np.testing.assert_allclose(prior.log_det_curvature(blocks - s ** -2 * np.eye(width)),
+                               np.linalg.slogdet(dense)[1], rtol=1e-10)
+
+
+def dense_segment_problem(fold, residual_std: float, component=None):
+    """The whole-segment Gaussian of the fold's prior (or a mixture's component) and the
+    observation's design, dense: ``centre (D,)``, ``covariance (D, D)``, ``H (R, D)``."""
+    prior = fold.prior
+    mean = np.zeros(prior.n_components) if component is None else component[0]
+    spread = np.diag(prior.variances_) if component is None else component[1]
+    centre = prior.mean_ + prior.basis_ @ mean
+    covariance = prior.basis_ @ spread @ prior.basis_.T + residual_std ** 2 * np.eye(
+        fold.layout.dim)
+    return centre, covariance, fold.observation.matrix(fold.layout)
+
+
+def exact_log_evidence(fold, rows, centre, covariance, design, noise_std: float):
+    """``log int N(x; centre, covariance) exp(-|(H x - y)/sigma|^2 / 2) dx`` per segment:
+    the marginal likelihood of the observed values plus the likelihood's normaliser (the
+    energy leaves it out)."""
+    from scipy.stats import multivariate_normal
+
+    out = []
+    for row in rows:
+        seen = fold.batch.mask[row]
+        h, y = design[seen], fold.batch.values[row][seen]
+        marginal = h @ covariance @ h.T + noise_std ** 2 * np.eye(len(y))
+        out.append(multivariate_normal(h @ centre, marginal).logpdf(y)
+                   + 0.5 * len(y) * np.log(2 * np.pi * noise_std ** 2))
+    return np.array(out)
+
+
+def test_the_segment_laplace_evidence_is_exact_for_linear_gaussian_observations(fold):
+    """On markers without penalties the whole-segment posterior is Gaussian, so its
+    Laplace evidence at the minimum is the exact marginal likelihood."""
+    from bayesmotion.inference.gauss_newton import SegmentProblem
+
+    s, rows = 0.02, np.arange(3)
+    centre, covariance, design = dense_segment_problem(fold, s)
+    problem = SegmentProblem(SegmentGaussian.from_prior(fold.prior, s),
+                             ObservationTerms(fold.observation, fold.layout),
+                             fold.batch, fold.layout)
+    precision = np.linalg.inv(covariance)
+    minima = []
+    for row in rows:
+        seen = fold.batch.mask[row]
+        h, y = design[seen], fold.batch.values[row][seen]
+        curvature = precision + h.T @ h / 0.005 ** 2
+        minima.append(np.linalg.solve(curvature, precision @ centre + h.T @ y / 0.005 ** 2))
+    evidence = problem.log_evidence(np.array(minima), rows)
+    expected = exact_log_evidence(fold, rows, centre, covariance, design, 0.005)
+    np.testing.assert_allclose(evidence, expected, rtol=1e-9)
+
+
+def test_a_mixture_solved_on_whole_segments_is_weighed_by_their_exact_evidence(clips):
+    """Each component solved in the segment formulation: the weights are the exact
+    posterior weights of the whole-segment mixture ``pi_c N(y; H c_c, H Cov_c H^T + R)``
+    (the coefficients' evidence, which leaves out the residual, gives others)."""
+    from scipy.special import logsumexp
+
+    from bayesmotion.inference.mixture_components import ComponentPrior, laplace_log_weights
+
+    mixture = Fold(clips, ["walk"], 0, GmmPrior(GmmConfig(plugin="gmm", n_components=12,
+                                                          mixture_components=2)))
+    rows = np.arange(4)
+    batch = mixture.batch.select(rows)
+    s = 0.02
+    gaussian = mixture.prior.gaussian_mixture()
+    components = [ComponentPrior(mixture.prior, gaussian, c) for c in range(2)]
+    segment_solver = solver(formulation="segment", residual_std=s, tolerance=1e-12)
+    segment_solver.prepare(mixture.train.segments, mixture.layout)
+    solutions = [segment_solver.solve(c, mixture.observation, batch, mixture.layout)
+                 for c in components]
+    assert all(sol.log_evidence is not None for sol in solutions)
+    weights = laplace_log_weights(components, solutions, mixture.observation, batch,
+                                  mixture.layout)
+    exact = np.array([np.log(gaussian.weights[c]) + exact_log_evidence(
+        mixture, rows, *dense_segment_problem(mixture, s, (gaussian.means[c],
+                                                           gaussian.covariances[c])), 0.005)
+        for c in range(2)])
+    exact -= logsumexp(exact, axis=0)
+    np.testing.assert_allclose(weights, exact, rtol=1e-8, atol=1e-6)
 
 
 def test_penalty_jacobians_are_the_residuals_derivatives(fold):

@@ -151,6 +151,20 @@ class SegmentProblem:
         return (self.segment_prior.energy(theta) + terms.energy,
                 self.segment_prior.gradient(theta) + terms.gradient, terms.blocks)
 
+    def log_evidence(self, theta: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """The Laplace approximation of ``log int N(x; prior) exp(-E_data(x)) dx`` at each
+        estimate ``theta``: ``log_normaliser - E(theta) - log det H / 2`` with ``H`` the
+        Gauss-Newton curvature (the ``2 pi`` factors of the density and of the integral
+        cancel). Exact for linear Gaussian observations without penalties; what compares
+        a mixture's components when each was solved in this formulation
+        (:mod:`bayesmotion.inference.mixture_components`). The integral is over all ``D``
+        coordinates, not only the set of exact bone lengths the retraction keeps to
+        (measured on the default experiment: restricted to that set's tangent space, the
+        same component wins on every segment)."""
+        energy, _, blocks = self.linearise(theta, rows)
+        return (self.segment_prior.log_normaliser() - energy
+                - 0.5 * self.segment_prior.log_det_curvature(blocks))
+
     def step(self, gradient, curvature, damping):
         inverse_variance = 1.0 / self.segment_prior.residual_std ** 2
         damped = curvature.copy()

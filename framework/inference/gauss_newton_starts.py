@@ -66,6 +66,15 @@ class Plan:
     def to_segments(self, prior: Prior, theta: np.ndarray) -> np.ndarray:
         return theta if self.segment_space else prior.decode(theta)
 
+    def log_evidence(self, segments: np.ndarray) -> np.ndarray | None:
+        """Each segment's Laplace log evidence under the whole-segment problem
+        (:meth:`SegmentProblem.log_evidence`); None for the coefficients' (whose evidence
+        :mod:`bayesmotion.inference.mixture_components` computes itself)."""
+        if not self.segment_space:
+            return None
+        return self.problem.log_evidence(np.asarray(segments, dtype=np.float64),
+                                         np.arange(len(segments)))
+
 
 def make_plan(prior: Prior, observation: Observation, batch: ObservationBatch,
               layout: SegmentLayout, learnt: LearntConstraints | None, used: list[str],

@@ -18,6 +18,15 @@ component's exact posterior mean and ``w_c`` its exact posterior weight: the res
 the closed form's to the solver's tolerance. For a nonlinear observation, or under a
 constrained solver's constraints, ``w_c`` is the usual Laplace approximation.
 
+A solver that solved whole segments instead (bone lengths need the probabilistic PCA prior
+``N(x; c_c, Cov_c)`` of :mod:`bayesmotion.inference.segment_prior`) reports the same
+evidence for the problem it solved, ``Solution.log_evidence`` (``H_c = Cov_c^-1 + G`` with
+``G`` the data's and the penalties' curvature over the segment, the residual's energy in
+``E_c``), and ``log w_c = log pi_c + log_evidence_c``. The coefficients' formula on such
+solutions would weigh the components by a problem nobody solved: it drops the residual's
+energy and the penalties (measured on the default experiment with every constraint and
+the mixture: 197.8 mm depth-aligned by it, 190.2 mm by the segments' evidence).
+
 This module holds the per-component prior (an ordinary :class:`Prior` whose energy is one
 component's, normalised) and the combination rule, so that every solver uses the same one.
 """
@@ -169,8 +178,15 @@ def _data_hessians(prior: Prior, observation: Observation, batch: ObservationBat
 def laplace_log_weights(components: list[ComponentPrior], solutions: list[Solution],
                         observation: Observation, batch: ObservationBatch,
                         layout: SegmentLayout) -> np.ndarray:
-    """``log w_c`` per component and segment ``(C, N)``, normalised over components."""
+    """``log w_c`` per component and segment ``(C, N)``, normalised over components:
+    ``log pi_c`` plus each solution's own ``log_evidence`` where every solver reported one
+    (the problem it solved was not Eq. 7 over the coefficients: whole segments), else the
+    coefficients' Laplace evidence computed here."""
     log_weights = np.empty((len(components), len(batch)))
+    if all(s.log_evidence is not None for s in solutions):
+        for c, (component, solution) in enumerate(zip(components, solutions)):
+            log_weights[c] = np.log(component.weight_) + np.asarray(solution.log_evidence)
+        return log_weights - logsumexp(log_weights, axis=0)
     for c, (component, solution) in enumerate(zip(components, solutions)):
         segments = (solution.segments if solution.segments is not None
                     else component.decode(solution.coeffs))

@@ -89,6 +89,9 @@ class SegmentGaussian:
     c_inverse: np.ndarray
     #: ``(S_Q + s^2 I)^-1``: the precision within the span, for the energy and gradient.
     in_span: np.ndarray
+    #: ``log det (Q S_Q Q^T + s^2 I)`` and ``log det C``, for the Laplace evidence.
+    log_det_covariance: float
+    log_det_c: float
 
     @classmethod
     def from_prior(cls, prior: Prior, residual_std: float) -> "SegmentGaussian":
@@ -113,8 +116,29 @@ class SegmentGaussian:
         c = (vectors * c_values) @ vectors.T
         c_inverse = (vectors / c_values) @ vectors.T
         in_span = (vectors / (values + s2)) @ vectors.T
+        log_det = float(np.sum(np.log(values + s2)) + (q.shape[0] - q.shape[1]) * np.log(s2))
         return cls(prior.mean_ + prior.basis_ @ mu, q, c, float(residual_std), c_inverse,
-                   in_span)
+                   in_span, log_det, float(np.sum(np.log(c_values))))
+
+    def log_normaliser(self) -> float:
+        """``-log det(covariance) / 2``: the log density's constant without its
+        ``-D/2 log 2 pi`` (which a Laplace evidence's integral cancels)."""
+        return -0.5 * self.log_det_covariance
+
+    def log_det_curvature(self, blocks: np.ndarray) -> np.ndarray:
+        """``log det(s^-2 I + G - Q C Q^T)`` per row, ``G`` block diagonal given by its
+        blocks ``(N, L, b, b)``: the determinant lemma, ``log det A + log det C +
+        log det(C^-1 - Q^T A^-1 Q)`` with ``A = G + s^-2 I``, in block solves and one
+        ``K x K`` determinant (the dense ``D x D`` one would cost ``D^3`` a segment)."""
+        n, length, width, _ = blocks.shape
+        k = self.q.shape[1]
+        a = blocks + np.eye(width) / self.residual_std ** 2
+        chol = np.linalg.cholesky(a)
+        log_det_a = 2.0 * np.sum(np.log(np.diagonal(chol, axis1=2, axis2=3)), axis=(1, 2))
+        a_inv_q = np.linalg.solve(a, np.broadcast_to(self.q.reshape(length, width, k),
+                                                     (n, length, width, k)))
+        middle = self.c_inverse[None] - self.q.T @ a_inv_q.reshape(n, -1, k)
+        return log_det_a + self.log_det_c + np.linalg.slogdet(middle)[1]
 
     def _split(self, segments: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         d = np.atleast_2d(segments) - self.centre

@@ -24,6 +24,11 @@ class Solution:
     ``info``: anything else worth recording in results.json (JSON-serialisable).
     ``segments (N, D)``: the estimated segments when they are not ``prior.decode(coeffs)``
     (a constrained solver that leaves the prior's subspace to keep bone lengths exact).
+    ``log_evidence (N,)``: where the solver solved a problem other than Eq. 7 over the
+    coefficients (whole segments), the Laplace log evidence of each estimate under that
+    problem, ``log int p(x) exp(-E_data(x)) dx`` with the prior normalised (constants
+    shared by all priors on one basis may be left out): what weighs a mixture's
+    components against each other. None: computed over the coefficients.
     """
 
     coeffs: np.ndarray
@@ -31,6 +36,7 @@ class Solution:
     converged: np.ndarray | None = None
     info: dict = field(default_factory=dict)
     segments: np.ndarray | None = None
+    log_evidence: np.ndarray | None = None
 
 
 class Solver(Plugin):

@@ -496,7 +496,14 @@ class CasadiIpoptSolver(Solver):
         if not converged.all():
             log.warning("casadi_ipopt: %d of %d segment(s) did not converge",
                         n - int(converged.sum()), n)
-        return ConstrainedSolution(coeffs, {}, converged, info, segments)
+        evidence = None
+        if problem.formulation == Formulation.segment.value:
+            # The same whole-segment problem without penalties: IPOPT's answers satisfy
+            # the constraints, where the penalties are zero.
+            evidence = make_plan(prior, observation, batch, layout, self.learnt_, [],
+                                 PenaltyWeights(), float(self.config.floor_margin), True,
+                                 problem.residual_std).log_evidence(segments)
+        return ConstrainedSolution(coeffs, {}, converged, info, segments, evidence)
 
 
 def hessian_choice(setting: str, observation: Observation) -> str:
