@@ -432,3 +432,19 @@ def test_a_model_coupling_frames_is_solved_on_coefficients_and_refused_on_segmen
     assert relative(solution.coeffs, expected) < AGREEMENT
     with pytest.raises(CapabilityError, match="couples frames"):
         fold.solve(solver(formulation="segment", residual_std=0.03), model, batch)
+
+
+def test_ipopt_on_whole_segments_reports_the_same_evidence(fold):
+    """casadi_ipopt in the segment formulation reports the Laplace evidence of its answers
+    under the same problem: exact for markers without constraints."""
+    from bayesmotion.plugins.casadi_ipopt import CasadiIpoptConfig, CasadiIpoptSolver
+
+    s, rows = 0.02, np.arange(2)
+    ipopt = CasadiIpoptSolver(CasadiIpoptConfig(plugin="casadi_ipopt", constraints=[],
+                                                formulation="segment", residual_std=s,
+                                                starts=["closed_form"]))
+    ipopt.prepare(fold.train.segments, fold.layout)
+    batch = fold.batch.select(rows)
+    solution = ipopt.solve(fold.prior, fold.observation, batch, fold.layout)
+    expected = exact_log_evidence(fold, rows, *dense_segment_problem(fold, s), 0.005)
+    np.testing.assert_allclose(solution.log_evidence, expected, rtol=1e-7)

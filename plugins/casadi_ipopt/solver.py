@@ -496,14 +496,25 @@ class CasadiIpoptSolver(Solver):
         if not converged.all():
             log.warning("casadi_ipopt: %d of %d segment(s) did not converge",
                         n - int(converged.sum()), n)
-        evidence = None
-        if problem.formulation == Formulation.segment.value:
-            # The same whole-segment problem without penalties: IPOPT's answers satisfy
-            # the constraints, where the penalties are zero.
-            evidence = make_plan(prior, observation, batch, layout, self.learnt_, [],
-                                 PenaltyWeights(), float(self.config.floor_margin), True,
-                                 problem.residual_std).log_evidence(segments)
-        return ConstrainedSolution(coeffs, {}, converged, info, segments, evidence)
+        return ConstrainedSolution(coeffs, {}, converged, info, segments,
+                                   self._log_evidence(prior, observation, batch, layout,
+                                                      problem, segments))
+
+    def _log_evidence(self, prior: Prior, observation: Observation, batch: ObservationBatch,
+                      layout: SegmentLayout, problem: _Problem,
+                      segments: np.ndarray) -> np.ndarray | None:
+        """The Laplace evidence of each answer under the whole-segment problem, where that
+        was the problem (one Gaussian, frames seen one at a time), else None. Without
+        penalties: IPOPT's answers satisfy the constraints, where they are zero."""
+        if problem.formulation != Formulation.segment.value or \
+                "gaussian" not in prior.capabilities:
+            return None
+        try:
+            return make_plan(prior, observation, batch, layout, self.learnt_, [],
+                             PenaltyWeights(), float(self.config.floor_margin), True,
+                             problem.residual_std).log_evidence(segments)
+        except CapabilityError:         # an observation that couples frames
+            return None
 
 
 def hessian_choice(setting: str, observation: Observation) -> str:
