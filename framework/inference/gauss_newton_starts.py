@@ -69,11 +69,16 @@ class Plan:
     def log_evidence(self, segments: np.ndarray) -> np.ndarray | None:
         """Each segment's Laplace log evidence under the whole-segment problem
         (:meth:`SegmentProblem.log_evidence`); None for the coefficients' (whose evidence
-        :mod:`bayesmotion.inference.mixture_components` computes itself)."""
+        :mod:`bayesmotion.inference.mixture_components` computes itself); NaN for a
+        segment with no finite answer."""
         if not self.segment_space:
             return None
-        return self.problem.log_evidence(np.asarray(segments, dtype=np.float64),
-                                         np.arange(len(segments)))
+        segments = np.asarray(segments, dtype=np.float64)
+        finite = np.flatnonzero(np.all(np.isfinite(segments), axis=1))
+        evidence = np.full(len(segments), np.nan)
+        if len(finite):
+            evidence[finite] = self.problem.log_evidence(segments[finite], finite)
+        return evidence
 
 
 def make_plan(prior: Prior, observation: Observation, batch: ObservationBatch,
