@@ -119,6 +119,55 @@ def pa_mpjpe(folder: Path, sequence: str, reference: np.ndarray, names: list[str
     return float(np.linalg.norm(aligned - truth[seen], axis=-1).mean() * 1000.0)
 
 
+def _tracked(root: Path, person: str, camera: str, names: list[str], n_frames: int):
+    """One camera's track of ``person`` (as the runs choose it): the undistorted,
+    normalised image points ``(T, J, 2)`` of ``names``, their confidences and ``[R | t]``."""
+    import cv2
+
+    from bayesmotion.imaging.calibration import read_calibration
+    from bayesmotion.keypoints.formats import read_detections
+    from bayesmotion.keypoints.tracking import follow_person
+
+    calibration = read_calibration(root / "calibration.toml")[f"cam_{camera}"]
+    detections = read_detections(root / "two_people" / f"cam{camera}", "openpose", "BODY_25B",
+                                 max_frames=100_000, image_size=calibration.size)
+    choice = dict(c.split("=", 1) for c in PEOPLE[person][camera])
+    point = (None if "person_point" not in choice else
+             [float(v) for v in choice["person_point"].strip("[]").split(",")])
+    frame = int(choice["person_frame"]) if "person_frame" in choice else None
+    track = follow_person(detections, f"cam{camera}", choice["person"], point, frame=frame)
+    index = [track.layout.index(n) for n in names]
+    pixels = track.pixels[:n_frames][:, index]
+    points = np.full(pixels.shape, np.nan)
+    found = np.isfinite(pixels).all(axis=-1)
+    points[found] = cv2.undistortPoints(pixels[found].reshape(-1, 1, 2), calibration.matrix,
+                                        calibration.distortion).reshape(-1, 2)
+    projection = np.hstack([calibration.rotation, calibration.translation.reshape(3, 1)])
+    return points, track.confidence[:n_frames][:, index], projection
+
+
+def direct_triangulation(data: Path, person: str, joints: list[str], n_frames: int
+                         ) -> np.ndarray:
+    """The yardstick: each joint on each frame triangulated from every camera's tracked
+    detection (confidence >= 0.3), the confidence-weighted linear (DLT) solution, with no
+    prior: ``(T, J, 3)``, NaN where fewer than two cameras saw it."""
+    views = [_tracked(data / "pose2sim", person, camera, joints, n_frames)
+             for camera in PEOPLE[person]]
+    out = np.full((n_frames, len(joints), 3), np.nan)
+    for t in range(n_frames):
+        for j in range(len(joints)):
+            rows = []
+            for points, confidence, projection in views:
+                if confidence[t, j] >= 0.3 and np.isfinite(points[t, j]).all():
+                    x, y = points[t, j]
+                    rows += [confidence[t, j] * (x * projection[2] - projection[0]),
+                             confidence[t, j] * (y * projection[2] - projection[1])]
+            if len(rows) >= 4:
+                solution = np.linalg.svd(np.array(rows))[2][-1]
+                out[t, j] = solution[:3] / solution[3]
+    return out
+
+
 def pose2sim(data: Path) -> None:
     root = data / "pose2sim"
     base = ["experiment=keypoints_file", "keypoints.layout=BODY_25B", "keypoints.fps=60",
@@ -135,27 +184,43 @@ def pose2sim(data: Path) -> None:
             row.append(pa_mpjpe(folder, f"cam{camera}", reference, names, step))
         print(f"  {person}: " + "  ".join(f"cam{c} {v:6.1f}" for c, v in zip(cameras, row)))
     print("Fused (solver.formulation=segment), PA-MPJPE mm and the posterior's mean std")
-    for person, cameras in PEOPLE.items():
+    for noise in ("gaussian", "student_t"):
+        for person, cameras in PEOPLE.items():
+            reference, names = triangulated(data, person)
+            order = ["02", "03", "04", "01"]
+            for count in range(1, 5):
+                views = order[:count]
+                first = views[0]
+                options = [*base, "solver.formulation=segment", f"observation.noise={noise}",
+                           f"keypoints.path={root / 'two_people' / f'cam{first}'}",
+                           f"camera.name=cam_{first}",
+                           *[f"keypoints.{c}" for c in cameras[first]]]
+                for camera in views[1:]:
+                    key = f"observations.cam{camera}"
+                    options += [f"+observation@{key}=keypoints_2d",
+                                f"{key}.path={root / 'two_people' / f'cam{camera}'}",
+                                f"{key}.camera_name=cam_{camera}", f"{key}.noise={noise}",
+                                *[f"{key}.{c}" for c in cameras[camera]]]
+                results, folder, seconds = run(options)
+                std = results.get("uncertainty", {}).get(f"cam{first}", {}).get("mean_mm")
+                error = pa_mpjpe(folder, f"cam{first}", reference, names, step)
+                print(f"  noise={noise}, {person}, cameras {'+'.join(views)}: PA-MPJPE "
+                      f"{error:6.1f}, posterior std {std if std is None else round(std, 1)} "
+                      f"mm, {seconds:.1f} s", flush=True)
+    print("The yardstick: every camera's tracked detections triangulated directly (DLT), no "
+          "prior, against the reference (PA-MPJPE mm, the same 16 joints)")
+    from bayesmotion.keypoints.marker_map import KEYPOINT_MARKERS
+    from bayesmotion.plugins.pose_metrics import similarity_align
+
+    for person in PEOPLE:
         reference, names = triangulated(data, person)
-        order = ["02", "03", "04", "01"]
-        for count in range(1, 5):
-            views = order[:count]
-            first = views[0]
-            options = [*base, "solver.formulation=segment",
-                       f"keypoints.path={root / 'two_people' / f'cam{first}'}",
-                       f"camera.name=cam_{first}",
-                       *[f"keypoints.{c}" for c in cameras[first]]]
-            for camera in views[1:]:
-                key = f"observations.cam{camera}"
-                options += [f"+observation@{key}=keypoints_2d",
-                            f"{key}.path={root / 'two_people' / f'cam{camera}'}",
-                            f"{key}.camera_name=cam_{camera}",
-                            *[f"{key}.{c}" for c in cameras[camera]]]
-            results, folder, seconds = run(options)
-            std = results.get("uncertainty", {}).get(f"cam{first}", {}).get("mean_mm")
-            error = pa_mpjpe(folder, f"cam{first}", reference, names, step)
-            print(f"  {person}, cameras {'+'.join(views)}: PA-MPJPE {error:6.1f}, posterior "
-                  f"std {std if std is None else round(std, 1)} mm, {seconds:.1f} s")
+        joints = [n for n in names if n in KEYPOINT_MARKERS]
+        direct = direct_triangulation(data, person, joints, len(reference))
+        truth = reference[:, [names.index(n) for n in joints]]
+        seen = np.isfinite(direct).all(axis=(1, 2)) & np.isfinite(truth).all(axis=(1, 2))
+        aligned = similarity_align(direct[seen], truth[seen])
+        error = float(np.linalg.norm(aligned - truth[seen], axis=-1).mean() * 1000.0)
+        print(f"  {person}: {error:6.1f} ({int(seen.sum())} frames)")
 
 
 def main() -> None:

@@ -42,6 +42,7 @@ _PUBLIC = {
     "GaussianMixture": "bayesmotion.interfaces",
     "ObservationBatch": "bayesmotion.interfaces",
     "ObservationContext": "bayesmotion.interfaces",
+    "StudentT": "bayesmotion.interfaces",
     "SensorGrid": "bayesmotion.interfaces",
     "Solution": "bayesmotion.interfaces",
     "Metric": "bayesmotion.interfaces",

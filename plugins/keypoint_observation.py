@@ -21,8 +21,10 @@ camera, with ``std_px`` noise and ``missing_fraction`` of them dropped.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
+from enum import Enum
 from typing import Any, ClassVar, Optional
 
 import numpy as np
@@ -35,6 +37,7 @@ from bayesmotion import (
     PluginConfig,
     SegmentLayout,
     SegmentSet,
+    StudentT,
     hookimpl,
     number,
 )
@@ -43,12 +46,26 @@ from bayesmotion.keypoints.marker_map import KEYPOINT_MARKERS, keypoint_weights
 
 log = logging.getLogger(__name__)
 
+class KeypointNoise(str, Enum):
+    """The detector's error distribution: ``gaussian`` (independent, the paper's), or
+    ``student_t`` (heavy tails over each keypoint's two coordinates: a keypoint far off,
+    as detectors' mistakes are, costs the logarithm of its distance; iterative solvers)."""
+
+    gaussian = "gaussian"
+    student_t = "student_t"
+
+
 @dataclass
 class KeypointsConfig(PluginConfig):
     # The noise (pixels) of a keypoint detected with confidence 1 ...
     std_px: float = number(3.0, gt=0, le=1e4)
     # ... growing as confidence ** -confidence_power for less certain ones.
     confidence_power: float = number(1.0, ge=0, le=10)
+    # gaussian or student_t (heavy tails: a keypoint tens of pixels off is discounted, as
+    # a triangulation drops the views that disagree), with noise_dof degrees of freedom
+    # (small: heavier tails; large: the Gaussian).
+    noise: KeypointNoise = KeypointNoise.gaussian
+    noise_dof: float = number(3.0, gt=0, le=1e6)
     # Keypoints detected with less confidence are missing.
     min_confidence: float = number(0.3, ge=0, le=1)
     # Without detections (simulated from the truth): the fraction of keypoints dropped.
@@ -149,7 +166,9 @@ class KeypointsObservation(Observation):
                                         f"approximation (image_axes), or the observation "
                                         f"was not bound to training figures")
         scale, offset = fit_weak_perspective(axes, reference)
-        stand_in = AffineKeypointsObservation(self.config)
+        # Linear and Gaussian, as a stand-in is used (closed-form starts, bone_signs).
+        stand_in = AffineKeypointsObservation(
+            dataclasses.replace(self.config, noise=KeypointNoise.gaussian))
         stand_in.camera = _FixedAffine(scale * np.asarray(axes), offset, camera)
         stand_in.tracks, stand_in._maps = self.tracks, self._maps
         shift = np.tile(offset, batch.values.shape[1] // 2)
@@ -229,6 +248,13 @@ class KeypointsObservation(Observation):
                 pieces.append(camera.casadi_project(frame @ casadi.DM(row)))
         return casadi.vertcat(*pieces)
 
+    def residual_loss(self) -> StudentT | None:
+        """Student-t over each keypoint's two whitened pixel residuals (``noise=student_t``),
+        else None: Gaussian."""
+        if _noise(self.config) is KeypointNoise.gaussian:
+            return None
+        return StudentT(float(self.config.noise_dof), group=2)
+
     def noise_std(self, layout: SegmentLayout) -> np.ndarray:
         _, names = self._map(layout)
         return np.full(layout.n_frames * len(names) * 2, float(self.config.std_px))
@@ -290,6 +316,11 @@ class AffineKeypointsObservation(KeypointsObservation):
                                                         "gradient", "casadi"})
 
     def bind(self, context) -> None:
+        if _noise(self.config) is not KeypointNoise.gaussian:
+            raise ConfigError("observation.noise", f"observation '{self.name}' is the linear "
+                                                   f"Gaussian model (closed form); heavy-tailed "
+                                                   f"noise needs observation=keypoints_2d and "
+                                                   f"an iterative solver")
         camera = context.camera_model
         if camera is not None and "affine" not in camera.capabilities:
             raise ConfigError("camera", f"observation '{self.name}' needs an affine camera "
@@ -331,6 +362,16 @@ class _FixedAffine:
 
     def view_direction(self) -> np.ndarray:
         return self._view
+
+
+def _noise(config: KeypointsConfig) -> KeypointNoise:
+    value = config.noise
+    try:
+        return KeypointNoise(value.value if isinstance(value, Enum) else value)
+    except ValueError:
+        raise ConfigError("observation.noise", f"must be one of "
+                                               f"{', '.join(m.value for m in KeypointNoise)}, "
+                                               f"got {value!r}") from None
 
 
 @hookimpl

@@ -210,6 +210,19 @@ def test_bone_signs_is_refused_where_a_camera_sees_depth(cli):
     assert not (done.run_dir / "results.json").exists()
 
 
+def test_bone_signs_takes_the_line_of_sight_of_a_weak_perspective_camera(cli):
+    """Keypoints through a weak-perspective camera (parallel rays, as the orthographic
+    one): the run is not refused before the observation is bound to its camera, and the
+    signs chosen over the walk beat the closed form's segments (measured 101.7 against
+    138.8 mm PA-MPJPE)."""
+    done = cli(["experiment=keypoints", "camera=weak_perspective",
+                "observation=keypoints_2d_affine", "solver=closed_form",
+                "sequences.inference=bone_signs"])
+    assert done.returncode == 0, done.output
+    metrics = results(done.run_dir)["metrics"]
+    assert metrics["bayes"]["pa_mpjpe_mm"] < 0.85 * metrics["independent"]["pa_mpjpe_mm"]
+
+
 def test_a_long_clip_is_not_enumerated_frame_by_frame(clips, model, monkeypatch):
     import bayesmotion.inference.depth_signs as depth_signs
 

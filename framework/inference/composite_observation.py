@@ -26,7 +26,8 @@ class CompositeObservation(Observation):
         self.capabilities = frozenset.intersection(*(frozenset(p.capabilities) for p in parts))
         self.name = "+".join(p.name for p in parts)
 
-    def _split(self, layout: SegmentLayout) -> list[slice]:
+    def columns(self, layout: SegmentLayout) -> list[slice]:
+        """Each part's columns of the observed values, in order."""
         sizes = [len(p.noise_std(layout)) for p in self.parts]
         edges = np.cumsum([0] + sizes)
         return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
@@ -54,7 +55,7 @@ class CompositeObservation(Observation):
 
     def part_batches(self, batch: ObservationBatch, layout: SegmentLayout):
         """Each part with its columns of ``batch``."""
-        for part, columns in zip(self.parts, self._split(layout)):
+        for part, columns in zip(self.parts, self.columns(layout)):
             yield part, ObservationBatch(
                 batch.values[:, columns], batch.mask[:, columns],
                 None if batch.noise_std is None else batch.noise_std[:, columns])

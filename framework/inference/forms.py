@@ -17,7 +17,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from bayesmotion.errors import CapabilityError
-from bayesmotion.interfaces import Observation, ObservationBatch, Prior, Renderer
+from bayesmotion.interfaces import Observation, ObservationBatch, Prior, Renderer, StudentT
 from bayesmotion.segments.cutting import SegmentLayout
 
 
@@ -218,8 +218,9 @@ def observation_jacobian(observation: Observation, segments: np.ndarray,
 
 def observation_energy_gradient(observation: Observation, segments: np.ndarray,
                                 batch: ObservationBatch, layout: SegmentLayout) -> np.ndarray:
-    """``dE/dx (N, D)`` of the observation's energy ``|(f(x) - y) / sigma|^2 / 2``; for a
-    sum of models, the parts' gradients added (no stacked Jacobian of every part)."""
+    """``dE/dx (N, D)`` of the observation's energy ``|(f(x) - y) / sigma|^2 / 2`` (or of
+    its heavy-tailed ``residual_loss``); for a sum of models, the parts' gradients added
+    (no stacked Jacobian of every part)."""
     from bayesmotion.inference.composite_observation import CompositeObservation
 
     if isinstance(observation, CompositeObservation):
@@ -228,12 +229,28 @@ def observation_energy_gradient(observation: Observation, segments: np.ndarray,
     if "gradient" in observation.capabilities and "linear" not in observation.capabilities \
             and isinstance(observation, EnergyGradientObservation):
         return observation.energy_gradient(segments, batch, layout)
-    scaled = observation.weighted_residuals(segments, batch, layout) / \
-        observation.batch_noise_std(batch, layout)
+    scaled = observation.weighted_residuals(segments, batch, layout)
+    loss = observation.residual_loss()
+    if loss is not None:
+        scaled = loss.weights(scaled) * scaled
+    scaled = scaled / observation.batch_noise_std(batch, layout)
     jacobian = observation_jacobian(observation, segments, layout)
     if jacobian.ndim == 2:
         return scaled @ jacobian
     return np.einsum("nr,nrd->nd", scaled, jacobian)
+
+
+def loss_columns(observation: Observation, layout: SegmentLayout
+                 ) -> list[tuple[slice, StudentT | None]]:
+    """Each stretch of the observed values with its model's likelihood tails
+    (:meth:`Observation.residual_loss`; None: Gaussian): one stretch, or one per part of a
+    sum of models. For code that builds the data's energy itself (a symbolic solver)."""
+    from bayesmotion.inference.composite_observation import CompositeObservation
+
+    if isinstance(observation, CompositeObservation):
+        return [(columns, part.residual_loss())
+                for part, columns in zip(observation.parts, observation.columns(layout))]
+    return [(slice(0, len(observation.noise_std(layout))), observation.residual_loss())]
 
 
 def has_linear_form(observation: Observation) -> bool:

@@ -72,6 +72,20 @@ def _sum(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
     return a
 
 
+def _loss_terms(observation: Observation, whitened: np.ndarray, batch: ObservationBatch,
+                sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The energy ``(N,)``, the whitened residuals as the gradient uses them ``(N, R)`` and
+    the curvature's weights ``(N, R)``: ``|r|^2 / 2``, ``r`` and ``1 / sigma^2`` for
+    Gaussian noise; for a heavy-tailed :meth:`Observation.residual_loss`, its ``rho``,
+    ``w r`` and ``w / sigma^2`` (iteratively reweighted least squares)."""
+    loss = observation.residual_loss()
+    weights = np.where(batch.mask, sigma ** -2.0, 0.0)
+    if loss is None:
+        return 0.5 * np.sum(whitened ** 2, axis=1), whitened, weights
+    robust = loss.weights(whitened)
+    return loss.energy(whitened), robust * whitened, robust * weights
+
+
 def frame_of_rows(matrix: np.ndarray, layout: SegmentLayout) -> np.ndarray | None:
     """For a Jacobian ``(R, D)``: the frame each row depends on (-1 for a row of zeros), or
     None when some row depends on more than one frame."""
@@ -126,8 +140,7 @@ class ObservationTerms:
             predicted = segments @ self.matrix.T
             residual = np.where(batch.mask, (predicted - np.where(batch.mask, batch.values, 0))
                                 / sigma, 0.0)
-            weights = np.where(batch.mask, sigma ** -2.0, 0.0)
-            energy = 0.5 * np.sum(residual ** 2, axis=1)
+            energy, residual, weights = _loss_terms(observation, residual, batch, sigma)
             gradient = (residual / sigma) @ self.matrix
             if self.linear_blocks is None:
                 jacobian = np.sqrt(weights)[:, :, None] * self.matrix[None]
@@ -140,18 +153,19 @@ class ObservationTerms:
         if isinstance(observation, FrameJacobianObservation):
             frame_jac = observation.frame_jacobians(segments, layout)     # (N, L, S, M3)
             residual = observation.weighted_residuals(segments, batch, layout)
-            energy = 0.5 * np.sum(residual ** 2, axis=1)
+            energy, residual, weights = _loss_terms(observation, residual, batch, sigma)
             per_row = (residual / sigma).reshape(n, layout.n_frames, -1)
-            weights = np.where(batch.mask, sigma ** -2.0, 0.0).reshape(n, layout.n_frames, -1)
+            weights = weights.reshape(n, layout.n_frames, -1)
             gradient = np.einsum("nls,nlsd->nld", per_row, frame_jac).reshape(n, layout.dim)
             blocks = np.swapaxes(frame_jac * weights[..., None], 2, 3) @ frame_jac
             return Terms(energy, gradient, blocks)
         jacobian = np.asarray(observation_jacobian(observation, segments, layout))
         jacobian = np.broadcast_to(jacobian, (n,) + jacobian.shape[-2:])
         residual = observation.weighted_residuals(segments, batch, layout)
-        energy = 0.5 * np.sum(residual ** 2, axis=1)
-        weighted = np.where(batch.mask, 1.0 / sigma, 0.0)[:, :, None] * jacobian
-        gradient = np.einsum("nr,nrd->nd", residual, weighted)
+        energy, residual, weights = _loss_terms(observation, residual, batch, sigma)
+        gradient = np.einsum("nr,nrd->nd", np.where(batch.mask, residual / sigma, 0.0),
+                             jacobian)
+        weighted = np.sqrt(weights)[:, :, None] * jacobian
         by_frame = weighted.reshape(n, -1, layout.n_frames, m3)
         if np.any((np.abs(by_frame).sum(axis=3) > 0).sum(axis=2) > 1):     # a row spans frames
             return Terms(energy, gradient, None, weighted)

@@ -42,7 +42,7 @@ import scipy.linalg
 from scipy.special import logsumexp
 
 from bayesmotion.errors import ConfigError
-from bayesmotion.inference.forms import observation_jacobian
+from bayesmotion.inference.forms import loss_columns, observation_jacobian
 from bayesmotion.interfaces import GaussianMixture, Observation, ObservationBatch, Prior
 from bayesmotion.interfaces.solver import Solution
 from bayesmotion.segments.cutting import SegmentLayout
@@ -172,6 +172,17 @@ def _data_hessians(prior: Prior, observation: Observation, batch: ObservationBat
         return None
     noise = observation.batch_noise_std(batch, layout)
     weights = np.where(batch.mask, 1.0 / noise ** 2, 0.0)
+    losses = loss_columns(observation, layout)
+    if any(loss is not None for _, loss in losses):
+        # Heavy-tailed noise: each value's reweighting at the solution (as Gauss-Newton's).
+        reweighting = np.ones_like(weights)
+        predicted = observation.predict(prior.decode(coeffs), layout)
+        residual = np.where(batch.mask, (predicted - np.where(batch.mask, batch.values, 0.0))
+                            / noise, 0.0)
+        for columns, loss in losses:
+            reweighting[:, columns] = (1.0 if loss is None
+                                       else loss.weights(residual[:, columns]))
+        weights = weights * reweighting
     return np.einsum("nrk,nr,nrl->nkl", designs, weights, designs)
 
 

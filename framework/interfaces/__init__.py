@@ -7,6 +7,7 @@ from bayesmotion.interfaces.metric import Metric, MetricContext, joint_distance,
 from bayesmotion.interfaces.observation import Observation, ObservationBatch, ObservationContext
 from bayesmotion.interfaces.prior import GaussianMixture, Prior
 from bayesmotion.interfaces.renderer import Renderer, SensorGrid
+from bayesmotion.interfaces.residual_loss import StudentT
 from bayesmotion.interfaces.solver import Solution, Solver
 from bayesmotion.interfaces.source import Source
 
@@ -35,4 +36,5 @@ __all__ = ["CONFIG_GROUPS", "KINDS", "Camera", "Exporter", "FigureReference",
            "GaussianMixture", "MarkerTrack", "Metric",
            "MetricContext", "Observation", "ObservationBatch", "ObservationContext", "Plugin",
            "PluginConfig", "Prior", "Renderer", "SensorGrid", "Solution", "Solver", "Source",
+           "StudentT",
            "joint_distance", "segment_distance"]

@@ -10,6 +10,7 @@ import numpy as np
 
 from bayesmotion.errors import ObservationError
 from bayesmotion.interfaces.base import Plugin
+from bayesmotion.interfaces.residual_loss import StudentT
 from bayesmotion.segments.cutting import SegmentLayout, SegmentSet
 
 
@@ -173,7 +174,19 @@ class Observation(Plugin):
         residual = self.predict(segments, layout) - np.where(batch.mask, batch.values, 0.0)
         return np.where(batch.mask, residual / self.batch_noise_std(batch, layout), 0.0)
 
+    def residual_loss(self) -> StudentT | None:
+        """The likelihood's tails: None for Gaussian noise (the paper's), or a
+        :class:`~bayesmotion.interfaces.residual_loss.StudentT` over groups of whitened
+        residuals, which every solver that takes Gauss-Newton terms (and :meth:`energy`)
+        honours; a solver that cannot (the closed form) refuses such a model."""
+        return None
+
     def energy(self, segments: np.ndarray, batch: ObservationBatch,
                layout: SegmentLayout) -> np.ndarray:
-        """Negative log likelihood up to a constant, per segment: ``|(f(x) - y)/sigma|^2 / 2``."""
-        return 0.5 * np.sum(self.weighted_residuals(segments, batch, layout) ** 2, axis=1)
+        """Negative log likelihood up to a constant, per segment: ``|(f(x) - y)/sigma|^2 / 2``
+        for Gaussian noise, the summed ``rho`` of :meth:`residual_loss` otherwise."""
+        whitened = self.weighted_residuals(segments, batch, layout)
+        loss = self.residual_loss()
+        if loss is not None:
+            return loss.energy(whitened)
+        return 0.5 * np.sum(whitened ** 2, axis=1)

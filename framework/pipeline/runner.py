@@ -77,7 +77,7 @@ def _run_folds(cfg: ExperimentConfig, registry: PluginRegistry, started: float,
     check_exporters(exporters, bool(cfg.outputs.figure_fit))
     check_run_options(cfg, plugins, registry)
     models = fold_models(cfg, plugins, registry)
-    check_sequence_inference(cfg.sequences, models.observation)
+    check_sequence_inference(cfg.sequences, models.observation, models.camera_model)
 
     tick = time.perf_counter()
     inputs = load_inputs(cfg, plugins, registry, models.observes_images,

@@ -29,7 +29,7 @@ from bayesmotion.inference.depth_signs import (
     sign_agreement,
 )
 from bayesmotion.inference.forms import has_linear_form, linear_form
-from bayesmotion.interfaces import Observation, ObservationBatch
+from bayesmotion.interfaces import Camera, Observation, ObservationBatch
 from bayesmotion.segments.cutting import SegmentSet
 from bayesmotion.segments.sequences import assemble_sequence
 
@@ -73,11 +73,19 @@ class SequenceSigns:
                                         else self.agreement_after[1])}
 
 
-def check_sequence_inference(options: SequencesConfig, observation: Observation) -> None:
-    """Refuse, before any work, what ``bone_signs`` cannot do with this observation."""
+def check_sequence_inference(options: SequencesConfig, observation: Observation,
+                             camera: Camera | None = None) -> None:
+    """Refuse, before any work, what ``bone_signs`` cannot do with this observation.
+
+    An observation that projects through the experiment's ``camera`` knows its line of
+    sight only once bound to it (each fold); before that, an affine camera's own line of
+    sight answers for it (weak perspective projects along parallel rays too)."""
     if options.inference is SequenceInference.independent:
         return
-    if observation.view_direction() is None or observation.unseen_offset() is None:
+    view, offset = observation.view_direction(), observation.unseen_offset()
+    if view is None and camera is not None and "affine" in camera.capabilities:
+        view = offset = camera.view_direction()
+    if view is None or offset is None:
         raise ConfigError("sequences.inference",
                           f"bone_signs needs a line of sight along which one view leaves "
                           f"each bone's depth sign open (a camera projecting "

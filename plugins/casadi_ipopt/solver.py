@@ -58,7 +58,11 @@ import numpy as np
 
 from bayesmotion.config.checks import items, number
 from bayesmotion.errors import CapabilityError, ConfigError
-from bayesmotion.inference.forms import observation_casadi_predict, prior_casadi_energy
+from bayesmotion.inference.forms import (
+    loss_columns,
+    observation_casadi_predict,
+    prior_casadi_energy,
+)
 from bayesmotion.inference.gauss_newton import Options
 from bayesmotion.inference.gauss_newton_starts import START_KINDS as GAUSS_NEWTON_STARTS
 from bayesmotion.inference.gauss_newton_starts import make_plan, solve_from_starts
@@ -388,6 +392,13 @@ class CasadiIpoptSolver(Solver):
         (per mixture component, then Laplace-weighted, for a mixture prior)."""
         self._check_config()
         batch.validate()
+        heavy = [loss for _, loss in loss_columns(observation, layout) if loss is not None]
+        if heavy:
+            # Measured: IPOPT stops with Error_In_Step_Computation on the Student-t energy
+            # (indefinite beyond s = dof), even from Gauss-Newton's minimum.
+            raise CapabilityError(f"casadi_ipopt minimises Gaussian observation energies; "
+                                  f"observation '{observation.name}' has heavy-tailed noise "
+                                  f"(Student-t): use solver=gauss_newton or solver=scipy")
         return solve_with_mixture(lambda p: self._solve(p, observation, batch, layout),
                                   self.config.mixture, prior, observation, batch, layout)
 
