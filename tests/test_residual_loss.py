@@ -207,3 +207,22 @@ def test_a_mixtures_laplace_weights_use_the_reweighted_curvature(walk):
     weights = StudentT(DOF, 2).weights(whitened)[0] / 2.0 ** 2
     design = model.jacobian(prior.decode(coeffs), test.layout)[0] @ prior.basis_
     np.testing.assert_allclose(hessian, design.T @ (weights[:, None] * design), rtol=1e-10)
+
+
+def test_the_closed_form_refuses_a_linear_model_with_heavy_tails(walk):
+    """A third party's linear observation with Student-t noise: the closed form, whose
+    posterior is Gaussian noise's, says so instead of ignoring the tails."""
+    from bayesmotion.errors import CapabilityError
+    from bayesmotion.plugins.closed_form import ClosedFormConfig, ClosedFormSolver
+    from bayesmotion.plugins.orthographic import OrthographicConfig, OrthographicObservation
+
+    class HeavyTailedMarkers(OrthographicObservation):
+        def residual_loss(self):
+            return StudentT(DOF, group=2)
+
+    _, test, prior, _ = walk
+    model = HeavyTailedMarkers(OrthographicConfig(plugin="orthographic"))
+    batch = model.simulate(test.segments, test.layout, np.random.default_rng(4))
+    with pytest.raises(CapabilityError, match="heavy-tailed.*solver=gauss_newton"):
+        ClosedFormSolver(ClosedFormConfig(plugin="closed_form")).solve(prior, model, batch,
+                                                                       test.layout)

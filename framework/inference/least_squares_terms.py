@@ -2,7 +2,8 @@
 
 An observation's energy ``|(f(x) - y) / sigma|^2 / 2`` has the gradient ``J^T W r`` and the
 Gauss-Newton curvature ``J^T W J`` (``J = df/dx``, ``W`` the observed values' inverse noise
-variances, ``r = f(x) - y``). Every built-in model sees each frame on its own (a marker
+variances, ``r = f(x) - y``); with heavy-tailed noise (``Observation.residual_loss``) the
+energy is its ``rho`` and ``W`` carries each value's weight ``w`` as well. Every built-in model sees each frame on its own (a marker
 coordinate, a spring, an edge sensor depends on the markers of one frame), so ``J^T W J``
 is block diagonal, one ``M * 3`` square block per frame: a solver can then work on whole
 segments (``D`` unknowns) with block solves instead of ``D x D`` ones, and on coefficients

@@ -178,7 +178,8 @@ class Observation(Plugin):
         """The likelihood's tails: None for Gaussian noise (the paper's), or a
         :class:`~bayesmotion.interfaces.residual_loss.StudentT` over groups of whitened
         residuals, which every solver that takes Gauss-Newton terms (and :meth:`energy`)
-        honours; a solver that cannot (the closed form) refuses such a model."""
+        honours; a solver that cannot (a closed form, a symbolic objective of squares)
+        refuses such a model."""
         return None
 
     def energy(self, segments: np.ndarray, batch: ObservationBatch,
