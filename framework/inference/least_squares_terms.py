@@ -3,11 +3,12 @@
 An observation's energy ``|(f(x) - y) / sigma|^2 / 2`` has the gradient ``J^T W r`` and the
 Gauss-Newton curvature ``J^T W J`` (``J = df/dx``, ``W`` the observed values' inverse noise
 variances, ``r = f(x) - y``); with heavy-tailed noise (``Observation.residual_loss``) the
-energy is its ``rho`` and ``W`` carries each value's weight ``w`` as well. Every built-in model sees each frame on its own (a marker
-coordinate, a spring, an edge sensor depends on the markers of one frame), so ``J^T W J``
-is block diagonal, one ``M * 3`` square block per frame: a solver can then work on whole
-segments (``D`` unknowns) with block solves instead of ``D x D`` ones, and on coefficients
-with ``U_f^T G_f U_f`` summed over frames instead of forming the ``R x D`` Jacobian.
+energy is its ``rho`` and ``W`` carries each value's weight ``w`` as well. Every built-in
+model sees each frame on its own (a marker coordinate, a spring, an edge sensor depends on
+the markers of one frame), so ``J^T W J`` is block diagonal, one ``M * 3`` square block per
+frame: a solver can then work on whole segments (``D`` unknowns) with block solves instead
+of ``D x D`` ones, and on coefficients with ``U_f^T G_f U_f`` summed over frames instead of
+forming the ``R x D`` Jacobian.
 
 :class:`ObservationTerms` finds out once per model and layout how to get those blocks: the
 matrix of a linear model split by frame, the model's own frame blocks
