@@ -16,9 +16,10 @@ coordinates, so the loss does not depend on the image's axes) with ``s = |r|^2``
 
 Its gradient is ``w J^T r`` with the weight ``w = 2 rho'(s) = (nu + g) / (nu + s)``: the
 Gaussian's gradient with every group reweighted, so a Gauss-Newton solver takes
-``J^T w W J`` as its curvature (iteratively reweighted least squares; the dropped term
-is negative only beyond ``s = nu``, where the group is already discounted) and checks its
-steps on the exact ``rho``.
+``J^T w W J`` as its curvature (iteratively reweighted least squares; the term dropped,
+``4 rho''(s) (J^T r)(J^T r)^T``, is negative semidefinite and would make the curvature
+indefinite beyond ``s = nu``, where the group is already discounted) and checks its steps
+on the exact ``rho``.
 """
 
 from __future__ import annotations
