@@ -240,6 +240,8 @@ class GaussNewtonSolver(Solver):
         won = [row[0] for row in found.start]
         info = {
             "formulation": "segment" if plan.segment_space else "coefficients",
+            "residual_std_m": (float(plan.problem.segment_prior.residual_std)
+                               if plan.segment_space else None),
             "constraints": plan.used,
             "constraints_skipped": dict(self.skipped_),
             "starts_tried": int(found.tally["tried"]),

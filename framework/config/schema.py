@@ -166,6 +166,16 @@ class SequenceInference(str, Enum):
     bone_signs = "bone_signs"
 
 
+class MixtureChoice(str, Enum):
+    """Where a mixture prior solved component by component on whole segments takes each
+    segment's component from: ``along_sequence``, jointly over the sequence, overlapping
+    segments agreeing on their shared frames (bayesmotion.inference.component_chain), or
+    ``per_segment``, each segment's heaviest."""
+
+    along_sequence = "along_sequence"
+    per_segment = "per_segment"
+
+
 class SequencePosteriorKind(str, Enum):
     """Which whole-sequence posterior the blended tracks carry
     (bayesmotion.inference.sequence_posterior): ``none``; ``blended``, each frame the
@@ -180,6 +190,9 @@ class SequencePosteriorKind(str, Enum):
 @dataclass
 class SequencesConfig:
     inference: SequenceInference = SequenceInference.independent
+    # A mixture prior solved on whole segments (bone lengths): each segment's component
+    # chosen along its sequence (along_sequence) or by its own evidence (per_segment).
+    mixture: MixtureChoice = MixtureChoice.along_sequence
     # The posterior every blended track is exported with (sequences/NAME.npz
     # posterior_std; results.json sequences.NAME.posterior), where the segments have one.
     posterior: SequencePosteriorKind = SequencePosteriorKind.blended

@@ -25,7 +25,10 @@ evidence for the problem it solved, ``Solution.log_evidence`` (``H_c = Cov_c^-1 
 ``E_c``), and ``log w_c = log pi_c + log_evidence_c``. The coefficients' formula on such
 solutions would weigh the components by a problem nobody solved: it drops the residual's
 energy and the penalties (measured on the default experiment with every constraint and
-the mixture: 197.8 mm depth-aligned by it, 190.2 mm by the segments' evidence).
+the mixture: 197.8 mm depth-aligned by it, 190.2 mm by the segments' evidence). Such a
+solve also returns every component's answer (``Solution.components``), from which the
+pipeline chooses each segment's component along its sequence
+(:mod:`bayesmotion.inference.component_chain`: 180.1 mm).
 
 This module holds the per-component prior (an ordinary :class:`Prior` whose energy is one
 component's, normalised) and the combination rule, so that every solver uses the same one.
@@ -44,7 +47,7 @@ from scipy.special import logsumexp
 from bayesmotion.errors import ConfigError
 from bayesmotion.inference.forms import loss_columns, observation_jacobian
 from bayesmotion.interfaces import GaussianMixture, Observation, ObservationBatch, Prior
-from bayesmotion.interfaces.solver import Solution
+from bayesmotion.interfaces.solver import ComponentAnswers, Solution
 from bayesmotion.segments.cutting import SegmentLayout
 
 log = logging.getLogger(__name__)
@@ -228,7 +231,8 @@ def solve_by_component(solve_one: Callable[[Prior], Solution], prior: Prior,
         log.debug("mixture component %d of %d (weight %.3f)", c + 1, len(components),
                   component.weight_)
         solutions.append(solve_one(component))
-    weights = np.exp(laplace_log_weights(components, solutions, observation, batch, layout))
+    log_weights = laplace_log_weights(components, solutions, observation, batch, layout)
+    weights = np.exp(log_weights)
     rows = np.arange(len(batch))
     heaviest = np.argmax(weights, axis=0)
     coeffs = np.stack([s.coeffs for s in solutions])                   # (C, N, K)
@@ -237,12 +241,17 @@ def solve_by_component(solve_one: Callable[[Prior], Solution], prior: Prior,
     map_coeffs = coeffs[heaviest, rows]
     mean_coeffs = np.einsum("cn,cnk->nk", weights, coeffs)
     mmse = mixture_estimate(prior) == "mmse"
-    segments = None
+    segments = answers = None
     if any(s.segments is not None for s in solutions):
         stacked = np.stack([s.segments if s.segments is not None
                             else prior.decode(s.coeffs) for s in solutions])
         segments = (np.einsum("cn,cnd->nd", weights, stacked) if mmse
                     else stacked[heaviest, rows])
+        residual_std = solutions[0].info.get("residual_std_m")
+        if not mmse and isinstance(residual_std, float) and \
+                all(s.log_evidence is not None for s in solutions):
+            # Solved on whole segments: every answer, to be chosen along the sequence.
+            answers = ComponentAnswers(stacked, coeffs, log_weights, residual_std)
     info = {
         "mixture": "components",
         "mixture_estimate": "mmse" if mmse else "map",
@@ -262,7 +271,7 @@ def solve_by_component(solve_one: Callable[[Prior], Solution], prior: Prior,
                     {"heaviest_component" if mmse else "mixture_mean":
                      map_coeffs if mmse else mean_coeffs},
                     converged.all(axis=0) if mmse else converged[heaviest, rows],
-                    info, segments)
+                    info, segments, components=answers)
 
 
 def solve_with_mixture(solve_one: Callable[[Prior], Solution], mixture_strategy: object,

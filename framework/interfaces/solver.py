@@ -29,6 +29,8 @@ class Solution:
     problem, ``log int p(x) exp(-E_data(x)) dx`` with the prior normalised (constants
     shared by all priors on one basis may be left out): what weighs a mixture's
     components against each other. None: computed over the coefficients.
+    ``components``: with a mixture prior solved component by component on whole segments,
+    every component's answer (:class:`ComponentAnswers`); None otherwise.
     """
 
     coeffs: np.ndarray
@@ -37,6 +39,25 @@ class Solution:
     info: dict = field(default_factory=dict)
     segments: np.ndarray | None = None
     log_evidence: np.ndarray | None = None
+    components: ComponentAnswers | None = None
+
+
+@dataclass(frozen=True)
+class ComponentAnswers:
+    """A mixture prior's answer per component, from a solve on whole segments, so that the
+    pipeline can choose each segment's component along its sequence
+    (:mod:`bayesmotion.inference.component_chain`) rather than segment by segment.
+
+    ``segments (C, N, D)`` and ``coeffs (C, N, K)``: each component's estimate;
+    ``log_weights (C, N)``: each segment's posterior log weights, normalised over the
+    components; ``residual_std``: ``s`` of the probabilistic PCA prior the segments were
+    solved under, each segment's coordinates off the prior's subspace being ``N(0, s^2)``.
+    """
+
+    segments: np.ndarray
+    coeffs: np.ndarray
+    log_weights: np.ndarray
+    residual_std: float
 
 
 class Solver(Plugin):

@@ -7,6 +7,7 @@ than found in the metrics.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import time
@@ -15,10 +16,16 @@ from typing import Callable
 
 import numpy as np
 
-from bayesmotion.config.schema import ExperimentConfig, SegmentsConfig, SequenceInference
+from bayesmotion.config.schema import (
+    ExperimentConfig,
+    MixtureChoice,
+    SegmentsConfig,
+    SequenceInference,
+)
 from bayesmotion.data.clip import Clip
 from bayesmotion.errors import CapabilityError, ConfigError, NumericalError, ObservationError
 from bayesmotion.finite import check_array, nonfinite_rows
+from bayesmotion.inference.component_chain import choose_along_sequences
 from bayesmotion.inference.composite_observation import CompositeObservation
 from bayesmotion.interfaces import (
     Camera,
@@ -103,6 +110,11 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
     solver = models.solver
     solution = solver.solve(prior, observation, batch, layout)
     check_solution(solution, test, batch, prior.n_components, f"solver '{solver.name}'")
+    if solution.components is not None and \
+            cfg.sequences.mixture is MixtureChoice.along_sequence:
+        solution = components_along_sequences(solution, test, observation.unseen_offset())
+        check_solution(solution, test, batch, prior.n_components,
+                       f"solver '{solver.name}' (components along the sequences)")
     extra = {}
     for label, (part, columns) in models.reduced.items():
         part.bind(context)
@@ -192,6 +204,25 @@ def fold_context(fold: Fold, models: FoldModels, inputs: Inputs, cfg: Experiment
         read_keypoints=functools.partial(view_tracks, cfg.keypoints, float(cfg.fps),
                                          {name: track.n_frames for name, track in
                                           tracks.items()}))
+
+
+def components_along_sequences(solution: Solution, test: SegmentSet,
+                               offset_direction: np.ndarray | None) -> Solution:
+    """The solution with each segment's mixture component chosen along its sequence
+    (:func:`bayesmotion.inference.component_chain.choose_along_sequences`); results.json
+    says which segments changed from their own heaviest component."""
+    answers = solution.components
+    choice = choose_along_sequences(answers, test.sequence, test.start, test.layout,
+                                    offset_direction)
+    rows = np.arange(len(choice))
+    own = np.argmax(answers.log_weights, axis=0)
+    info = dict(solution.info, mixture_choice={
+        "along_sequence": True, "component_per_segment": choice.tolist(),
+        "changed_from_heaviest": int(np.sum(choice != own))})
+    log.info("mixture components chosen along the sequences: %d of %d segment(s) changed",
+             int(np.sum(choice != own)), len(choice))
+    return dataclasses.replace(solution, coeffs=answers.coeffs[choice, rows],
+                               segments=answers.segments[choice, rows], info=info)
 
 
 def _estimates(prior: Prior, solution: Solution, extra: dict[str, Solution]
