@@ -45,6 +45,7 @@ _PUBLIC = {
     "StudentT": "bayesmotion.interfaces",
     "SensorGrid": "bayesmotion.interfaces",
     "Solution": "bayesmotion.interfaces",
+    "ComponentAnswers": "bayesmotion.interfaces",
     "Metric": "bayesmotion.interfaces",
     "MetricContext": "bayesmotion.interfaces",
     "segment_distance": "bayesmotion.interfaces",

@@ -8,7 +8,7 @@ from bayesmotion.interfaces.observation import Observation, ObservationBatch, Ob
 from bayesmotion.interfaces.prior import GaussianMixture, Prior
 from bayesmotion.interfaces.renderer import Renderer, SensorGrid
 from bayesmotion.interfaces.residual_loss import StudentT
-from bayesmotion.interfaces.solver import Solution, Solver
+from bayesmotion.interfaces.solver import ComponentAnswers, Solution, Solver
 from bayesmotion.interfaces.source import Source
 
 KINDS: dict[str, type[Plugin]] = {
@@ -32,7 +32,7 @@ CONFIG_GROUPS: dict[str, str] = {
     "recording_camera": "camera",
 }
 
-__all__ = ["CONFIG_GROUPS", "KINDS", "Camera", "Exporter", "FigureReference",
+__all__ = ["CONFIG_GROUPS", "KINDS", "Camera", "ComponentAnswers", "Exporter", "FigureReference",
            "GaussianMixture", "MarkerTrack", "Metric",
            "MetricContext", "Observation", "ObservationBatch", "ObservationContext", "Plugin",
            "PluginConfig", "Prior", "Renderer", "SensorGrid", "Solution", "Solver", "Source",
