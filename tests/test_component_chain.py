@@ -126,6 +126,30 @@ def test_bad_answers_are_refused():
                                np.array(["c"] * 5), np.arange(5), LAYOUT, VIEW)
 
 
+def test_the_solution_takes_the_chosen_answers_and_their_convergence():
+    from bayesmotion.interfaces import Solution
+    from bayesmotion.pipeline.fold_step import components_along_sequences
+    from bayesmotion.segments.cutting import SegmentSet
+
+    rng = np.random.default_rng(6)
+    answers = _answers(rng)
+    answers = ComponentAnswers(answers.segments, answers.coeffs, answers.log_weights,
+                               answers.residual_std, rng.random((3, 5)) > 0.5)
+    starts = np.array([0, 2, 4, 5, 9])
+    own = np.argmax(answers.log_weights, axis=0)
+    rows = np.arange(5)
+    solution = Solution(answers.coeffs[own, rows], {}, answers.converged[own, rows], {"a": 1},
+                        answers.segments[own, rows], components=answers)
+    test = SegmentSet(np.zeros((5, LAYOUT.dim)), np.array(["clip"] * 5), starts, LAYOUT)
+    chosen = components_along_sequences(solution, test, VIEW)
+    choice = choose_along_sequences(answers, test.sequence, starts, LAYOUT, VIEW)
+    np.testing.assert_array_equal(chosen.segments, answers.segments[choice, rows])
+    np.testing.assert_array_equal(chosen.coeffs, answers.coeffs[choice, rows])
+    np.testing.assert_array_equal(chosen.converged, answers.converged[choice, rows])
+    assert chosen.info["a"] == 1
+    assert chosen.info["mixture_choice"]["changed_from_heaviest"] == int(np.sum(choice != own))
+
+
 @pytest.mark.slow
 def test_a_run_reports_the_components_chosen_along_its_sequences(cli):
     """The mixture on whole segments (bone lengths): results.json says which component each

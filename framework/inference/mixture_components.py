@@ -251,7 +251,7 @@ def solve_by_component(solve_one: Callable[[Prior], Solution], prior: Prior,
         if not mmse and isinstance(residual_std, float) and \
                 all(s.log_evidence is not None for s in solutions):
             # Solved on whole segments: every answer, to be chosen along the sequence.
-            answers = ComponentAnswers(stacked, coeffs, log_weights, residual_std)
+            answers = ComponentAnswers(stacked, coeffs, log_weights, residual_std, converged)
     info = {
         "mixture": "components",
         "mixture_estimate": "mmse" if mmse else "map",

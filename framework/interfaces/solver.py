@@ -51,13 +51,15 @@ class ComponentAnswers:
     ``segments (C, N, D)`` and ``coeffs (C, N, K)``: each component's estimate;
     ``log_weights (C, N)``: each segment's posterior log weights, normalised over the
     components; ``residual_std``: ``s`` of the probabilistic PCA prior the segments were
-    solved under, each segment's coordinates off the prior's subspace being ``N(0, s^2)``.
+    solved under, each segment's coordinates off the prior's subspace being ``N(0, s^2)``;
+    ``converged (C, N)``: whether each answer reached the solver's tolerance (None: all).
     """
 
     segments: np.ndarray
     coeffs: np.ndarray
     log_weights: np.ndarray
     residual_std: float
+    converged: np.ndarray | None = None
 
 
 class Solver(Plugin):

@@ -221,8 +221,11 @@ def components_along_sequences(solution: Solution, test: SegmentSet,
         "changed_from_heaviest": int(np.sum(choice != own))})
     log.info("mixture components chosen along the sequences: %d of %d segment(s) changed",
              int(np.sum(choice != own)), len(choice))
+    converged = (solution.converged if answers.converged is None
+                 else answers.converged[choice, rows])
     return dataclasses.replace(solution, coeffs=answers.coeffs[choice, rows],
-                               segments=answers.segments[choice, rows], info=info)
+                               segments=answers.segments[choice, rows], converged=converged,
+                               info=info)
 
 
 def _estimates(prior: Prior, solution: Solution, extra: dict[str, Solution]
