@@ -56,6 +56,7 @@ _PUBLIC = {
     # Config fields with declared bounds.
     "number": "bayesmotion.config.checks",
     "items": "bayesmotion.config.checks",
+    "option": "bayesmotion.config.checks",
     # Data.
     "Clip": "bayesmotion.data.clip",
     "MarkerSet": "bayesmotion.data.marker_selection",

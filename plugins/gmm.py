@@ -35,7 +35,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 from enum import Enum
-from typing import Any, ClassVar, Optional
+from typing import ClassVar, Optional
 
 import numpy as np
 from scipy.linalg import solve_triangular
@@ -49,6 +49,7 @@ from bayesmotion import (
     Prior,
     hookimpl,
     number,
+    option,
 )
 from bayesmotion.inference.free_position import centred, translation_modes
 
@@ -105,15 +106,6 @@ class GmmConfig(PluginConfig):
     translation_std: Optional[float] = number(None, gt=0, le=1e4)
 
 
-def _enum(enum: type[Enum], value: Any, key: str) -> Enum:
-    """Accept an Enum member or its string value (configs built in Python, not by Hydra)."""
-    try:
-        return enum(value.value if isinstance(value, Enum) else value)
-    except ValueError:
-        choices = ", ".join(m.value for m in enum)
-        raise ConfigError(key, f"must be one of {choices}, got {value!r}") from None
-
-
 class GmmPrior(Prior):
     """Gaussian mixture prior over the coefficients of a PCA basis of motion segments.
 
@@ -137,8 +129,8 @@ class GmmPrior(Prior):
         prior does not shift the run's other random streams and a refit is identical.
         """
         cfg = self.config
-        covariance_type = _enum(CovarianceType, cfg.covariance_type, "prior.covariance_type")
-        _enum(MixtureEstimate, cfg.estimate, "prior.estimate")
+        covariance_type = option(CovarianceType, cfg.covariance_type, "prior.covariance_type")
+        option(MixtureEstimate, cfg.estimate, "prior.estimate")
 
         if cfg.translation_std is not None:
             segments = centred(segments)
@@ -309,7 +301,7 @@ class GmmPrior(Prior):
         return white * self._scale
 
     def gaussian_mixture(self) -> GaussianMixture:
-        estimate = _enum(MixtureEstimate, self.config.estimate, "prior.estimate")
+        estimate = option(MixtureEstimate, self.config.estimate, "prior.estimate")
         return GaussianMixture(self.weights_, self.means_, self.covariances_, estimate.value)
 
     def learnt_arrays(self) -> dict[str, np.ndarray]:

@@ -40,6 +40,7 @@ from bayesmotion import (
     StudentT,
     hookimpl,
     number,
+    option,
 )
 from bayesmotion.keypoints.layouts import skeleton_limbs
 from bayesmotion.keypoints.marker_map import KEYPOINT_MARKERS, keypoint_weights
@@ -204,6 +205,9 @@ class KeypointsObservation(Observation):
             return self.config.std_px / np.maximum(confidence, 1e-6) ** \
                 self.config.confidence_power
 
+    def _noise(self) -> KeypointNoise:
+        return option(KeypointNoise, self.config.noise, "observation.noise")
+
     def _camera(self):
         if self.camera is None:
             raise ConfigError("camera", f"observation '{self.name}' is bound to a camera "
@@ -251,7 +255,7 @@ class KeypointsObservation(Observation):
     def residual_loss(self) -> StudentT | None:
         """Student-t over each keypoint's two whitened pixel residuals (``noise=student_t``),
         else None: Gaussian."""
-        if _noise(self.config) is KeypointNoise.gaussian:
+        if self._noise() is KeypointNoise.gaussian:
             return None
         return StudentT(float(self.config.noise_dof), group=2)
 
@@ -316,7 +320,7 @@ class AffineKeypointsObservation(KeypointsObservation):
                                                         "gradient", "casadi"})
 
     def bind(self, context) -> None:
-        if _noise(self.config) is not KeypointNoise.gaussian:
+        if self._noise() is not KeypointNoise.gaussian:
             raise ConfigError("observation.noise", f"observation '{self.name}' is the linear "
                                                    f"Gaussian model (closed form); heavy-tailed "
                                                    f"noise needs observation=keypoints_2d and "
@@ -362,16 +366,6 @@ class _FixedAffine:
 
     def view_direction(self) -> np.ndarray:
         return self._view
-
-
-def _noise(config: KeypointsConfig) -> KeypointNoise:
-    value = config.noise
-    try:
-        return KeypointNoise(value.value if isinstance(value, Enum) else value)
-    except ValueError:
-        raise ConfigError("observation.noise", f"must be one of "
-                                               f"{', '.join(m.value for m in KeypointNoise)}, "
-                                               f"got {value!r}") from None
 
 
 @hookimpl

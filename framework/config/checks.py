@@ -83,6 +83,17 @@ def items(default_factory: Any, *, max_items: int) -> Any:
     return field(default_factory=default_factory, metadata={BOUNDS: Bounds(max_items=max_items)})
 
 
+def option(enum: type[Enum], value: Any, key: str) -> Enum:
+    """The member of ``enum`` a config value names (a member, or its string value, as a
+    config built in Python rather than by Hydra holds it), or a :class:`ConfigError`
+    naming ``key`` and the choices."""
+    try:
+        return enum(value.value if isinstance(value, Enum) else value)
+    except ValueError:
+        choices = ", ".join(m.value for m in enum)
+        raise ConfigError(key, f"must be one of {choices}, got {value!r}") from None
+
+
 def _number_problem(value: float | int, bounds: Bounds | None) -> str | None:
     if isinstance(value, float) and not math.isfinite(value):
         return "must be a finite number"

@@ -58,25 +58,27 @@ def choose_along_sequences(answers: ComponentAnswers, sequence: np.ndarray,
         direction = np.asarray(offset_direction, dtype=np.float64)
         direction = direction / np.linalg.norm(direction)
     variance = 2.0 * float(answers.residual_std) ** 2
-    frames = answers.segments.reshape(n_components, n, layout.n_frames, layout.n_markers, 3)
-    # A component without a finite answer for a segment is never chosen there.
+    sequence, start = np.asarray(sequence), np.asarray(start)
+    # A component without a finite answer for a segment is never chosen there (its
+    # agreement terms, on zeros, are then never paid).
     usable = np.isfinite(log_weights) & np.all(np.isfinite(answers.segments), axis=2)
     unary = np.where(usable, -log_weights, np.inf)
     choice = np.argmax(np.where(usable, log_weights, -np.inf), axis=0)
-    for name in dict.fromkeys(np.asarray(sequence).tolist()):
-        rows = np.flatnonzero(np.asarray(sequence) == name)
-        rows = rows[np.argsort(np.asarray(start)[rows], kind="stable")]
+    frames = np.nan_to_num(answers.segments).reshape(n_components, n, layout.n_frames,
+                                                     layout.n_markers, 3)
+    for name in dict.fromkeys(sequence.tolist()):
+        rows = np.flatnonzero(sequence == name)
+        rows = rows[np.argsort(start[rows], kind="stable")]
         if not usable[:, rows].any(axis=0).all():
             continue                      # a segment with no answer: keep each one's own
         cost = unary[:, rows[0]].copy()
         back = []
         for previous, row in zip(rows[:-1], rows[1:]):
-            shift = int(start[row] - start[previous])
-            pair = _pair_costs(np.nan_to_num(frames[:, previous]), np.nan_to_num(frames[:, row]),
-                               shift, layout.n_frames, variance, direction)
-            total = cost[:, None] + pair
+            total = cost[:, None] + _pair_costs(frames[:, previous], frames[:, row],
+                                                int(start[row] - start[previous]),
+                                                layout.n_frames, variance, direction)
             back.append(np.argmin(total, axis=0))
-            cost = total[back[-1], np.arange(n_components)] + unary[:, row]
+            cost = total.min(axis=0) + unary[:, row]
         path = [int(np.argmin(cost))]
         for pointers in reversed(back):
             path.append(int(pointers[path[-1]]))

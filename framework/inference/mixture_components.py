@@ -179,9 +179,7 @@ def _data_hessians(prior: Prior, observation: Observation, batch: ObservationBat
     if any(loss is not None for _, loss in losses):
         # Heavy-tailed noise: each value's reweighting at the solution (as Gauss-Newton's).
         reweighting = np.ones_like(weights)
-        predicted = observation.predict(prior.decode(coeffs), layout)
-        residual = np.where(batch.mask, (predicted - np.where(batch.mask, batch.values, 0.0))
-                            / noise, 0.0)
+        residual = observation.weighted_residuals(prior.decode(coeffs), batch, layout)
         for columns, loss in losses:
             reweighting[:, columns] = (1.0 if loss is None
                                        else loss.weights(residual[:, columns]))
