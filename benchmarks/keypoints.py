@@ -119,11 +119,8 @@ def pa_mpjpe(folder: Path, sequence: str, reference: np.ndarray, names: list[str
     return float(np.linalg.norm(aligned - truth[seen], axis=-1).mean() * 1000.0)
 
 
-def _tracked(root: Path, person: str, camera: str, names: list[str], n_frames: int):
-    """One camera's track of ``person`` (as the runs choose it): the undistorted,
-    normalised image points ``(T, J, 2)`` of ``names``, their confidences and ``[R | t]``."""
-    import cv2
-
+def _track(root: Path, person: str, camera: str):
+    """One camera's track of ``person``, as the runs choose it, and its calibration."""
     from bayesmotion.imaging.calibration import read_calibration
     from bayesmotion.keypoints.formats import read_detections
     from bayesmotion.keypoints.tracking import follow_person
@@ -135,7 +132,34 @@ def _tracked(root: Path, person: str, camera: str, names: list[str], n_frames: i
     point = (None if "person_point" not in choice else
              [float(v) for v in choice["person_point"].strip("[]").split(",")])
     frame = int(choice["person_frame"]) if "person_frame" in choice else None
-    track = follow_person(detections, f"cam{camera}", choice["person"], point, frame=frame)
+    return (follow_person(detections, f"cam{camera}", choice["person"], point, frame=frame),
+            calibration)
+
+
+def _agreed_confidence(root: Path, person: str) -> dict[str, np.ndarray]:
+    """Each camera's confidences, zero where the other views outvote the detection."""
+    from bayesmotion.imaging.triangulation import agreeing_views
+    from bayesmotion.plugins.cameras import PinholeCamera, PinholeConfig
+
+    tracks = {camera: _track(root, person, camera)[0] for camera in PEOPLE[person]}
+    cameras = [PinholeCamera(PinholeConfig(path=str(root / "calibration.toml"),
+                                           name=f"cam_{camera}")) for camera in tracks]
+    length = min(t.n_frames for t in tracks.values())
+    agreement = agreeing_views(cameras, np.stack([t.pixels[:length] for t in tracks.values()]),
+                               np.stack([t.confidence[:length] for t in tracks.values()]),
+                               15.0, 0.3)
+    return {camera: np.where(keep, t.confidence[:length], 0.0)
+            for (camera, t), keep in zip(tracks.items(), agreement.keep)}
+
+
+def _tracked(root: Path, person: str, camera: str, names: list[str], n_frames: int,
+             agreed: bool = False):
+    """One camera's track of ``person`` (as the runs choose it): the undistorted,
+    normalised image points ``(T, J, 2)`` of ``names``, their confidences (``agreed``: zero
+    where the other views outvote them) and ``[R | t]``."""
+    import cv2
+
+    track, calibration = _track(root, person, camera)
     index = [track.layout.index(n) for n in names]
     pixels = track.pixels[:n_frames][:, index]
     points = np.full(pixels.shape, np.nan)
@@ -143,15 +167,18 @@ def _tracked(root: Path, person: str, camera: str, names: list[str], n_frames: i
     points[found] = cv2.undistortPoints(pixels[found].reshape(-1, 1, 2), calibration.matrix,
                                         calibration.distortion).reshape(-1, 2)
     projection = np.hstack([calibration.rotation, calibration.translation.reshape(3, 1)])
-    return points, track.confidence[:n_frames][:, index], projection
+    confidence = (_agreed_confidence(root, person)[camera] if agreed
+                  else track.confidence)[:n_frames][:, index]
+    return points, confidence, projection
 
 
-def direct_triangulation(data: Path, person: str, joints: list[str], n_frames: int
-                         ) -> np.ndarray:
+def direct_triangulation(data: Path, person: str, joints: list[str], n_frames: int,
+                         agreed: bool = False) -> np.ndarray:
     """The yardstick: each joint on each frame triangulated from every camera's tracked
     detection (confidence >= 0.3), the confidence-weighted linear (DLT) solution, with no
-    prior: ``(T, J, 3)``, NaN where fewer than two cameras saw it."""
-    views = [_tracked(data / "pose2sim", person, camera, joints, n_frames)
+    prior: ``(T, J, 3)``, NaN where fewer than two cameras saw it. ``agreed``: only the
+    detections the views agree on (bayesmotion.imaging.triangulation.agreeing_views)."""
+    views = [_tracked(data / "pose2sim", person, camera, joints, n_frames, agreed)
              for camera in PEOPLE[person]]
     out = np.full((n_frames, len(joints), 3), np.nan)
     for t in range(n_frames):
@@ -183,8 +210,10 @@ def pose2sim(data: Path) -> None:
                                 *[f"keypoints.{c}" for c in choice]])
             row.append(pa_mpjpe(folder, f"cam{camera}", reference, names, step))
         print(f"  {person}: " + "  ".join(f"cam{c} {v:6.1f}" for c, v in zip(cameras, row)))
-    print("Fused (solver.formulation=segment), PA-MPJPE mm and the posterior's mean std")
-    for noise in ("gaussian", "student_t"):
+    print("Fused (solver.formulation=segment), PA-MPJPE mm and the posterior's mean std; "
+          "the views agreed first (keypoints.consensus.gate_px=15, the default) or not (null)")
+    for noise, gate in (("gaussian", "15"), ("gaussian", "null"), ("student_t", "15"),
+                        ("student_t", "null")):
         for person, cameras in PEOPLE.items():
             reference, names = triangulated(data, person)
             order = ["02", "03", "04", "01"]
@@ -192,6 +221,7 @@ def pose2sim(data: Path) -> None:
                 views = order[:count]
                 first = views[0]
                 options = [*base, "solver.formulation=segment", f"observation.noise={noise}",
+                           f"keypoints.consensus.gate_px={gate}",
                            f"keypoints.path={root / 'two_people' / f'cam{first}'}",
                            f"camera.name=cam_{first}",
                            *[f"keypoints.{c}" for c in cameras[first]]]
@@ -204,7 +234,10 @@ def pose2sim(data: Path) -> None:
                 results, folder, seconds = run(options)
                 std = results.get("uncertainty", {}).get(f"cam{first}", {}).get("mean_mm")
                 error = pa_mpjpe(folder, f"cam{first}", reference, names, step)
-                print(f"  noise={noise}, {person}, cameras {'+'.join(views)}: PA-MPJPE "
+                dropped = sum(sum(s["dropped"]) for c in results["view_consensus"]
+                              for s in c["sequences"].values())
+                print(f"  noise={noise}, gate_px={gate}, {person}, cameras "
+                      f"{'+'.join(views)}: {dropped} detections dropped, PA-MPJPE "
                       f"{error:6.1f}, posterior std {std if std is None else round(std, 1)} "
                       f"mm, {seconds:.1f} s", flush=True)
     print("The yardstick: every camera's tracked detections triangulated directly (DLT), no "
@@ -212,15 +245,17 @@ def pose2sim(data: Path) -> None:
     from bayesmotion.keypoints.marker_map import KEYPOINT_MARKERS
     from bayesmotion.plugins.pose_metrics import similarity_align
 
-    for person in PEOPLE:
-        reference, names = triangulated(data, person)
-        joints = [n for n in names if n in KEYPOINT_MARKERS]
-        direct = direct_triangulation(data, person, joints, len(reference))
-        truth = reference[:, [names.index(n) for n in joints]]
-        seen = np.isfinite(direct).all(axis=(1, 2)) & np.isfinite(truth).all(axis=(1, 2))
-        aligned = similarity_align(direct[seen], truth[seen])
-        error = float(np.linalg.norm(aligned - truth[seen], axis=-1).mean() * 1000.0)
-        print(f"  {person}: {error:6.1f} ({int(seen.sum())} frames)")
+    for agreed in (False, True):
+        for person in PEOPLE:
+            reference, names = triangulated(data, person)
+            joints = [n for n in names if n in KEYPOINT_MARKERS]
+            direct = direct_triangulation(data, person, joints, len(reference), agreed)
+            truth = reference[:, [names.index(n) for n in joints]]
+            seen = np.isfinite(direct).all(axis=(1, 2)) & np.isfinite(truth).all(axis=(1, 2))
+            aligned = similarity_align(direct[seen], truth[seen])
+            error = float(np.linalg.norm(aligned - truth[seen], axis=-1).mean() * 1000.0)
+            print(f"  {'agreed views only' if agreed else 'every detection'}, {person}: "
+                  f"{error:6.1f} ({int(seen.sum())} frames)")
 
 
 def main() -> None:

@@ -80,6 +80,14 @@ class AffineCamera(Camera):
         a, _ = self._affine()
         return np.broadcast_to(a, np.shape(points)[:-1] + (2, 3))
 
+    def rays(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Parallel lines along the null space of ``A``, through the least-norm point
+        ``A^+ (pixel - b)``."""
+        a, b = self._affine()
+        origins = (np.asarray(pixels, dtype=np.float64) - b) @ np.linalg.pinv(a).T
+        direction = np.linalg.svd(a)[2][-1]
+        return origins, np.broadcast_to(direction, origins.shape)
+
     def casadi_project(self, point: Any) -> Any:
         import casadi
 
@@ -280,6 +288,23 @@ class PinholeCamera(Camera):
         yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
         m = c.matrix
         return casadi.vertcat(m[0, 0] * xd + m[0, 2], m[1, 1] * yd + m[1, 2])
+
+    def rays(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """From the camera's centre through the undistorted pixels (cv2.undistortPoints)."""
+        import cv2
+
+        c = self.calibration
+        pixels = np.asarray(pixels, dtype=np.float64)
+        flat = np.ascontiguousarray(pixels.reshape(-1, 1, 2))
+        if len(flat):
+            normalised = cv2.undistortPoints(flat, c.matrix, c.distortion if
+                                             c.distortion.size else None).reshape(-1, 2)
+        else:
+            normalised = np.zeros((0, 2))
+        directions = np.column_stack([normalised, np.ones(len(normalised))]) @ c.rotation
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        shape = pixels.shape[:-1] + (3,)
+        return (np.broadcast_to(c.centre, shape).copy(), directions.reshape(shape))
 
     def view_direction(self) -> np.ndarray:
         return self.calibration.rotation[2]

@@ -223,38 +223,38 @@ def test_real_detections_are_lifted_in_the_calibrations_world(tmp_path):
     assert results["solver"]["info"][0]["failures"] == 0
 
 
-def _fused(tmp_path, views: list[str], persons: dict[str, str]) -> dict:
+def _fused(tmp_path, views: list[str], persons: dict[str, str],
+           choices: dict[str, list[str]] | None = None, overrides: tuple[str, ...] = ()
+           ) -> dict:
+    """A run fusing ``views`` (the first is the experiment's), each following the person
+    ``persons[view]`` (and ``choices[view]``: more of the person's options)."""
+    choices = choices or {}
     root = pose2sim("two_people")
     first, rest = views[0], views[1:]
     options = ["experiment=keypoints_file", f"keypoints.path={root / f'cam{first}'}",
                "keypoints.layout=BODY_25B", f"keypoints.person={persons[first]}",
                "keypoints.fps=60", f"camera.path={pose2sim('calibration.toml')}",
-               f"camera.name=cam_{first}", "solver.formulation=segment"]
+               f"camera.name=cam_{first}", "solver.formulation=segment", *overrides,
+               *choices.get(first, [])]
     for view in rest:
         key = f"observations.cam{view}"
         options += [f"+observation@{key}=keypoints_2d", f"{key}.path={root / f'cam{view}'}",
-                    f"{key}.camera_name=cam_{view}", f"{key}.person={persons[view]}"]
+                    f"{key}.camera_name=cam_{view}", f"{key}.person={persons[view]}",
+                    *[c.replace("keypoints.", f"{key}.") for c in choices.get(view, [])]]
     return _run(tmp_path / "-".join(views), *options)
 
 
-@pytest.mark.slow
-def test_four_cameras_fused_come_within_15_mm_of_the_triangulation(tmp_path):
-    """P1 seen by all four cameras: the views between them see depth, and the lifted track
-    meets the four-camera triangulation (PA-MPJPE over the 16 joints both have); the
-    posterior shrinks as cameras are added."""
+def _pa_mpjpe_to_triangulation(results: dict, person: str) -> float:
+    """PA-MPJPE (mm) of a fused run's track of ``person`` (P1, P2) against Pose2Sim's
+    four-camera triangulation, over the 16 joints both have."""
     from bayesmotion.keypoints.marker_map import KEYPOINT_MARKERS
     from bayesmotion.plugins.pose_metrics import similarity_align
     from bayesmotion.plugins.trc import parse_trc
 
-    persons = {"01": "0", "02": "0", "03": "0", "04": "1"}
-    one = _fused(tmp_path, ["02"], persons)
-    four = _fused(tmp_path, ["02", "03", "04", "01"], persons)
-    assert four["uncertainty"]["cam02"]["mean_mm"] < 0.7 * one["uncertainty"]["cam02"][
-        "mean_mm"]
-    trc = pose2sim("two_people/triangulated_P1.trc")
+    trc = pose2sim(f"two_people/triangulated_{person}.trc")
     reference, names, _, _ = parse_trc(trc.read_text(), trc)
     reference = reference[::3][..., [2, 0, 1]]
-    track = np.load(four["_dir"] + "/sequences/cam02.npz")
+    track = np.load(results["_dir"] + "/sequences/cam02.npz")
     markers, marker_names = track["markers"], list(track["names"])
     snake = {"RHip": "right_hip", "RKnee": "right_knee", "RAnkle": "right_ankle",
              "RBigToe": "right_big_toe", "LHip": "left_hip", "LKnee": "left_knee",
@@ -267,9 +267,40 @@ def test_four_cameras_fused_come_within_15_mm_of_the_triangulation(tmp_path):
                              for m, w in KEYPOINT_MARKERS[k].items()) for _, k in joints], 1)
     truth = reference[:len(estimate)][:, [i for i, _ in joints]]
     seen = np.isfinite(estimate).all(axis=(1, 2))
-    error = np.linalg.norm(similarity_align(estimate[seen], truth[seen]) - truth[seen],
-                           axis=-1).mean() * 1000.0
-    assert error < 15.0                                        # measured 3.4 mm
+    return float(np.linalg.norm(similarity_align(estimate[seen], truth[seen]) - truth[seen],
+                                axis=-1).mean() * 1000.0)
+
+
+@pytest.mark.slow
+def test_four_cameras_fused_come_within_15_mm_of_the_triangulation(tmp_path):
+    """P1 seen by all four cameras: the views between them see depth, and the lifted track
+    meets the four-camera triangulation; the posterior shrinks as cameras are added."""
+    persons = {"01": "0", "02": "0", "03": "0", "04": "1"}
+    one = _fused(tmp_path, ["02"], persons)
+    four = _fused(tmp_path, ["02", "03", "04", "01"], persons)
+    assert four["uncertainty"]["cam02"]["mean_mm"] < 0.7 * one["uncertainty"]["cam02"][
+        "mean_mm"]
+    assert _pa_mpjpe_to_triangulation(four, "P1") < 15.0       # measured 3.3 mm
+
+
+@pytest.mark.slow
+def test_the_detections_other_views_outvote_are_dropped_before_fusing(tmp_path):
+    """P2's detections disagree across the views (camera 3's hips 30-54 px from where the
+    other three put them): Pose2Sim's triangulation drops such views, and so does the run
+    (keypoints.consensus, the same rule), so the fused track meets it; with every
+    detection used as it is, the disagreeing views pull it 22 mm off."""
+    persons = {"01": "nearest", "02": "1", "03": "1", "04": "0"}
+    views = ["02", "03", "04", "01"]
+    extra = ["keypoints.person_point=[425,818]", "keypoints.person_frame=10"]
+    agreed = _fused(tmp_path, views, persons, {"01": extra})
+    report = agreed["view_consensus"][0]["sequences"]["cam02"]
+    assert len(agreed["view_consensus"][0]["views"]) == 4
+    assert report["dropped"][1] == max(report["dropped"]) > 100     # camera 3 (measured 182)
+    assert _pa_mpjpe_to_triangulation(agreed, "P2") < 15.0      # measured 5.4 mm
+    every = _fused(tmp_path / "every", views, persons, {"01": extra},
+                   ("keypoints.consensus.gate_px=null",))
+    assert every["view_consensus"] == []
+    assert _pa_mpjpe_to_triangulation(every, "P2") > 15.0       # measured 22.0 mm
 
 
 def test_a_preset_names_the_values_it_needs(tmp_path):

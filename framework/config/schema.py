@@ -130,6 +130,18 @@ class SyntheticKeypointsConfig:
 
 
 @dataclass
+class ViewConsensusConfig:
+    """Several calibrated views fused: a detection the other views outvote is dropped
+    before the solve (Pose2Sim's rule: bayesmotion.imaging.triangulation)."""
+
+    # The largest mean reprojection error (pixels) of the views kept for a keypoint;
+    # null: every view's detections are used as they are.
+    gate_px: Optional[float] = number(15.0, gt=0, le=1e6)
+    # Detections less confident than this are neither judged nor used to judge.
+    min_confidence: float = number(0.3, ge=0, le=1)
+
+
+@dataclass
 class KeypointsConfig:
     # A file or folder of 2-D keypoint detections; null: none (the keypoints observation
     # then simulates them from the test truth).
@@ -154,6 +166,7 @@ class KeypointsConfig:
     image_size: Optional[list[int]] = number(None, ge=1, le=1_000_000, max_items=2)
     max_frames: int = number(100_000, ge=1, le=10_000_000)
     synthetic: SyntheticKeypointsConfig = field(default_factory=SyntheticKeypointsConfig)
+    consensus: ViewConsensusConfig = field(default_factory=ViewConsensusConfig)
 
 
 class SequenceInference(str, Enum):

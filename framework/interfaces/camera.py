@@ -82,3 +82,11 @@ class Camera(Plugin):
         """(width, height) in pixels where the camera knows it (a calibration), else
         None."""
         return None
+
+    def rays(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The world lines that land on ``pixels (..., 2)``: origins ``(..., 3)`` and unit
+        directions ``(..., 3)`` (every point ``origin + s direction`` projects to the
+        pixel), what several views' detections are triangulated from
+        (:mod:`bayesmotion.imaging.triangulation`); None where the camera cannot
+        back-project."""
+        return None

@@ -295,6 +295,9 @@ def build_results(state: RunState, metrics: dict) -> dict:
         "metrics": metrics,
         "observation_check": _agreement_summary(folds),
         "cameras": _cameras(folds),
+        # Several views fused: the detections dropped because the other views outvoted them.
+        "view_consensus": [dict(f.view_consensus, fold=f.index) for f in folds
+                           if f.view_consensus is not None],
         "solver": {"name": state.plugins["solver"].cls.name,
                    "segments_solved": int(sum(len(f.test) for f in folds)),
                    "failed": failed,

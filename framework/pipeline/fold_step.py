@@ -39,6 +39,7 @@ from bayesmotion.interfaces import (
 )
 from bayesmotion.pipeline.inputs import Inputs, cut, without_nan
 from bayesmotion.pipeline.keypoint_input import camera_named, reference_markers, view_tracks
+from bayesmotion.pipeline.keypoint_views import KeypointViews
 from bayesmotion.pipeline.posterior_analysis import analyse_posterior
 from bayesmotion.pipeline.sequence_inference import INDEPENDENT_ESTIMATOR, infer_signs
 from bayesmotion.pipeline.state import PRIMARY_ESTIMATOR, FoldResult, SelectedPlugin
@@ -94,9 +95,12 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
     timings["fit_s"] += time.perf_counter() - tick
 
     tick = time.perf_counter()
-    context = fold_context(fold, models, inputs, cfg, train_clips, test_clips)
+    views = fold_views(fold, models, inputs, cfg)
+    context = fold_context(fold, models, inputs, cfg, train_clips, test_clips, views)
     observation = models.observation
     observation.bind(context)
+    consensus = views.agree(cfg.keypoints.consensus.gate_px,
+                            float(cfg.keypoints.consensus.min_confidence))
     if file_batch is not None:
         batch = file_batch
     else:
@@ -162,7 +166,8 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
         posterior_std = None
         timings["sequence_s"] = timings.get("sequence_s", 0.0) + time.perf_counter() - tick
     return FoldResult(index, fold, prior, n_train, test, batch, solution, analysis, estimates,
-                      dropped, context, extra, agreement, posterior_std, signs, whole)
+                      dropped, context, extra, agreement, posterior_std, signs, whole,
+                      consensus)
 
 
 def laplace_posterior(prior: Prior, observation: Observation, batch: ObservationBatch,
@@ -183,27 +188,37 @@ def laplace_posterior(prior: Prior, observation: Observation, batch: Observation
     return (std, covariance) if np.all(np.isfinite(std)) else (None, None)
 
 
+def fold_views(fold: Fold, models: FoldModels, inputs: Inputs, cfg: ExperimentConfig
+               ) -> KeypointViews:
+    """The fold's keypoint views: the test sequences' detections (``keypoints.path``) and
+    whatever further views' observations read while they are bound."""
+    tracks = {name: inputs.keypoint_tracks[name] for name in fold.test
+              if name in inputs.keypoint_tracks}
+    return KeypointViews(tracks, models.camera_model, functools.partial(
+        view_tracks, cfg.keypoints, float(cfg.fps),
+        {name: track.n_frames for name, track in tracks.items()}))
+
+
 def fold_context(fold: Fold, models: FoldModels, inputs: Inputs, cfg: ExperimentConfig,
-             train_clips: list[Clip], test_clips: list[Clip]) -> ObservationContext:
-    """What the observation sees in this fold: the user's video, a rendered one, or only
-    the renderer."""
+                 train_clips: list[Clip], test_clips: list[Clip],
+                 views: KeypointViews | None = None) -> ObservationContext:
+    """What the observation sees in this fold: the user's video, a rendered one, or the
+    keypoint views (:func:`fold_views` unless given) and the renderer."""
     if inputs.video_frames is not None:
         return real_context(models.observation, inputs.test_pool[fold.test[0]],
                             inputs.video_frames, cfg.video, models.renderer, train_clips)
     if models.observes_images:
         return synthetic_context(models.observation, test_clips, cfg.video, models.renderer,
                                  models.video_renderer, models.image_renderers)
-    tracks = {name: inputs.keypoint_tracks[name] for name in fold.test
-              if name in inputs.keypoint_tracks}
+    if views is None:
+        views = fold_views(fold, models, inputs, cfg)
     return ObservationContext(
-        renderer=models.renderer, camera_model=models.camera_model, keypoints=tracks,
+        renderer=models.renderer, camera_model=models.camera_model, keypoints=views.tracks,
         reference_markers=reference_markers(train_clips) if models.camera_model else None,
         marker_names=tuple(train_clips[0].marker_names),
         camera_named=(None if models.camera_plugin is None else
                       functools.partial(camera_named, models.camera_plugin)),
-        read_keypoints=functools.partial(view_tracks, cfg.keypoints, float(cfg.fps),
-                                         {name: track.n_frames for name, track in
-                                          tracks.items()}))
+        read_keypoints=views.read)
 
 
 def components_along_sequences(solution: Solution, test: SegmentSet,

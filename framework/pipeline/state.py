@@ -70,6 +70,9 @@ class FoldResult:
     # Each test sequence's posterior (bayesmotion.pipeline.whole_sequence), by name, where
     # the per-segment solution has one and sequences.posterior asks for it.
     sequence_posteriors: dict[str, Any] = field(default_factory=dict)
+    # Several views fused: the detections dropped as outvoted, per sequence and view
+    # (bayesmotion.pipeline.keypoint_views), where keypoints.consensus judged any.
+    view_consensus: dict[str, Any] | None = None
 
 
 @dataclass

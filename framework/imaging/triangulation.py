@@ -1,0 +1,143 @@
+"""Several calibrated views of one keypoint: its 3-D point, and which views agree on it.
+
+A detector's mistake in one view (a hip placed on the wrong leg, a wrist on the other
+person) is a point tens of pixels from where the other views put it. Fusing every view's
+energy lets such a view pull the estimate; multi-view tools drop it first. Pose2Sim's rule,
+which :func:`agreeing_views` follows: triangulate the keypoint from all the views that saw
+it; while the mean reprojection error of the best set exceeds a gate (Pose2Sim's default:
+15 px), try every set with one view fewer, down to two views; the views of the first set
+within the gate are kept, the others dropped, and a keypoint on which no two views agree is
+dropped from all of them.
+
+Triangulation works for any camera that back-projects (:meth:`bayesmotion.Camera.rays`):
+the point nearest the views' rays (weighted by confidence), then a few Gauss-Newton steps
+on the weighted reprojection error through the cameras' own projection and Jacobian, so
+lens distortion is honoured.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+#: Gauss-Newton steps after the rays' nearest point: each about squares the error, and the
+#: rays' point is already within the lens model's undistortion error of the optimum.
+REFINE_STEPS = 4
+#: More views than this would mean ``2**V`` candidate sets per keypoint.
+MOST_VIEWS = 12
+
+
+def triangulate(cameras: Sequence[Any], pixels: np.ndarray, weights: np.ndarray
+                ) -> np.ndarray:
+    """World points ``(P, 3)`` from ``pixels (V, P, 2)`` seen by ``cameras`` (V), each
+    view weighted by ``weights (V, P)`` (0: not seen); NaN where the seen views' rays do
+    not fix a point (fewer than two, or parallel)."""
+    pixels = np.asarray(pixels, dtype=np.float64)
+    weights = np.where(np.isfinite(pixels).all(axis=-1), np.asarray(weights, float), 0.0)
+    filled = np.where(weights[..., None] > 0, pixels, 0.0)
+    origins, directions = zip(*(_rays(camera, view) for camera, view in zip(cameras, filled)))
+    origins, directions = np.stack(origins), np.stack(directions)            # (V, P, 3)
+    across = np.eye(3) - directions[..., :, None] * directions[..., None, :]  # (V, P, 3, 3)
+    normal = np.einsum("vp,vpij->pij", weights, across)
+    rhs = np.einsum("vp,vpij,vpj->pi", weights, across, origins)
+    # Rays fix a point where the normal matrix is well conditioned (two non-parallel rays).
+    eigen = np.linalg.eigvalsh(normal)
+    fixed = eigen[:, 0] > 1e-9 * np.maximum(eigen[:, -1], 1e-300)
+    points = np.full((pixels.shape[1], 3), np.nan)
+    if not fixed.any():
+        return points
+    x = np.linalg.solve(normal[fixed], rhs[fixed][..., None])[..., 0]
+    w, seen = weights[:, fixed], filled[:, fixed]
+    for _ in range(REFINE_STEPS):
+        residual = np.stack([c.project(x) for c in cameras]) - seen          # (V, P, 2)
+        jac = np.stack([c.project_jacobian(x) for c in cameras])             # (V, P, 2, 3)
+        hessian = np.einsum("vp,vpci,vpcj->pij", w, jac, jac)
+        gradient = np.einsum("vp,vpci,vpc->pi", w, jac, residual)
+        scale = np.trace(hessian, axis1=1, axis2=2)[:, None, None]
+        step = np.linalg.solve(hessian + 1e-12 * scale * np.eye(3), gradient[..., None])
+        x = x - step[..., 0]
+    points[fixed] = x
+    return points
+
+
+def _rays(camera: Any, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    rays = camera.rays(pixels)
+    if rays is None:
+        raise ValueError(f"camera '{camera.name}' cannot back-project pixels (Camera.rays)")
+    return rays
+
+
+@dataclass(frozen=True)
+class ViewAgreement:
+    """What :func:`agreeing_views` decided: ``keep (V, T, J)``, False for each judged
+    detection outvoted by the others; ``judged``: keypoints (frame, keypoint) seen by at
+    least two views; ``unresolved``: those on which no two views agreed (dropped from
+    all); ``dropped (V,)``: detections dropped per view."""
+
+    keep: np.ndarray
+    judged: int
+    unresolved: int
+    dropped: np.ndarray
+
+
+def agreeing_views(cameras: Sequence[Any], pixels: np.ndarray, confidence: np.ndarray,
+                   gate_px: float, min_confidence: float) -> ViewAgreement:
+    """The detections that agree across views (Pose2Sim's rule; module docstring):
+    ``pixels (V, T, J, 2)`` of the same keypoints in V views on the same frames,
+    ``confidence (V, T, J)``; detections below ``min_confidence`` are neither judged nor
+    used to judge (and are kept: the observation's own threshold decides them)."""
+    pixels = np.asarray(pixels, dtype=np.float64)
+    confidence = np.asarray(confidence, dtype=np.float64)
+    n_views = len(cameras)
+    if pixels.shape[:1] != (n_views,) or pixels.shape[-1] != 2 or \
+            confidence.shape != pixels.shape[:-1]:
+        raise ValueError(f"pixels (V, T, J, 2) and confidence (V, T, J) of {n_views} "
+                         f"view(s); got {pixels.shape} and {confidence.shape}")
+    if n_views > MOST_VIEWS:
+        raise ValueError(f"{n_views} views: at most {MOST_VIEWS} are checked for agreement")
+    if not (np.isfinite(gate_px) and gate_px > 0):
+        raise ValueError(f"gate_px must be a positive number, got {gate_px}")
+    shape = pixels.shape[1:-1]
+    flat = pixels.reshape(n_views, -1, 2)
+    weight = confidence.reshape(n_views, -1)
+    seen = (weight >= min_confidence) & (weight > 0) & np.isfinite(flat).all(axis=-1)
+    count = seen.sum(axis=0)
+    chosen = np.zeros(seen.shape, dtype=bool)
+    open_ = count >= 2
+    judged = int(open_.sum())
+    for size in range(n_views, 1, -1):
+        best = np.full(len(count), np.inf)
+        best_set = np.zeros(seen.shape, dtype=bool)
+        for subset in itertools.combinations(range(n_views), size):
+            members = list(subset)
+            usable = np.flatnonzero(open_ & seen[members].all(axis=0))
+            if not len(usable):
+                continue
+            error = _reprojection_error([cameras[v] for v in members],
+                                        flat[members][:, usable], weight[members][:, usable])
+            better = error < best[usable]
+            best[usable[better]] = error[better]
+            best_set[:, usable[better]] = False
+            best_set[np.ix_(members, usable[better])] = True
+        accepted = open_ & (best <= gate_px)
+        chosen[:, accepted] = best_set[:, accepted]
+        open_ &= ~accepted
+    keep = ~seen | chosen | (count < 2)
+    return ViewAgreement(keep.reshape((n_views,) + shape), judged, int(open_.sum()),
+                         (~keep).sum(axis=1))
+
+
+def _reprojection_error(cameras: Sequence[Any], pixels: np.ndarray, weights: np.ndarray
+                        ) -> np.ndarray:
+    """The mean distance (pixels) between each view's detection and the projection of the
+    point triangulated from all of them; inf where they fix no point."""
+    points = triangulate(cameras, pixels, weights)
+    fixed = np.isfinite(points).all(axis=-1)
+    error = np.full(len(points), np.inf)
+    if fixed.any():
+        projected = np.stack([c.project(points[fixed]) for c in cameras])
+        error[fixed] = np.linalg.norm(projected - pixels[:, fixed], axis=-1).mean(axis=0)
+    return error
