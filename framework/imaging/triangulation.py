@@ -28,6 +28,9 @@ import numpy as np
 REFINE_STEPS = 4
 #: More views than this would mean ``2**V`` candidate sets per keypoint.
 MOST_VIEWS = 12
+#: Keypoints triangulated at once: a long recording's (frames x keypoints) in blocks, so the
+#: working arrays (``V x block x 3 x 3``) stay a few megabytes.
+BLOCK = 8192
 
 
 def triangulate(cameras: Sequence[Any], pixels: np.ndarray, weights: np.ndarray
@@ -116,8 +119,10 @@ def agreeing_views(cameras: Sequence[Any], pixels: np.ndarray, confidence: np.nd
             usable = np.flatnonzero(open_ & seen[members].all(axis=0))
             if not len(usable):
                 continue
-            error = _reprojection_error([cameras[v] for v in members],
-                                        flat[members][:, usable], weight[members][:, usable])
+            error = np.concatenate([
+                _reprojection_error([cameras[v] for v in members], flat[members][:, block],
+                                    weight[members][:, block])
+                for block in np.array_split(usable, -(-len(usable) // BLOCK))])
             better = error < best[usable]
             best[usable[better]] = error[better]
             best_set[:, usable[better]] = False
