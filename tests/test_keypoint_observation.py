@@ -10,6 +10,7 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -296,6 +297,10 @@ def test_the_detections_other_views_outvote_are_dropped_before_fusing(tmp_path):
     report = agreed["view_consensus"][0]["sequences"]["cam02"]
     assert len(agreed["view_consensus"][0]["views"]) == 4
     assert report["dropped"][1] == max(report["dropped"]) > 100     # camera 3 (measured 182)
+    summary = Path(agreed["_dir"], "report.md").read_text()
+    assert "## Views fused (fold 1)" in summary
+    assert f"| cam02 | {report['judged']} | {report['unresolved']} | " + " | ".join(
+        str(n) for n in report["dropped"]) + " |" in summary
     assert _pa_mpjpe_to_triangulation(agreed, "P2") < 15.0      # measured 5.4 mm
     every = _fused(tmp_path / "every", views, persons, {"01": extra},
                    ("keypoints.consensus.gate_px=null",))

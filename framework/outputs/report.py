@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import PurePath
+
 
 def _mm(value: float | None) -> str:
     """A number as the tables show it; "-" where an estimator has no such value (a metric
@@ -74,6 +76,17 @@ def render(results: dict) -> str:
             row = [_mm(results["metrics"][n]["per_sequence"][sequence].get(first["key"]))
                    for n in names]
             lines.append(f"| {sequence} | " + " | ".join(row) + " |")
+    for fold in results.get("view_consensus") or []:
+        lines += ["", f"## Views fused (fold {fold['fold'] + 1})", "",
+                  f"Detections the other views outvote were dropped before the solve (views "
+                  f"agree where their triangulation reprojects within {fold['gate_px']:g} px "
+                  f"of them on average; `view_consensus` in results.json names the files):",
+                  "", "| sequence | keypoints judged | none agreeing | " + " | ".join(
+                      f"dropped in `{PurePath(view).name}`" for view in fold["views"]) + " |",
+                  "| --- | ---: | ---: |" + " ---: |" * len(fold["views"])]
+        for sequence, counts in fold["sequences"].items():
+            lines.append(f"| {sequence} | {counts['judged']} | {counts['unresolved']} | "
+                         + " | ".join(str(n) for n in counts["dropped"]) + " |")
     timings = results["timings"]
     lines += ["", f"Timings: fit {timings['fit_s']:.2f} s, solve {timings['solve_s']:.3f} s "
                   f"for {timings['segments_solved']} segments, total {timings['total_s']:.1f} s.",
