@@ -74,6 +74,18 @@ def synthetic() -> None:
             print(f"{label:40s} {prior:13s} {m['pa_mpjpe_mm']:9.1f} {m['mpjpe_mm']:7.1f} "
                   f"{std:6.1f} {m.get('within_1sd', float('nan')):5.2f} "
                   f"{m.get('within_2sd', float('nan')):5.2f} {seconds:6.1f}")
+    # Every bone at its length by construction (the closed form and IPOPT refuse its
+    # decode); with the detections as drawn, and without any detector noise.
+    for label, options in (("gauss_newton", []), ("gauss_newton, no detector noise", [
+            "keypoints.synthetic.noise_px=0", "keypoints.synthetic.missing_fraction=0",
+            "keypoints.synthetic.outlier_fraction=0"])):
+        results, _, seconds = run(["experiment=keypoints", "split.mode=named",
+                                   "split.test=[walk]", "prior=bone_directions", *options])
+        m = results["metrics"]["bayes"]
+        print(f"{label:40s} {'bone_dirs':13s} {m['pa_mpjpe_mm']:9.1f} {m['mpjpe_mm']:7.1f} "
+              f"{m.get('posterior_std_mm', float('nan')):6.1f} "
+              f"{m.get('within_1sd', float('nan')):5.2f} "
+              f"{m.get('within_2sd', float('nan')):5.2f} {seconds:6.1f}")
 
 
 #: Pose2Sim's BODY_25B skeleton names keypoint 17 (the detector's upper neck) "Neck".

@@ -34,6 +34,11 @@ class BoneDirectionsConfig(PluginConfig):
     n_components: Optional[int] = number(50, ge=1, le=100_000)
     # ... or, when set, the smallest K that explains this fraction of their variance.
     explained_variance: Optional[float] = number(None, gt=0, le=1)
+    # The figure may stand anywhere (as pca_gaussian's translation_std): the roots of each
+    # training segment are centred on their mean, and the segment's position comes back as
+    # three coefficients of this standard deviation (metres, per axis). null: the position
+    # is learnt with the rest.
+    translation_std: Optional[float] = number(None, gt=0, le=1e4)
 
 
 class BoneDirectionsPrior(ModeGaussian, Prior):
@@ -78,16 +83,43 @@ class BoneDirectionsPrior(ModeGaussian, Prior):
             self.chain_ = BoneChain.from_sticks(layout.sticks, layout.n_markers, lengths)
         except ConfigError as error:
             raise ConfigError("prior", f"bone_directions: {error.reason}") from None
+        chain = self.chain_.to_chain(frames)
+        if self.config.translation_std is not None:
+            chain = self._roots_centred(chain)
         pca = PcaBasis(self.config.n_components, self.config.explained_variance,
-                       key="prior").fit(layout.flatten(self.chain_.to_chain(frames)))
+                       key="prior").fit(layout.flatten(chain))
         self.chain_mean_, self.chain_basis_ = pca.mean_, pca.basis_
         self.variances_ = pca.variances_
+        if self.config.translation_std is not None:
+            moves, variances = self._translation_modes(float(self.config.translation_std))
+            self.chain_basis_ = np.hstack([self.chain_basis_, moves])
+            self.variances_ = np.concatenate([self.variances_, variances])
         self.singular_values_ = pca.singular_values_
         self.explained_variance_ratio_ = pca.explained_variance_ratio_
         zero = np.zeros((1, self.chain_basis_.shape[1]))
         self.mean_ = self.decode(zero)[0]
         self.basis_ = np.array(self.decode_jacobian(zero)[0])
         return self
+
+    def _roots_centred(self, chain: np.ndarray) -> np.ndarray:
+        """Chain coordinates ``(N, L, M, 3)`` with each segment's roots moved so that their
+        mean (over frames and roots) is the origin: the bones, being differences, keep."""
+        roots = self.chain_.roots
+        centred = np.array(chain, copy=True)
+        centred[..., roots, :] -= chain[..., roots, :].mean(axis=(1, 2), keepdims=True)
+        return centred
+
+    def _translation_modes(self, std: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(moves (D, 3), variances (3,))``: unit directions moving every root of every
+        frame along x, y or z (so the whole figure, bones following their roots),
+        orthogonal to the modes of centred roots; a coefficient ``c`` moves the figure by
+        ``c / sqrt(n)`` (n = frames x roots), so its variance is ``std^2 n``."""
+        layout, roots = self.layout_, self.chain_.roots
+        count = layout.n_frames * len(roots)
+        moves = np.zeros((layout.n_frames, layout.n_markers, 3, 3))
+        for axis in range(3):
+            moves[:, roots, axis, axis] = 1.0 / np.sqrt(count)
+        return moves.reshape(layout.dim, 3), np.full(3, std ** 2 * count)
 
     @property
     def n_components(self) -> int:

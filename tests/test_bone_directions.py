@@ -157,3 +157,48 @@ def test_a_run_keeps_every_bone_at_its_length(cli, clips):
     last = refused.stderr.strip().splitlines()[-1]
     assert "solver.constraints" in last and "bone_lengths" in last
     assert not (refused.run_dir / "results.json").exists()
+
+
+@pytest.fixture(scope="module")
+def free_standing(clips):
+    walk = clips["walk"]
+    layout = SegmentLayout(10, walk.marker_names, walk.sticks)
+    train = cut_segments(augment_by_rotation([clips["run"], clips["kick"]], [0.0, 90.0]),
+                         10, 5).segments
+    prior = BoneDirectionsPrior(BoneDirectionsConfig(plugin="bone_directions",
+                                                     n_components=12, translation_std=10.0))
+    prior.prepare(layout)
+    return prior.fit(train), layout, train
+
+
+def test_a_free_standing_figure_moves_rigidly_with_its_three_position_modes(free_standing):
+    """translation_std: three more modes, orthonormal to the learnt ones, each moving the
+    whole figure by c / sqrt(n) (n = frames x roots) at no cost in bone lengths, with the
+    variance std^2 n."""
+    prior, layout, _ = free_standing
+    basis = prior.chain_basis_
+    assert basis.shape[1] == 15 and prior.n_components == 15
+    np.testing.assert_allclose(basis.T @ basis, np.eye(15), atol=1e-10)
+    count = layout.n_frames * len(prior.chain_.roots)
+    np.testing.assert_allclose(prior.variances_[12:], 100.0 * count, rtol=1e-12)
+    coeffs = prior.sample(2, np.random.default_rng(3))
+    for axis, shift in enumerate((0.7, -1.3, 2.1)):
+        moved = coeffs.copy()
+        moved[:, 12 + axis] += shift * np.sqrt(count)
+        offset = layout.unflatten(prior.decode(moved) - prior.decode(coeffs))
+        expected = np.zeros(3)
+        expected[axis] = shift
+        np.testing.assert_allclose(offset, np.broadcast_to(expected, offset.shape), atol=1e-9)
+
+
+def test_a_free_standing_prior_does_not_learn_where_the_clips_were(free_standing, clips):
+    """The same motion anywhere has the same energy: the learnt modes see no position."""
+    prior, layout, train = free_standing
+    far = layout.flatten(layout.unflatten(train[:20]) + np.array([30.0, -12.0, 0.5]))
+    np.testing.assert_allclose(prior.encode(far)[:, :12], prior.encode(train[:20])[:, :12],
+                               atol=1e-9)
+    anchored = BoneDirectionsPrior(BoneDirectionsConfig(plugin="bone_directions",
+                                                        n_components=12))
+    anchored.prepare(layout)
+    anchored.fit(train)
+    assert np.abs(anchored.encode(far) - anchored.encode(train[:20])).max() > 1.0

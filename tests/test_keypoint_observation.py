@@ -29,7 +29,7 @@ from bayesmotion.plugins.keypoint_observation import (
     KeypointsConfig,
     KeypointsObservation,
 )
-from bayesmotion.plugins.marker_sets import COMMON_MARKERS
+from bayesmotion.plugins.marker_sets import COMMON_MARKERS, COMMON_STICKS
 from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 from bayesmotion.segments.cutting import SegmentLayout
 
@@ -306,6 +306,26 @@ def test_the_detections_other_views_outvote_are_dropped_before_fusing(tmp_path):
                    ("keypoints.consensus.gate_px=null",))
     assert every["view_consensus"] == []
     assert _pa_mpjpe_to_triangulation(every, "P2") > 15.0       # measured 22.0 mm
+
+
+@pytest.mark.slow
+def test_the_bone_direction_prior_lifts_keypoints_standing_free(tmp_path):
+    """prior=bone_directions under the keypoints preset (its translation_std): the walk is
+    lifted with every bone of the track at the prior's length (measured: PA-MPJPE 66.5 mm,
+    MPJPE 89.6 with the default seed)."""
+    results = _run(tmp_path, "experiment=keypoints", "prior=bone_directions",
+                   "outputs.formats=[npz]")
+    metrics = results["metrics"]["bayes"]
+    assert metrics["pa_mpjpe_mm"] < 100.0 and metrics["mpjpe_mm"] < 150.0
+    estimates = np.load(results["_dir"] + "/estimates.npz")
+    names = tuple(estimates["marker_names"])
+    frames = SegmentLayout(int(estimates["frames_per_segment"]), names).unflatten(
+        estimates["estimate"])
+    parent, child = np.array([(names.index(a), names.index(b)) for a, b in COMMON_STICKS]).T
+    lengths = np.linalg.norm(frames[..., child, :] - frames[..., parent, :], axis=-1)
+    # One length per bone on every frame of every segment (the training figure's).
+    np.testing.assert_allclose(lengths, np.broadcast_to(lengths[0, 0], lengths.shape),
+                               rtol=1e-9)
 
 
 def test_a_preset_names_the_values_it_needs(tmp_path):
