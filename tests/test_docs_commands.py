@@ -6,7 +6,8 @@ working folder beside a ``shared`` folder that is this repository's ``../shared`
 ``../shared/data/cmu/*.bvh`` is what a reader of this checkout has), through bash as a
 reader's shell would run them. A command that reads what an earlier one made (its
 ``hydra.run.dir``, ``hydra.sweep.dir`` or converted file's folder) runs after it; the others
-run two at a time, since every run computes on one BLAS thread. The reader's own files the
+run two at a time, since every run computes on one BLAS thread. A command another page
+prints as the user guide does, and that stands alone, runs once, in the user guide's test. The reader's own files the
 docs name (``clicks.csv``, a video ``my_walk.mp4`` and its clicks ``my_clicks.csv``) are
 made in the working folder first, as a reader would bring them, and the checkout's
 ``examples/`` is there as in the repository's root. A line that cannot run
@@ -37,6 +38,7 @@ import pytest
 from conftest import REPO, SHARED_DATA, user_video
 
 PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
+GUIDE = REPO / "docs" / "user-guide.md"
 TEMPLATE = re.compile(r"#\s*\(template: ([^)]+)\)\s*$")
 
 
@@ -184,6 +186,12 @@ def test_every_command_of_the_page_runs_as_printed(page, tmp_path):
            for name in ("clicks.csv", "my_walk.mp4")):
         _readers_files(work)
     runnable = [c for c in commands(page) if not TEMPLATE.search(c)]
+    # A command the user guide prints too, standing alone (it makes nothing a later one
+    # reads and reads nothing an earlier one made), runs once: in the user guide's test.
+    elsewhere = set() if page.name == "user-guide.md" else set(commands(GUIDE))
+    made_here = set().union(*(made_by(c) for c in runnable))
+    once = [c for c in runnable if c in elsewhere and not made_by(c)
+            and not any(reads(c, folder) for folder in made_here)]
 
     def run(command: str, after: list[Future]) -> subprocess.CompletedProcess:
         for earlier in after:
@@ -197,6 +205,8 @@ def test_every_command_of_the_page_runs_as_printed(page, tmp_path):
     started = []
     with ThreadPoolExecutor(max_workers=2) as pool:
         for command in runnable:
+            if command in once:
+                continue
             after = [f for folder, fs in producers.items() if reads(command, folder) for f in fs]
             future = pool.submit(run, command, after)
             for folder in made_by(command):
@@ -206,7 +216,7 @@ def test_every_command_of_the_page_runs_as_printed(page, tmp_path):
         done = future.result()
         assert done.returncode == 0, (f"{page.name}: `{command}` exited {done.returncode}:\n"
                                       f"{done.stderr[-3000:]}")
-    assert len(started) == len(runnable) > 0
+    assert len(started) + len(once) == len(runnable) and started
 
 
 def _default_run(tmp_path: Path) -> dict:

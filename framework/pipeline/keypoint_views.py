@@ -48,7 +48,9 @@ class KeypointViews:
              frame: int | None = None) -> dict[str, KeypointTrack]:
         """A further view's tracks; the same ones again when an observation is bound
         twice (a ``compare_without`` solve), agreement included."""
-        key = (str(path), str(person), None if point is None else tuple(point), frame)
+        seen_by = getattr(getattr(camera, "config", None), "name", None)
+        key = (str(path), str(person), None if point is None else tuple(point), frame,
+               seen_by)
         if key not in self._views:
             self._views[key] = (str(path), camera,
                                 _own(self._read(path, person, point, camera, frame)))
