@@ -7,10 +7,10 @@ working folder beside a ``shared`` folder that is this repository's ``../shared`
 reader's shell would run them. A command that reads what an earlier one made (its
 ``hydra.run.dir``, ``hydra.sweep.dir`` or converted file's folder) runs after it; the others
 run two at a time, since every run computes on one BLAS thread. A command another page
-prints as the user guide does, and that stands alone, runs once, in the user guide's test. The reader's own files the
-docs name (``clicks.csv``, a video ``my_walk.mp4`` and its clicks ``my_clicks.csv``) are
-made in the working folder first, as a reader would bring them, and the checkout's
-``examples/`` is there as in the repository's root. A line that cannot run
+prints as the user guide does, and that stands alone, runs once, in the user guide's test.
+The reader's own files the docs name (``clicks.csv``, a video ``my_walk.mp4`` and its
+clicks ``my_clicks.csv``) are made in the working folder first, as a reader would bring
+them, and the checkout's ``examples/`` is there as in the repository's root. A line that cannot run
 anywhere but on the reader's own machines says so at its end,
 ``# (template: WHAT IS NEEDED)``.
 

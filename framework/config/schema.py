@@ -265,6 +265,11 @@ class ExperimentConfig:
     # A second source to test on: the prior is trained on every clip of `source` and
     # tested on every clip of `test_source` (split.test may pick some of them).
     test_source: Any = None
+    # More motion capture every fold trains on (never tested on), by a name of your
+    # choice: `+source@sources.cmu=bvh "sources.cmu.paths=[a.bvh,b.bvh]"`; with another
+    # skeleton's clips, markers.set maps them to one figure and markers.normalize_bones
+    # gives them one size.
+    sources: dict[str, Any] = field(default_factory=dict)
     prior: Any = MISSING
     observation: Any = MISSING
     # More observation models whose energies add to `observation`'s (paper Eq. 7), by a

@@ -88,6 +88,10 @@ def load_inputs(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin],
             max_bytes=int(float(cfg.video.max_gigabytes) * 2 ** 30))
         test_pool = {video.name: video}
         folds = [Fold(tuple(train_pool), (video.name,))]
+    extra = _more_training_clips(plugins, cfg, registry, train_pool)
+    if extra:
+        folds = [Fold(fold.train + tuple(extra), fold.test) for fold in folds]
+        train_pool = {**train_pool, **extra}     # the test pool keeps the source's own
     tracks = {}
     if cfg.keypoints.synthetic.enabled:
         if cfg.keypoints.path:
@@ -115,6 +119,26 @@ def load_inputs(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin],
         folds = [Fold(tuple(train_pool), (clip.name,))]
     return Inputs(train_pool, test_pool, folds, video_frames, bool(cfg.markers.normalize_bones),
                   tracks)
+
+
+def _more_training_clips(plugins: dict[str, SelectedPlugin], cfg: ExperimentConfig,
+                         registry: PluginRegistry, train_pool: dict[str, Clip]
+                         ) -> dict[str, Clip]:
+    """The clips of every ``sources.NAME``, which join each fold's training clips: marker
+    set applied, the same points as the source's, names not already taken."""
+    extra: dict[str, Clip] = {}
+    for key, selected in plugins.items():
+        if not key.startswith("sources."):
+            continue
+        clips = _map_markers(_load_clips(selected.make(), float(cfg.fps)), cfg, registry)
+        _check_same_markers(train_pool, clips)
+        taken = sorted((set(train_pool) | set(extra)) & set(clips))
+        if taken:
+            raise ConfigError(key, f"clip name(s) {taken} are taken by another source's "
+                                   f"clips; every training clip needs its own name")
+        extra.update(clips)
+        log.info("%s: %d more training clip(s) (%s)", key, len(clips), ", ".join(clips))
+    return extra
 
 
 def test_segments(inputs: Inputs, cfg: ExperimentConfig) -> list[tuple[Fold, SegmentSet]]:

@@ -77,6 +77,13 @@ def select_plugins(cfg: ExperimentConfig, registry: PluginRegistry
                                     f"{kind}=NAME (available: {', '.join(registry.names(kind))})")
     classes = {kind: s.cls for kind, s in selected.items()}
     check_combination(classes)
+    for label, node in (cfg.sources or {}).items():
+        name = _plugin_name(node)
+        key = f"sources.{label}"
+        if not name:
+            raise ConfigError(key, f"no plugin selected; add one with +source@{key}=NAME")
+        cls = registry.get("source", name)
+        selected[key] = SelectedPlugin(cls, plugin_config(key, node, cls))
     for label, node in (cfg.observations or {}).items():
         name = _plugin_name(node)
         key = f"observations.{label}"
