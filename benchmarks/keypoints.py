@@ -59,7 +59,12 @@ def run(overrides: list[str]) -> tuple[dict, Path, float]:
     return json.loads((folder / "results.json").read_text()), folder, seconds
 
 
-def synthetic() -> None:
+#: CMU trials learnt with the DeepMimic clips (``sources.cmu``): subject 131's walks and
+#: hop, subject 1's jumps (../shared/data/cmu).
+CMU_TRAINING = ["131_01.bvh", "131_02.bvh", "131_03.bvh", "01_01.bvh"]
+
+
+def synthetic(data: Path) -> None:
     print("experiment=keypoints, walk held out (split.mode=named split.test=[walk])")
     print(f"{'solver':40s} {'prior':13s} {'PA-MPJPE':>9s} {'MPJPE':>7s} {'std':>6s} "
           f"{'1 sd':>5s} {'2 sd':>5s} {'s':>6s}")
@@ -86,6 +91,17 @@ def synthetic() -> None:
               f"{m.get('posterior_std_mm', float('nan')):6.1f} "
               f"{m.get('within_1sd', float('nan')):5.2f} "
               f"{m.get('within_2sd', float('nan')):5.2f} {seconds:6.1f}")
+    print("gauss_newton with bone lengths over four noise draws (seed=0..3), PA-MPJPE mm: "
+          "trained on the DeepMimic clips, and with CMU's trials too (sources.cmu, "
+          "markers.normalize_bones=true)")
+    more = ["+source@sources.cmu=bvh", "sources.cmu.paths=[" + ",".join(
+        str(data / "cmu" / name) for name in CMU_TRAINING) + "]", "markers.normalize_bones=true"]
+    for label, options in (("DeepMimic", []), ("DeepMimic + CMU", more)):
+        row = [run(["experiment=keypoints", "split.mode=named", "split.test=[walk]",
+                    "solver.constraints=[bone_lengths]", f"seed={seed}", *options])[0][
+                        "metrics"]["bayes"]["pa_mpjpe_mm"] for seed in range(4)]
+        print(f"  {label:16s} " + "  ".join(f"{v:6.1f}" for v in row)
+              + f"   mean {np.mean(row):6.1f}")
 
 
 #: Pose2Sim's BODY_25B skeleton names keypoint 17 (the detector's upper neck) "Neck".
@@ -278,7 +294,7 @@ def main() -> None:
                         default=Path(__file__).resolve().parents[1].parent / "shared" / "data")
     args = parser.parse_args()
     if args.synthetic or not args.pose2sim:
-        synthetic()
+        synthetic(args.data)
     if args.pose2sim or not args.synthetic:
         pose2sim(args.data)
 
