@@ -42,7 +42,6 @@ class KeypointViews:
         if self.tracks and camera is not None:
             label = next(iter(self.tracks.values())).source
             self._views[("keypoints.path",)] = (label, camera, self.tracks)
-        self.agreement: dict[str, Any] | None = None
 
     def read(self, path: str, person: str, point: list[float] | None, camera: Any = None,
              frame: int | None = None) -> dict[str, KeypointTrack]:
@@ -95,5 +94,4 @@ class KeypointViews:
                      ", ".join(f"{label}: {n}" for label, n in
                                zip(report["views"], result.dropped.tolist())),
                      result.unresolved)
-        self.agreement = report
         return report
