@@ -181,10 +181,10 @@ def _agreed_confidence(root: Path, person: str) -> dict[str, np.ndarray]:
 
 
 def _tracked(root: Path, person: str, camera: str, names: list[str], n_frames: int,
-             agreed: bool = False):
+             agreed: np.ndarray | None = None):
     """One camera's track of ``person`` (as the runs choose it): the undistorted,
-    normalised image points ``(T, J, 2)`` of ``names``, their confidences (``agreed``: zero
-    where the other views outvote them) and ``[R | t]``."""
+    normalised image points ``(T, J, 2)`` of ``names``, their confidences (``agreed``: the
+    track's confidences after the views agreed, to use instead) and ``[R | t]``."""
     import cv2
 
     track, calibration = _track(root, person, camera)
@@ -195,8 +195,7 @@ def _tracked(root: Path, person: str, camera: str, names: list[str], n_frames: i
     points[found] = cv2.undistortPoints(pixels[found].reshape(-1, 1, 2), calibration.matrix,
                                         calibration.distortion).reshape(-1, 2)
     projection = np.hstack([calibration.rotation, calibration.translation.reshape(3, 1)])
-    confidence = (_agreed_confidence(root, person)[camera] if agreed
-                  else track.confidence)[:n_frames][:, index]
+    confidence = (track.confidence if agreed is None else agreed)[:n_frames][:, index]
     return points, confidence, projection
 
 
@@ -206,7 +205,9 @@ def direct_triangulation(data: Path, person: str, joints: list[str], n_frames: i
     detection (confidence >= 0.3), the confidence-weighted linear (DLT) solution, with no
     prior: ``(T, J, 3)``, NaN where fewer than two cameras saw it. ``agreed``: only the
     detections the views agree on (bayesmotion.imaging.triangulation.agreeing_views)."""
-    views = [_tracked(data / "pose2sim", person, camera, joints, n_frames, agreed)
+    root = data / "pose2sim"
+    confidences = _agreed_confidence(root, person) if agreed else {}
+    views = [_tracked(root, person, camera, joints, n_frames, confidences.get(camera))
              for camera in PEOPLE[person]]
     out = np.full((n_frames, len(joints), 3), np.nan)
     for t in range(n_frames):

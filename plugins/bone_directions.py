@@ -25,6 +25,7 @@ import numpy as np
 from bayesmotion import PcaBasis, PluginConfig, Prior, hookimpl, number
 from bayesmotion.errors import ConfigError
 from bayesmotion.inference.bone_chain import BoneChain
+from bayesmotion.inference.free_position import centred, translation_modes
 from bayesmotion.inference.mode_gaussian import ModeGaussian
 
 
@@ -83,15 +84,19 @@ class BoneDirectionsPrior(ModeGaussian, Prior):
             self.chain_ = BoneChain.from_sticks(layout.sticks, layout.n_markers, lengths)
         except ConfigError as error:
             raise ConfigError("prior", f"bone_directions: {error.reason}") from None
-        chain = self.chain_.to_chain(frames)
+        chain = layout.flatten(self.chain_.to_chain(frames))
         if self.config.translation_std is not None:
-            chain = self._roots_centred(chain)
+            # Free to stand anywhere (bayesmotion.inference.free_position), in chain
+            # coordinates: the roots centred, three modes moving them (the bones follow).
+            chain = centred(chain, self._root_points())
         pca = PcaBasis(self.config.n_components, self.config.explained_variance,
-                       key="prior").fit(layout.flatten(chain))
+                       key="prior").fit(chain)
         self.chain_mean_, self.chain_basis_ = pca.mean_, pca.basis_
         self.variances_ = pca.variances_
         if self.config.translation_std is not None:
-            moves, variances = self._translation_modes(float(self.config.translation_std))
+            moves, variances = translation_modes(layout.dim,
+                                                 float(self.config.translation_std),
+                                                 self._root_points())
             self.chain_basis_ = np.hstack([self.chain_basis_, moves])
             self.variances_ = np.concatenate([self.variances_, variances])
         self.singular_values_ = pca.singular_values_
@@ -101,25 +106,12 @@ class BoneDirectionsPrior(ModeGaussian, Prior):
         self.basis_ = np.array(self.decode_jacobian(zero)[0])
         return self
 
-    def _roots_centred(self, chain: np.ndarray) -> np.ndarray:
-        """Chain coordinates ``(N, L, M, 3)`` with each segment's roots moved so that their
-        mean (over frames and roots) is the origin: the bones, being differences, keep."""
-        roots = self.chain_.roots
-        centred = np.array(chain, copy=True)
-        centred[..., roots, :] -= chain[..., roots, :].mean(axis=(1, 2), keepdims=True)
-        return centred
-
-    def _translation_modes(self, std: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(moves (D, 3), variances (3,))``: unit directions moving every root of every
-        frame along x, y or z (so the whole figure, bones following their roots),
-        orthogonal to the modes of centred roots; a coefficient ``c`` moves the figure by
-        ``c / sqrt(n)`` (n = frames x roots), so its variance is ``std^2 n``."""
-        layout, roots = self.layout_, self.chain_.roots
-        count = layout.n_frames * len(roots)
-        moves = np.zeros((layout.n_frames, layout.n_markers, 3, 3))
-        for axis in range(3):
-            moves[:, roots, axis, axis] = 1.0 / np.sqrt(count)
-        return moves.reshape(layout.dim, 3), np.full(3, std ** 2 * count)
+    def _root_points(self) -> np.ndarray:
+        """The indices, among a segment's L x M points, of every frame's roots: the only
+        chain coordinates that are positions (the bones are differences)."""
+        layout = self.layout_
+        return (np.arange(layout.n_frames)[:, None] * layout.n_markers
+                + self.chain_.roots[None, :]).ravel()
 
     @property
     def n_components(self) -> int:

@@ -28,7 +28,7 @@ from bayesmotion.config.checks import number
 from bayesmotion.errors import CapabilityError
 from bayesmotion.hookspecs import hookimpl
 from bayesmotion.inference import linear_gaussian
-from bayesmotion.inference.forms import loss_columns
+from bayesmotion.inference.forms import has_heavy_tails
 from bayesmotion.inference.linear_gaussian import mask_patterns
 from bayesmotion.inference.mixture_components import mixture_estimate
 from bayesmotion.interfaces import (
@@ -137,7 +137,7 @@ class ClosedFormSolver(Solver):
 
     def solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
               layout: SegmentLayout) -> Solution:
-        if any(loss is not None for _, loss in loss_columns(observation, layout)):
+        if has_heavy_tails(observation, layout):
             raise CapabilityError(f"the closed form is the posterior of Gaussian noise; "
                                   f"observation '{observation.name}' has heavy-tailed noise: "
                                   f"use solver=gauss_newton or solver=scipy")

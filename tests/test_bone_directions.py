@@ -29,16 +29,22 @@ def clips():
     return {clip.name: clip for clip in loaded}
 
 
-@pytest.fixture(scope="module")
-def fitted(clips):
+def _fit(clips, **options):
+    """The prior (K = 12, ``options``) fitted to the run and the kick turned by 0 and 90
+    degrees, in the walk's layout; with that layout and the training segments."""
     walk = clips["walk"]
     layout = SegmentLayout(10, walk.marker_names, walk.sticks)
     train = cut_segments(augment_by_rotation([clips["run"], clips["kick"]], [0.0, 90.0]),
                          10, 5).segments
     prior = BoneDirectionsPrior(BoneDirectionsConfig(plugin="bone_directions",
-                                                     n_components=12))
+                                                     n_components=12, **options))
     prior.prepare(layout)
     return prior.fit(train), layout, train
+
+
+@pytest.fixture(scope="module")
+def fitted(clips):
+    return _fit(clips)
 
 
 def bone_lengths(segments, layout):
@@ -161,14 +167,7 @@ def test_a_run_keeps_every_bone_at_its_length(cli, clips):
 
 @pytest.fixture(scope="module")
 def free_standing(clips):
-    walk = clips["walk"]
-    layout = SegmentLayout(10, walk.marker_names, walk.sticks)
-    train = cut_segments(augment_by_rotation([clips["run"], clips["kick"]], [0.0, 90.0]),
-                         10, 5).segments
-    prior = BoneDirectionsPrior(BoneDirectionsConfig(plugin="bone_directions",
-                                                     n_components=12, translation_std=10.0))
-    prior.prepare(layout)
-    return prior.fit(train), layout, train
+    return _fit(clips, translation_std=10.0)
 
 
 def test_a_free_standing_figure_moves_rigidly_with_its_three_position_modes(free_standing):
@@ -191,14 +190,12 @@ def test_a_free_standing_figure_moves_rigidly_with_its_three_position_modes(free
         np.testing.assert_allclose(offset, np.broadcast_to(expected, offset.shape), atol=1e-9)
 
 
-def test_a_free_standing_prior_does_not_learn_where_the_clips_were(free_standing, clips):
-    """The same motion anywhere has the same energy: the learnt modes see no position."""
+def test_a_free_standing_prior_does_not_learn_where_the_clips_were(free_standing, fitted):
+    """The same motion anywhere has the same energy: the learnt modes see no position (the
+    anchored prior's do)."""
     prior, layout, train = free_standing
     far = layout.flatten(layout.unflatten(train[:20]) + np.array([30.0, -12.0, 0.5]))
     np.testing.assert_allclose(prior.encode(far)[:, :12], prior.encode(train[:20])[:, :12],
                                atol=1e-9)
-    anchored = BoneDirectionsPrior(BoneDirectionsConfig(plugin="bone_directions",
-                                                        n_components=12))
-    anchored.prepare(layout)
-    anchored.fit(train)
+    anchored = fitted[0]
     assert np.abs(anchored.encode(far) - anchored.encode(train[:20])).max() > 1.0

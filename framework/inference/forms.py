@@ -253,6 +253,12 @@ def loss_columns(observation: Observation, layout: SegmentLayout
     return [(slice(0, len(observation.noise_std(layout))), observation.residual_loss())]
 
 
+def has_heavy_tails(observation: Observation, layout: SegmentLayout) -> bool:
+    """Whether any of the observation's values (any part's, for a sum) has a heavy-tailed
+    likelihood: what a solver of Gaussian energies only refuses."""
+    return any(loss is not None for _, loss in loss_columns(observation, layout))
+
+
 def has_linear_form(observation: Observation) -> bool:
     """Whether :func:`linear_form` gives a linear Gaussian model (every part's, for a sum)."""
     from bayesmotion.inference.composite_observation import CompositeObservation

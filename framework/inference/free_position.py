@@ -15,16 +15,25 @@ from __future__ import annotations
 import numpy as np
 
 
-def centred(segments: np.ndarray) -> np.ndarray:
-    """Segments ``(N, D)`` less each one's centroid (D = points x 3, xyz last)."""
+def centred(segments: np.ndarray, points: np.ndarray | None = None) -> np.ndarray:
+    """Segments ``(N, D)`` less each one's centroid (D = points x 3, xyz last). ``points``:
+    the indices of the points that are positions (a prior in other coordinates, whose
+    other points are differences): only they are moved, by their own centroid. None: all."""
     segments = np.asarray(segments, dtype=np.float64)
-    points = segments.reshape(len(segments), -1, 3)
-    return (points - points.mean(axis=1, keepdims=True)).reshape(segments.shape)
+    grouped = segments.reshape(len(segments), -1, 3)
+    chosen = slice(None) if points is None else np.asarray(points)
+    out = np.array(grouped, copy=True)
+    out[:, chosen] -= grouped[:, chosen].mean(axis=1, keepdims=True)
+    return out.reshape(segments.shape)
 
 
-def translation_modes(dim: int, std: float) -> tuple[np.ndarray, np.ndarray]:
+def translation_modes(dim: int, std: float, points: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """``(moves (D, 3), variances (3,))``: the unit directions moving a segment of ``dim``
-    coordinates along x, y and z, and their coefficients' variances."""
+    coordinates along x, y and z (its ``points`` only, as :func:`centred`; None: all), and
+    their coefficients' variances."""
     n_points = dim // 3
-    moves = np.kron(np.ones((n_points, 1)), np.eye(3)) / np.sqrt(n_points)
-    return moves, np.full(3, float(std) ** 2 * n_points)
+    chosen = np.arange(n_points) if points is None else np.asarray(points)
+    moves = np.zeros((n_points, 3, 3))
+    moves[chosen] = np.eye(3) / np.sqrt(len(chosen))
+    return moves.reshape(dim, 3), np.full(3, float(std) ** 2 * len(chosen))

@@ -59,7 +59,7 @@ import numpy as np
 from bayesmotion.config.checks import items, number
 from bayesmotion.errors import CapabilityError, ConfigError
 from bayesmotion.inference.forms import (
-    loss_columns,
+    has_heavy_tails,
     observation_casadi_predict,
     prior_casadi_energy,
 )
@@ -392,8 +392,7 @@ class CasadiIpoptSolver(Solver):
         (per mixture component, then Laplace-weighted, for a mixture prior)."""
         self._check_config()
         batch.validate()
-        heavy = [loss for _, loss in loss_columns(observation, layout) if loss is not None]
-        if heavy:
+        if has_heavy_tails(observation, layout):
             # Measured: IPOPT stops with Error_In_Step_Computation on the Student-t energy
             # (indefinite beyond s = dof), even from Gauss-Newton's minimum.
             raise CapabilityError(f"casadi_ipopt minimises Gaussian observation energies; "
