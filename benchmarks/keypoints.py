@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import subprocess
 import sys
 import tempfile
@@ -104,43 +103,29 @@ def synthetic(data: Path) -> None:
               + f"   mean {np.mean(row):6.1f}")
 
 
-#: Pose2Sim's BODY_25B skeleton names keypoint 17 (the detector's upper neck) "Neck".
-POSE2SIM_NAMES = {"Neck": "upper_neck", "Head": "head_top"}
-
-
-def _snake(name: str) -> str:
-    if name in POSE2SIM_NAMES:
-        return POSE2SIM_NAMES[name]
-    side = {"R": "right_", "L": "left_"}
-    match = re.match(r"^([RL])([A-Z].*)$", name)
-    prefix, base = (side[match.group(1)], match.group(2)) if match else ("", name)
-    return prefix + re.sub(r"(?<!^)(?=[A-Z])", "_", base).lower()
-
-
 def triangulated(data: Path, person: str) -> tuple[np.ndarray, list[str]]:
     """The four-camera triangulation in the calibration's world (TRC (X, Y, Z) is the
     world's (y, z, x): pose2sim/README.md), with the layouts' keypoint names."""
+    from bayesmotion.keypoints.pose2sim import layout_name
     from bayesmotion.plugins.trc import parse_trc
 
     path = data / "pose2sim" / "two_people" / f"triangulated_{person}.trc"
     markers, names, _, _ = parse_trc(path.read_text(), path)
-    return markers[..., [2, 0, 1]], [_snake(n) for n in names]
+    return markers[..., [2, 0, 1]], [layout_name(n) for n in names]
 
 
 def pa_mpjpe(folder: Path, sequence: str, reference: np.ndarray, names: list[str],
              step: int) -> float:
     """PA-MPJPE (mm) of the run's track, as the reference's joints (the keypoints the
     markers make), on the reference's frames the track was resampled to."""
-    from bayesmotion.keypoints.marker_map import KEYPOINT_MARKERS
+    from bayesmotion.keypoints.marker_map import keypoint_positions
     from bayesmotion.plugins.pose_metrics import similarity_align
 
     track = np.load(folder / "sequences" / f"{sequence}.npz")
-    markers, marker_names = track["markers"], list(track["names"])
-    frames = np.arange(len(markers)) * step
+    frames = np.arange(len(track["markers"])) * step
     keep = frames < len(reference)
-    joints = [n for n in names if n in KEYPOINT_MARKERS]
-    estimate = np.stack([sum(w * markers[keep][:, marker_names.index(m)]
-                             for m, w in KEYPOINT_MARKERS[n].items()) for n in joints], axis=1)
+    estimate, joints = keypoint_positions(track["markers"][keep], tuple(track["names"]),
+                                          tuple(names))
     truth = reference[frames[keep]][:, [names.index(n) for n in joints]]
     seen = np.isfinite(estimate).all(axis=(1, 2))
     aligned = similarity_align(estimate[seen], truth[seen])
@@ -224,6 +209,25 @@ def direct_triangulation(data: Path, person: str, joints: list[str], n_frames: i
     return out
 
 
+def _projected(root: Path, reference: np.ndarray, names: list[str], camera: str) -> Path:
+    """A folder of OpenPose JSON files (one person, ``camNN_*``): BODY_25B keypoints of
+    ``reference`` projected through the camera, confidence 1 (0 where it has none)."""
+    from bayesmotion.keypoints.layouts import BODY_25B
+    from bayesmotion.keypoints.synthetic import write_openpose
+    from bayesmotion.plugins.cameras import PinholeCamera, PinholeConfig
+
+    projection = PinholeCamera(PinholeConfig(path=str(root / "calibration.toml"),
+                                             name=f"cam_{camera}"))
+    points = np.zeros((len(reference), len(BODY_25B.names), 3))
+    for j, name in enumerate(BODY_25B.names):
+        if name in names:
+            pixels = projection.project(reference[:, names.index(name)])
+            seen = np.isfinite(pixels).all(axis=-1)
+            points[seen, j] = np.column_stack([pixels[seen], np.ones(int(seen.sum()))])
+    return write_openpose(Path(tempfile.mkdtemp(prefix="bayesmotion-bench-")) / f"cam{camera}",
+                          f"cam{camera}", points)
+
+
 def pose2sim(data: Path) -> None:
     root = data / "pose2sim"
     base = ["experiment=keypoints_file", "keypoints.layout=BODY_25B", "keypoints.fps=60",
@@ -239,6 +243,14 @@ def pose2sim(data: Path) -> None:
                                 *[f"keypoints.{c}" for c in choice]])
             row.append(pa_mpjpe(folder, f"cam{camera}", reference, names, step))
         print(f"  {person}: " + "  ".join(f"cam{c} {v:6.1f}" for c, v in zip(cameras, row)))
+    print("The same with perfect detections: the reference itself projected through each "
+          "camera (every keypoint it has, confidence 1), lifted the same way")
+    for person in PEOPLE:
+        reference, names = triangulated(data, person)
+        row = [pa_mpjpe(run([*base, f"keypoints.path={_projected(root, reference, names, c)}",
+                             f"camera.name=cam_{c}"])[1], f"cam{c}", reference, names, step)
+               for c in PEOPLE[person]]
+        print(f"  {person}: " + "  ".join(f"cam{c} {v:6.1f}" for c, v in zip(PEOPLE[person], row)))
     print("Fused (solver.formulation=segment), PA-MPJPE mm and the posterior's mean std; "
           "the views agreed first (keypoints.consensus.gate_px=15, the default) or not (null)")
     for noise, gate in (("gaussian", "15"), ("gaussian", "null"), ("student_t", "15"),

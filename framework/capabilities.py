@@ -60,6 +60,9 @@ BUILT_IN: tuple[Capability, ...] = (
                                    "an observation through it is linear"),
     Capability("camera", "casadi", "casadi_project() gives the projection as a CasADi "
                                    "expression"),
+    Capability("camera", "rays", "rays() back-projects pixels to world lines: several "
+                                 "views' detections are triangulated and checked against "
+                                 "each other (keypoints.consensus)"),
     Capability("solver", "iterative", "minimises the energy of Eq. 7 step by step"),
     Capability("solver", "multi_start", "starts from several points and keeps the best"),
     Capability("solver", "constraints", "honours constraints (bone lengths, joint limits)"),

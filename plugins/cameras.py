@@ -64,7 +64,7 @@ class OrthographicCameraConfig(PluginConfig):
 class AffineCamera(Camera):
     """A camera with ``pixels = A x + b``: the projection, its Jacobian and CasADi form."""
 
-    capabilities: ClassVar[frozenset[str]] = frozenset({"affine", "casadi"})
+    capabilities: ClassVar[frozenset[str]] = frozenset({"affine", "casadi", "rays"})
 
     def _affine(self) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
@@ -208,7 +208,7 @@ class PinholeCamera(Camera):
 
     name: ClassVar[str] = "pinhole"
     Config: ClassVar[type] = PinholeConfig
-    capabilities: ClassVar[frozenset[str]] = frozenset({"casadi"})
+    capabilities: ClassVar[frozenset[str]] = frozenset({"casadi", "rays"})
 
     def __init__(self, config=None) -> None:
         super().__init__(config)

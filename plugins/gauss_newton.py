@@ -268,7 +268,7 @@ class GaussNewtonSolver(Solver):
                  found.iterations.sum(), failures, elapsed)
         return Solution(coeffs, {}, converged, info,
                         segments if plan.segment_space else None,
-                        plan.log_evidence(segments))
+                        plan.log_evidence(segments), residual_std=info["residual_std_m"])
 
 
 @hookimpl

@@ -216,6 +216,22 @@ def test_the_weak_perspective_camera_finds_its_scale_and_offset():
     np.testing.assert_allclose(camera.project(frames), truth.project(frames), atol=1.0)
 
 
+def test_a_short_limb_does_not_set_the_weak_perspective_scale():
+    # The same 0.5 m vertical limb, and a 0.15 m head limb whose detections are 1.6 times
+    # what the typical figures say (a head's keypoints mean other points to other figures):
+    # were it counted, its ratio (400 px/m) would win every frame's largest.
+    rng = np.random.default_rng(4)
+    figure = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.5], [0.0, 0.0, 1.65]])
+    frames = figure + rng.normal(0, 0.01, (40, 1, 3)) * [1, 1, 0]
+    truth = OrthographicCamera(OrthographicCameraConfig(
+        plugin="orthographic", pixels_per_metre=250.0, principal_point=[400.0, 300.0]))
+    seen = frames.copy()
+    seen[:, 2] = seen[:, 1] + 1.6 * (frames[:, 2] - frames[:, 1])
+    camera = WeakPerspectiveCamera(WeakPerspectiveConfig(plugin="weak_perspective"))
+    camera.fit(FigureReference(truth.project(seen), frames, ((0, 1), (1, 2))))
+    assert camera.scale_ == pytest.approx(250.0, rel=1e-9)
+
+
 def test_a_weak_perspective_camera_without_limbs_asks_for_its_scale():
     camera = WeakPerspectiveCamera(WeakPerspectiveConfig(plugin="weak_perspective"))
     pixels = np.full((3, 2, 2), np.nan)

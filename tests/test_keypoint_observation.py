@@ -127,6 +127,26 @@ def test_keypoints_without_markers_are_left_out():
         model.keypoint_map(BODY_25B.names, ("a", "b"))
 
 
+def test_pose2sim_names_and_a_tracks_keypoints_in_3d():
+    from bayesmotion.keypoints.marker_map import keypoint_positions
+    from bayesmotion.keypoints.pose2sim import layout_name
+
+    assert [layout_name(n) for n in ("RHip", "LBigToe", "RSmallToe", "Neck", "Head",
+                                     "Nose", "LWrist")] == [
+        "right_hip", "left_big_toe", "right_small_toe", "upper_neck", "head_top", "nose",
+        "left_wrist"]
+    markers = np.random.default_rng(5).normal(size=(4, len(COMMON_MARKERS), 3))
+    points, used = keypoint_positions(markers, COMMON_MARKERS,
+                                      ("nose", "upper_neck", "left_big_toe", "mid_hip"))
+    assert used == ("upper_neck", "left_big_toe", "mid_hip") and points.shape == (4, 3, 3)
+    index = COMMON_MARKERS.index
+    np.testing.assert_allclose(points[:, 0], 0.75 * markers[:, index("neck")]
+                               + 0.25 * markers[:, index("head_top")])
+    np.testing.assert_allclose(points[:, 1], markers[:, index("left_toe")])
+    np.testing.assert_allclose(points[:, 2], (markers[:, index("left_hip")]
+                                              + markers[:, index("right_hip")]) / 2)
+
+
 def test_a_prior_free_to_stand_anywhere():
     rng = np.random.default_rng(3)
     train = _segments(rng, 200) + np.repeat(rng.normal(0, 2.0, (200, 3)), 68, axis=0
@@ -248,25 +268,19 @@ def _fused(tmp_path, views: list[str], persons: dict[str, str],
 def _pa_mpjpe_to_triangulation(results: dict, person: str) -> float:
     """PA-MPJPE (mm) of a fused run's track of ``person`` (P1, P2) against Pose2Sim's
     four-camera triangulation, over the 16 joints both have."""
-    from bayesmotion.keypoints.marker_map import KEYPOINT_MARKERS
+    from bayesmotion.keypoints.marker_map import keypoint_positions
+    from bayesmotion.keypoints.pose2sim import layout_name
     from bayesmotion.plugins.pose_metrics import similarity_align
     from bayesmotion.plugins.trc import parse_trc
 
     trc = pose2sim(f"two_people/triangulated_{person}.trc")
-    reference, names, _, _ = parse_trc(trc.read_text(), trc)
+    reference, trc_names, _, _ = parse_trc(trc.read_text(), trc)
     reference = reference[::3][..., [2, 0, 1]]
+    names = tuple(layout_name(n) for n in trc_names)
     track = np.load(results["_dir"] + "/sequences/cam02.npz")
-    markers, marker_names = track["markers"], list(track["names"])
-    snake = {"RHip": "right_hip", "RKnee": "right_knee", "RAnkle": "right_ankle",
-             "RBigToe": "right_big_toe", "LHip": "left_hip", "LKnee": "left_knee",
-             "LAnkle": "left_ankle", "LBigToe": "left_big_toe", "Head": "head_top",
-             "Neck": "upper_neck",                   # Pose2Sim's name of BODY_25B's 17
-             "RShoulder": "right_shoulder", "RElbow": "right_elbow", "RWrist": "right_wrist",
-             "LShoulder": "left_shoulder", "LElbow": "left_elbow", "LWrist": "left_wrist"}
-    joints = [(names.index(n), k) for n, k in snake.items()]
-    estimate = np.stack([sum(w * markers[:, marker_names.index(m)]
-                             for m, w in KEYPOINT_MARKERS[k].items()) for _, k in joints], 1)
-    truth = reference[:len(estimate)][:, [i for i, _ in joints]]
+    estimate, joints = keypoint_positions(track["markers"], tuple(track["names"]), names)
+    assert len(joints) == 16                 # hips to big toes, upper neck, head top, arms
+    truth = reference[:len(estimate)][:, [names.index(n) for n in joints]]
     seen = np.isfinite(estimate).all(axis=(1, 2))
     return float(np.linalg.norm(similarity_align(estimate[seen], truth[seen]) - truth[seen],
                                 axis=-1).mean() * 1000.0)

@@ -218,14 +218,15 @@ def test_one_view_or_no_gate_judges_nothing_and_a_camera_without_rays_is_warned(
     views.read("cam1", "0", None, cameras[1])
     assert views.agree(None, 0.3) is None
 
-    class NoRays:
+    class NoRays:                 # rays() as the base Camera has it, undeclared
         name = "no_rays"
+        capabilities = frozenset({"casadi"})
 
         def rays(self, pixels):
-            return None
+            raise AssertionError("an undeclared rays() is never called")
 
     views = KeypointViews({"clip": tracks[0]}, cameras[0], read)
     views.read("cam1", "0", None, NoRays())
     with caplog.at_level(logging.WARNING):
         assert views.agree(15.0, 0.3) is None
-    assert "no_rays" in caplog.text and "Camera.rays" in caplog.text
+    assert "no_rays" in caplog.text and "does not declare 'rays'" in caplog.text

@@ -245,8 +245,8 @@ def solve_by_component(solve_one: Callable[[Prior], Solution], prior: Prior,
                             else prior.decode(s.coeffs) for s in solutions])
         segments = (np.einsum("cn,cnd->nd", weights, stacked) if mmse
                     else stacked[heaviest, rows])
-        residual_std = solutions[0].info.get("residual_std_m")
-        if not mmse and isinstance(residual_std, float) and \
+        residual_std = solutions[0].residual_std
+        if not mmse and residual_std is not None and \
                 all(s.log_evidence is not None for s in solutions):
             # Solved on whole segments: every answer, to be chosen along the sequence.
             answers = ComponentAnswers(stacked, coeffs, log_weights, residual_std, converged)

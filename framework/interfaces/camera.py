@@ -88,5 +88,5 @@ class Camera(Plugin):
         directions ``(..., 3)`` (every point ``origin + s direction`` projects to the
         pixel), what several views' detections are triangulated from
         (:mod:`bayesmotion.imaging.triangulation`); None where the camera cannot
-        back-project."""
+        back-project. A camera that implements it declares the capability ``rays``."""
         return None

@@ -31,6 +31,9 @@ class Solution:
     components against each other. None: computed over the coefficients.
     ``components``: with a mixture prior solved component by component on whole segments,
     every component's answer (:class:`ComponentAnswers`); None otherwise.
+    ``residual_std``: where whole segments were solved under the probabilistic PCA prior,
+    its ``s`` (metres, each coordinate off the prior's subspace ``N(0, s^2)``): what lets a
+    mixture's components be chosen along a sequence (``sequences.mixture``); None otherwise.
     """
 
     coeffs: np.ndarray
@@ -40,6 +43,7 @@ class Solution:
     segments: np.ndarray | None = None
     log_evidence: np.ndarray | None = None
     components: ComponentAnswers | None = None
+    residual_std: float | None = None
 
 
 @dataclass(frozen=True)

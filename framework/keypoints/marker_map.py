@@ -41,3 +41,12 @@ def keypoint_weights(keypoints: tuple[str, ...], markers: tuple[str, ...]
         used.append(name)
         rows.append(row)
     return np.array(rows).reshape(len(rows), len(markers)), tuple(used)
+
+
+def keypoint_positions(markers: np.ndarray, marker_names: tuple[str, ...],
+                       keypoints: tuple[str, ...]) -> tuple[np.ndarray, tuple[str, ...]]:
+    """The 3-D keypoints ``(..., J', 3)`` a figure's ``markers (..., M, 3)`` make (those of
+    ``keypoints`` the markers can express, in their order), and their names: what a lifted
+    track is compared with a triangulation of the detector's keypoints through."""
+    weights, used = keypoint_weights(tuple(keypoints), tuple(marker_names))
+    return np.einsum("jm,...mk->...jk", weights, np.asarray(markers, dtype=np.float64)), used

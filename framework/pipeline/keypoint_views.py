@@ -62,10 +62,10 @@ class KeypointViews:
         if gate_px is None or len(views) < 2:
             return None
         cameras = [camera for _, camera, _ in views]
-        unable = [c for c in cameras if c is None or c.rays(np.zeros((1, 2))) is None]
+        unable = [c for c in cameras if "rays" not in getattr(c, "capabilities", ())]
         if unable:
             log.warning("keypoints.consensus: the views are fused unchecked: camera '%s' "
-                        "cannot back-project pixels (Camera.rays)",
+                        "does not declare 'rays' (it cannot back-project pixels)",
                         getattr(unable[0], "name", None))
             return None
         report = {"gate_px": float(gate_px), "views": [label for label, _, _ in views],

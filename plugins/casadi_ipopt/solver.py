@@ -508,7 +508,8 @@ class CasadiIpoptSolver(Solver):
                         n - int(converged.sum()), n)
         return ConstrainedSolution(coeffs, {}, converged, info, segments,
                                    self._log_evidence(prior, observation, batch, layout,
-                                                      problem, segments))
+                                                      problem, segments),
+                                   residual_std=problem.residual_std)
 
     def _log_evidence(self, prior: Prior, observation: Observation, batch: ObservationBatch,
                       layout: SegmentLayout, problem: _Problem,
