@@ -95,12 +95,16 @@ def synthetic(data: Path) -> None:
           "markers.normalize_bones=true)")
     more = ["+source@sources.cmu=bvh", "sources.cmu.paths=[" + ",".join(
         str(data / "cmu" / name) for name in CMU_TRAINING) + "]", "markers.normalize_bones=true"]
+    print("  (and with contact too: solver.constraints=[bone_lengths,contact], each frame's "
+          "lowest foot on the floor within 3 cm)")
     for label, options in (("DeepMimic", []), ("DeepMimic + CMU", more)):
-        row = [run(["experiment=keypoints", "split.mode=named", "split.test=[walk]",
-                    "solver.constraints=[bone_lengths]", f"seed={seed}", *options])[0][
-                        "metrics"]["bayes"]["pa_mpjpe_mm"] for seed in range(4)]
-        print(f"  {label:16s} " + "  ".join(f"{v:6.1f}" for v in row)
-              + f"   mean {np.mean(row):6.1f}")
+        for constraints in ("bone_lengths", "bone_lengths,contact"):
+            row = [run(["experiment=keypoints", "split.mode=named", "split.test=[walk]",
+                        f"solver.constraints=[{constraints}]", f"seed={seed}", *options])[0][
+                            "metrics"]["bayes"]["pa_mpjpe_mm"] for seed in range(4)]
+            name = label + (", contact" if "contact" in constraints else "")
+            print(f"  {name:25s} " + "  ".join(f"{v:6.1f}" for v in row)
+                  + f"   mean {np.mean(row):6.1f}")
 
 
 def triangulated(data: Path, person: str) -> tuple[np.ndarray, list[str]]:
@@ -233,16 +237,19 @@ def pose2sim(data: Path) -> None:
     base = ["experiment=keypoints_file", "keypoints.layout=BODY_25B", "keypoints.fps=60",
             f"camera.path={root / 'calibration.toml'}"]
     step = 3                                   # 60 fps detections, 20 fps experiment
-    print("Pose2Sim demo, one camera at a time (experiment=keypoints_file), PA-MPJPE mm")
-    for person, cameras in PEOPLE.items():
-        reference, names = triangulated(data, person)
-        row = []
-        for camera, choice in cameras.items():
-            _, folder, _ = run([*base, f"keypoints.path={root / 'two_people' / f'cam{camera}'}",
-                                f"camera.name=cam_{camera}",
-                                *[f"keypoints.{c}" for c in choice]])
-            row.append(pa_mpjpe(folder, f"cam{camera}", reference, names, step))
-        print(f"  {person}: " + "  ".join(f"cam{c} {v:6.1f}" for c, v in zip(cameras, row)))
+    print("Pose2Sim demo, one camera at a time (experiment=keypoints_file), PA-MPJPE mm; and "
+          "with solver.constraints=[bone_lengths,contact]")
+    for extra in ([], ["solver.constraints=[bone_lengths,contact]"]):
+        for person, cameras in PEOPLE.items():
+            reference, names = triangulated(data, person)
+            row = []
+            for camera, choice in cameras.items():
+                path = root / "two_people" / f"cam{camera}"
+                _, folder, _ = run([*base, f"keypoints.path={path}", f"camera.name=cam_{camera}",
+                                    *[f"keypoints.{c}" for c in choice], *extra])
+                row.append(pa_mpjpe(folder, f"cam{camera}", reference, names, step))
+            print(f"  {person}{', contact' if extra else ''}: "
+                  + "  ".join(f"cam{c} {v:6.1f}" for c, v in zip(cameras, row)))
     print("The same with perfect detections: the reference itself projected through each "
           "camera (every keypoint it has, confidence 1), lifted the same way")
     for person in PEOPLE:

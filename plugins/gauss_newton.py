@@ -19,12 +19,15 @@ segment's last solution). After ``prune_after`` iterations a start whose energy 
 than ``prune_margin`` above its segment's best is dropped (``exp(-50)`` less probable by
 default): most mirrored folds are hopeless after a few steps.
 
-Constraints (``constraints``: bone_lengths, hinges, floor) are learnt from the training
-segments as the constrained solver's are, and enter as follows. Bone lengths are held
+Constraints (``constraints``: bone_lengths, hinges, floor, contact) are learnt from the
+training segments as the constrained solver's are, and enter as follows. Bone lengths are held
 exactly by a retraction: after every step each frame's bones along a spanning tree of the
 sticks are set to their training length, keeping their directions (a stick that closes a
 cycle keeps a least-squares penalty, ``bone_length_std``). Hinges and the floor are one-sided
-penalties with stated standard deviations (``hinge_std``, ``floor_std``). Why not a penalty
+penalties with stated standard deviations (``hinge_std``, ``floor_std``); contact is
+two-sided, each frame's lowest foot marker on the floor within ``contact_std``, its
+Jacobian at whichever foot is lowest at the current step (IPOPT has no such row: it is
+not smooth where the feet swap). Why not a penalty
 for the bones too: a stiff one admits only short steps along the curved set of poses that
 keep their lengths (measured on jump: 320 iterations did not converge where the retraction
 converges within 40), and a soft one stretches them. Bone lengths need the segment itself
@@ -49,6 +52,8 @@ from bayesmotion import ConfigError, PluginConfig, hookimpl, items, number
 from bayesmotion.inference.gauss_newton import Options
 from bayesmotion.inference.gauss_newton_starts import Plan, make_plan, solve_from_starts
 from bayesmotion.inference.kinematic_constraints import (
+    CONSTRAINT_KINDS,
+    CONTACT,
     LearntConstraints,
     PenaltyWeights,
     check_constraint_kinds,
@@ -89,7 +94,8 @@ class GaussNewtonConfig(PluginConfig):
     # solution), only these starts are tried besides it: re-solving after a click stays
     # near the solution the user is correcting.
     starts_with_initial: list[StartName] = items(list, max_items=8)
-    # Constraints, any of bone_lengths, hinges, floor (learnt from the training segments).
+    # Constraints, any of bone_lengths, hinges, floor, contact (learnt from the training
+    # segments; contact: each frame's lowest foot on the floor, within contact_std).
     constraints: list[str] = items(list, max_items=8)
     formulation: Formulation = Formulation.auto
     # Per-dimension residual std (metres) of the segment formulation; None: from training.
@@ -100,6 +106,10 @@ class GaussNewtonConfig(PluginConfig):
     bone_length_std: float = number(1e-3, gt=0, le=1e3)
     hinge_std: float = number(1e-3, gt=0, le=1e3)
     floor_std: float = number(1e-3, gt=0, le=1e3)
+    # How far each frame's lowest foot marker may be from the floor, either way (metres):
+    # about the spread of the training frames' lowest foot heights (their robust std is
+    # 0.032 m on the DeepMimic clips).
+    contact_std: float = number(0.03, gt=0, le=10)
     # The floor: this percentile of the training foot heights, minus a margin (metres).
     floor_percentile: float = number(0.5, ge=0, le=100)
     floor_margin: float = number(0.0, ge=-10, le=10)
@@ -140,7 +150,7 @@ class GaussNewtonSolver(Solver):
     # ---------------------------------------------------------------- config
     def _check_config(self) -> None:
         cfg = self.config
-        check_constraint_kinds(list(cfg.constraints))
+        check_constraint_kinds(list(cfg.constraints), (*CONSTRAINT_KINDS, CONTACT))
         try:
             [StartName(s) for s in [*cfg.starts, *cfg.starts_with_initial]]
             Formulation(cfg.formulation)
@@ -185,7 +195,7 @@ class GaussNewtonSolver(Solver):
         residual = (residual_std_for(cfg.residual_std, self.train_, prior) if segment_space
                     else None)
         weights = PenaltyWeights(float(cfg.bone_length_std), float(cfg.hinge_std),
-                                 float(cfg.floor_std))
+                                 float(cfg.floor_std), float(cfg.contact_std))
         return make_plan(prior, observation, batch, layout, self.learnt_, used, weights,
                          float(cfg.floor_margin), segment_space, residual)
 

@@ -293,6 +293,8 @@ def test_plugin_declarations_and_config_errors():
     layout = SegmentLayout(1, ("a", "b"))
     with pytest.raises(ConfigError, match="solver.constraints"):
         solver(constraints=["knees"]).prepare(train, layout)
+    with pytest.raises(ConfigError, match="not handled by this solver.*gauss_newton"):
+        solver(constraints=["bone_lengths", "contact"]).prepare(train, layout)
     with pytest.raises(ConfigError, match="solver.starts"):
         solver(starts=["random"]).prepare(train, layout)
     with pytest.raises(ConfigError, match="solver.tolerance"):

@@ -300,6 +300,34 @@ def test_penalty_jacobians_are_the_residuals_derivatives(fold):
                                np.where(active[..., None], numeric, 0), rtol=1e-5, atol=1e-4)
 
 
+def test_contact_puts_each_frames_lowest_foot_on_the_floor_either_way(fold):
+    learnt = learn_constraints(fold.train.segments, fold.layout, 0.5)
+    frames = np.array(fold.layout.unflatten(fold.test.segments[:3]))
+    frames[0, ..., 2] += 0.05                       # floating
+    frames[1, ..., 2] -= 0.1                        # sunk
+    weights = PenaltyWeights(contact_m=0.02)
+    residuals, jacobians = penalty_residuals(frames, learnt, ["contact"], weights)
+    lowest = frames[:, :, learnt.feet, 2].min(axis=2)
+    assert residuals.shape == frames.shape[:2] + (1,)
+    np.testing.assert_allclose(residuals[..., 0], (lowest - learnt.floor) / 0.02, atol=1e-12)
+    assert (residuals[0] > 0).all() and (residuals[1] < 0).all()       # two-sided
+    flat = frames.reshape(-1, fold.layout.n_markers * 3)
+
+    def frame_residuals(x):
+        r, _ = penalty_residuals(x.reshape(-1, 1, fold.layout.n_markers, 3), learnt,
+                                 ["contact"], weights)
+        return r[:, 0]
+
+    numeric = numerical_jacobian(frame_residuals, flat)
+    heights = np.sort(frames[:, :, learnt.feet, 2].reshape(len(flat), -1), axis=1)
+    apart = (heights[:, 1] - heights[:, 0]) > 1e-3   # no two feet tied for lowest
+    analytic = jacobians.reshape(len(flat), 1, -1)
+    np.testing.assert_allclose(analytic[apart], numeric[apart], rtol=1e-5, atol=1e-4)
+    assert (np.count_nonzero(analytic, axis=2) == 1).all()              # the lowest foot's z
+    assert constraint_violations(frames, learnt, ["contact"])["contact_m"] == pytest.approx(
+        np.abs(lowest - learnt.floor).max())
+
+
 def test_the_retraction_sets_every_bone_length_and_keeps_what_holds(fold):
     learnt = learn_constraints(fold.train.segments, fold.layout, 0.5)
     tree = stick_tree(fold.layout.sticks, fold.layout.n_markers)

@@ -206,6 +206,31 @@ def test_synthetic_detections_are_lifted_and_reproject_onto_the_keypoints(tmp_pa
                             "mpjve_mm", "acceleration_error_mm"}
 
 
+@pytest.mark.slow
+def test_contact_stands_the_lifted_walk_on_the_floor(tmp_path):
+    """Through a perspective camera a figure nearer and higher up looks nearly the same:
+    with bone lengths alone the walk's lowest foot floats (measured: 34 mm above the
+    floor, z = 0 in the DeepMimic clips, on average; the truth's is 12 mm), with contact
+    (each frame's lowest foot on the learnt floor within 3 cm) it comes down (-8 mm) and
+    the figure back towards its depth (its mean depth error from -92 to -73 mm)."""
+    height, depth = {}, {}
+    for constraints in ("bone_lengths", "bone_lengths,contact"):
+        results = _run(tmp_path / constraints.replace(",", "_"), "experiment=keypoints",
+                       "split.mode=named", "split.test=[walk]",
+                       f"solver.constraints=[{constraints}]")
+        estimates = np.load(results["_dir"] + "/estimates.npz")
+        names = list(estimates["marker_names"])
+        feet = [i for i, n in enumerate(names) if "ankle" in n or "toe" in n]
+        estimate, truth = (estimates[k].reshape(-1, len(names), 3)
+                           for k in ("estimate", "truth"))
+        height[constraints] = abs(estimate[:, feet, 2].min(axis=1).mean())
+        depth[constraints] = abs((estimate[:, :, 1] - truth[:, :, 1]).mean())
+    assert height["bone_lengths,contact"] < 0.5 * height["bone_lengths"]
+    assert depth["bone_lengths,contact"] < depth["bone_lengths"]
+    violations = results["solver"]["info"][0]["constraint_violations"]
+    assert violations["bone_length_m"] < 1e-9 and 0 < violations["contact_m"] < 0.15
+
+
 def pose2sim(path: str):
     target = SHARED_DATA / "pose2sim" / path
     require(target.exists(), f"the Pose2Sim test data is not here: {target}")

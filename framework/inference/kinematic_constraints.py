@@ -13,7 +13,10 @@ than assumed, because marker sets, units and skeletons differ between sources:
   hinge whose sign flips in the training data (the elbow against the shoulder axis, which
   turns with the upper arm) would be a wrong constraint, not a helpful one;
 * floor: a low percentile of the training foot heights (world coordinates only: a centred
-  segment has no floor).
+  segment has no floor). ``floor`` keeps every foot above it; ``contact`` (gauss_newton's)
+  puts each frame's lowest foot on it, within a stated distance: a figure seen by a
+  perspective camera can otherwise float nearer and above the floor where a smaller
+  figure would look the same, and its feet stand on the floor in a walk.
 """
 
 from __future__ import annotations
@@ -32,6 +35,10 @@ log = logging.getLogger(__name__)
 
 #: The constraint kinds, in the order their rows appear in the NLP.
 CONSTRAINT_KINDS = ("bone_lengths", "hinges", "floor")
+#: Two-sided where ``floor`` is one-sided: each frame's lowest foot marker stands on the
+#: floor. Its residual follows whichever foot is lowest, so it is not smooth where the
+#: feet swap: a Gauss-Newton penalty (its active foot per step), not an NLP row.
+CONTACT = "contact"
 #: A hinge is constrained when its training sign agrees in at least this share of frames.
 HINGE_CONSISTENCY = 0.98
 #: |normalised hinge value| below this counts as straight: consistent with either sign.
@@ -202,7 +209,9 @@ class PenaltyWeights:
 
     ``bone_length_m``: how far a bone may stretch (metres); ``hinge``: how far a hinge may
     bend the wrong way (its value divided by :attr:`Hinge.scale`, about the sine of the
-    bend); ``floor_m``: how far a foot may sink below the floor (metres). A penalty method
+    bend); ``floor_m``: how far a foot may sink below the floor (metres); ``contact_m``:
+    how far each frame's lowest foot marker lies from the floor, either way (metres). A
+    penalty method
     holds a constraint to about its standard deviation times the square root of the ratio
     of the data's pull to the penalty's.
     """
@@ -210,6 +219,7 @@ class PenaltyWeights:
     bone_length_m: float = 1e-3
     hinge: float = 1e-2
     floor_m: float = 1e-3
+    contact_m: float = 0.03
 
 
 def penalty_residuals(frames: np.ndarray, learnt: LearntConstraints, kinds: list[str],
@@ -221,7 +231,8 @@ def penalty_residuals(frames: np.ndarray, learnt: LearntConstraints, kinds: list
     the frame's own markers (every constraint involves one frame only). Bone lengths give
     ``(|d|^2 - l^2) / (2 l sigma)`` per stick (about ``(|d| - l) / sigma``, smooth where
     ``|d|`` is not); hinges and the floor are one-sided, zero with a zero Jacobian where
-    they hold: ``min(0, s h / scale) / sigma`` and ``min(0, z - floor) / sigma``.
+    they hold: ``min(0, s h / scale) / sigma`` and ``min(0, z - floor) / sigma``; contact
+    is ``(min_feet z - floor) / sigma`` on every frame, its Jacobian at the lowest foot.
     """
     frames = np.asarray(frames, dtype=np.float64)
     n, length, m, _ = frames.shape
@@ -272,6 +283,16 @@ def penalty_residuals(frames: np.ndarray, learnt: LearntConstraints, kinds: list
         jac[:, :, np.arange(len(feet)), feet, 2] = np.where(violated, 1.0 / weights.floor_m,
                                                             0.0)
         jacobians.append(jac)
+    if CONTACT in kinds and learnt.floor is not None and learnt.feet:
+        feet = np.asarray(learnt.feet)
+        heights = frames[:, :, feet, 2]                                    # (N, L, F)
+        lowest = heights.argmin(axis=2)
+        low = np.take_along_axis(heights, lowest[..., None], axis=2)
+        residuals.append((low - learnt.floor) / weights.contact_m)
+        jac = rows(1)
+        segment, frame = np.meshgrid(np.arange(n), np.arange(length), indexing="ij")
+        jac[segment, frame, 0, feet[lowest], 2] = 1.0 / weights.contact_m
+        jacobians.append(jac)
     if not residuals:
         return np.zeros((n, length, 0)), np.zeros((n, length, 0, m * 3))
     return (np.concatenate(residuals, axis=2),
@@ -300,6 +321,9 @@ def constraint_violations(frames: np.ndarray, learnt: LearntConstraints, kinds: 
     if "floor" in kinds and learnt.floor is not None and learnt.feet:
         depth = (learnt.floor - floor_margin) - frames[:, :, learnt.feet, 2]
         out["floor_m"] = float(np.max(depth, initial=0.0))
+    if CONTACT in kinds and learnt.floor is not None and learnt.feet:
+        lowest = frames[:, :, learnt.feet, 2].min(axis=2)
+        out["contact_m"] = float(np.max(np.abs(lowest - learnt.floor), initial=0.0))
     return out
 
 
@@ -384,7 +408,8 @@ def constraint_plan(wanted: list[str], learnt: LearntConstraints | None,
     if learnt.marker_names != layout.marker_names:
         raise ConfigError("solver.constraints", "prepare() saw other markers than the "
                                                 "segments being solved")
-    prefixes = {"bone_lengths": "bone_lengths", "hinges": "hinge", "floor": "floor"}
+    prefixes = {"bone_lengths": "bone_lengths", "hinges": "hinge", "floor": "floor",
+                CONTACT: "floor"}
     skipped = {key: why for key, why in learnt.skipped.items()
                if any(key.startswith(prefixes[kind]) for kind in wanted)}
     used = []
@@ -393,16 +418,25 @@ def constraint_plan(wanted: list[str], learnt: LearntConstraints | None,
             skipped.setdefault("bone_lengths", "the marker set has no sticks")
         elif kind == "hinges" and not learnt.enabled_hinges:
             skipped.setdefault("hinges", "no hinge has a consistent training sign")
-        elif kind == "floor" and learnt.floor is None:
-            skipped.setdefault("floor", "no floor was learnt")
+        elif kind in ("floor", CONTACT) and learnt.floor is None:
+            skipped.setdefault(kind, "no floor was learnt")
         else:
             used.append(kind)
     return used, skipped
 
 
-def check_constraint_kinds(kinds: list[str]) -> None:
-    """Refuse names that are not constraint kinds, naming ``solver.constraints``."""
-    unknown = [c for c in kinds if c not in CONSTRAINT_KINDS]
-    if unknown:
-        raise ConfigError("solver.constraints", f"unknown constraint(s) {unknown}; "
-                                                f"choose from {list(CONSTRAINT_KINDS)}")
+def check_constraint_kinds(kinds: list[str],
+                           allowed: tuple[str, ...] = CONSTRAINT_KINDS) -> None:
+    """Refuse names that are not constraint kinds of the solver (``allowed``), naming
+    ``solver.constraints``; a kind another solver has is said to be so."""
+    unknown = [c for c in kinds if c not in allowed]
+    if not unknown:
+        return
+    others = [c for c in unknown if c in (*CONSTRAINT_KINDS, CONTACT)]
+    if others:
+        raise ConfigError("solver.constraints",
+                          f"constraint(s) {others} not handled by this solver (contact "
+                          f"follows whichever foot is lowest, which is not smooth: "
+                          f"solver=gauss_newton has it); choose from {list(allowed)}")
+    raise ConfigError("solver.constraints", f"unknown constraint(s) {unknown}; "
+                                            f"choose from {list(allowed)}")
