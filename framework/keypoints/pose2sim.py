@@ -25,4 +25,3 @@ def layout_name(name: str) -> str:
     match = re.match(r"^([RL])([A-Z].*)$", name)
     prefix, base = (_SIDES[match.group(1)], match.group(2)) if match else ("", name)
     return prefix + re.sub(r"(?<!^)(?=[A-Z])", "_", base).lower()
-
