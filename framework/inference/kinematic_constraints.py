@@ -428,15 +428,14 @@ def constraint_plan(wanted: list[str], learnt: LearntConstraints | None,
 def check_constraint_kinds(kinds: list[str],
                            allowed: tuple[str, ...] = CONSTRAINT_KINDS) -> None:
     """Refuse names that are not constraint kinds of the solver (``allowed``), naming
-    ``solver.constraints``; a kind another solver has is said to be so."""
+    ``solver.constraints``; a kind another solver may have is said to be one."""
     unknown = [c for c in kinds if c not in allowed]
     if not unknown:
         return
     others = [c for c in unknown if c in (*CONSTRAINT_KINDS, CONTACT)]
     if others:
         raise ConfigError("solver.constraints",
-                          f"constraint(s) {others} not handled by this solver (contact "
-                          f"follows whichever foot is lowest, which is not smooth: "
-                          f"solver=gauss_newton has it); choose from {list(allowed)}")
+                          f"constraint(s) {others} not handled by this solver; choose from "
+                          f"{list(allowed)}")
     raise ConfigError("solver.constraints", f"unknown constraint(s) {unknown}; "
                                             f"choose from {list(allowed)}")

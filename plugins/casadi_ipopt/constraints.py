@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from bayesmotion.inference.kinematic_constraints import (  # noqa: F401  (re-exported)
     CONSTRAINT_KINDS,
+    CONTACT,
     HINGE_CONSISTENCY,
     Hinge,
     LearntConstraints,

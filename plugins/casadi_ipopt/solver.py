@@ -83,6 +83,7 @@ from bayesmotion.interfaces import (
 )
 from bayesmotion.plugins.casadi_ipopt.constraints import (
     CONSTRAINT_KINDS,
+    CONTACT,
     LearntConstraints,
     bone_length_rows,
     foot_height_indices,
@@ -270,6 +271,11 @@ class CasadiIpoptSolver(Solver):
     # ---------------------------------------------------------------- config
     def _check_config(self) -> None:
         cfg = self.config
+        if CONTACT in cfg.constraints:
+            raise ConfigError("solver.constraints", "constraint 'contact' is not handled by "
+                                                    "this solver: it follows whichever foot "
+                                                    "is lowest, which no smooth NLP row does; "
+                                                    "solver=gauss_newton has it")
         check_constraint_kinds(list(cfg.constraints))
         unknown = [s for s in cfg.starts if s not in START_KINDS]
         if unknown:
