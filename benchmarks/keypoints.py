@@ -123,7 +123,6 @@ def pa_mpjpe(folder: Path, sequence: str, reference: np.ndarray, names: list[str
     """PA-MPJPE (mm) of the run's track, as the reference's joints (the keypoints the
     markers make), on the reference's frames the track was resampled to."""
     from bayesmotion.keypoints.marker_map import keypoint_positions
-    from bayesmotion.plugins.pose_metrics import similarity_align
 
     track = np.load(folder / "sequences" / f"{sequence}.npz")
     frames = np.arange(len(track["markers"])) * step
@@ -131,9 +130,16 @@ def pa_mpjpe(folder: Path, sequence: str, reference: np.ndarray, names: list[str
     estimate, joints = keypoint_positions(track["markers"][keep], tuple(track["names"]),
                                           tuple(names))
     truth = reference[frames[keep]][:, [names.index(n) for n in joints]]
-    seen = np.isfinite(estimate).all(axis=(1, 2))
+    return _pa_error_mm(estimate, truth)[0]
+
+
+def _pa_error_mm(estimate: np.ndarray, truth: np.ndarray) -> tuple[float, int]:
+    """PA-MPJPE (mm) over the frames ``(T, J, 3)`` both have whole, and their count."""
+    from bayesmotion.plugins.pose_metrics import similarity_align
+
+    seen = np.isfinite(estimate).all(axis=(1, 2)) & np.isfinite(truth).all(axis=(1, 2))
     aligned = similarity_align(estimate[seen], truth[seen])
-    return float(np.linalg.norm(aligned - truth[seen], axis=-1).mean() * 1000.0)
+    return float(np.linalg.norm(aligned - truth[seen], axis=-1).mean() * 1000.0), int(seen.sum())
 
 
 def _track(root: Path, person: str, camera: str):
@@ -291,19 +297,15 @@ def pose2sim(data: Path) -> None:
     print("The yardstick: every camera's tracked detections triangulated directly (DLT), no "
           "prior, against the reference (PA-MPJPE mm, the same 16 joints)")
     from bayesmotion.keypoints.marker_map import KEYPOINT_MARKERS
-    from bayesmotion.plugins.pose_metrics import similarity_align
 
     for agreed in (False, True):
         for person in PEOPLE:
             reference, names = triangulated(data, person)
             joints = [n for n in names if n in KEYPOINT_MARKERS]
             direct = direct_triangulation(data, person, joints, len(reference), agreed)
-            truth = reference[:, [names.index(n) for n in joints]]
-            seen = np.isfinite(direct).all(axis=(1, 2)) & np.isfinite(truth).all(axis=(1, 2))
-            aligned = similarity_align(direct[seen], truth[seen])
-            error = float(np.linalg.norm(aligned - truth[seen], axis=-1).mean() * 1000.0)
+            error, frames = _pa_error_mm(direct, reference[:, [names.index(n) for n in joints]])
             print(f"  {'agreed views only' if agreed else 'every detection'}, {person}: "
-                  f"{error:6.1f} ({int(seen.sum())} frames)")
+                  f"{error:6.1f} ({frames} frames)")
 
 
 def main() -> None:

@@ -350,8 +350,8 @@ def test_the_detections_other_views_outvote_are_dropped_before_fusing(tmp_path):
 @pytest.mark.slow
 def test_the_bone_direction_prior_lifts_keypoints_standing_free(tmp_path):
     """prior=bone_directions under the keypoints preset (its translation_std): the walk is
-    lifted with every bone of the track at the prior's length (measured: PA-MPJPE 66.5 mm,
-    MPJPE 89.6 with the default seed)."""
+    lifted with every bone of the track at the prior's length (measured: PA-MPJPE 82.8 mm,
+    MPJPE 91.2 with the default seed)."""
     results = _run(tmp_path, "experiment=keypoints", "prior=bone_directions",
                    "outputs.formats=[npz]")
     metrics = results["metrics"]["bayes"]

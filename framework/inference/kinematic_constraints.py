@@ -290,8 +290,8 @@ def penalty_residuals(frames: np.ndarray, learnt: LearntConstraints, kinds: list
         low = np.take_along_axis(heights, lowest[..., None], axis=2)
         residuals.append((low - learnt.floor) / weights.contact_m)
         jac = rows(1)
-        segment, frame = np.meshgrid(np.arange(n), np.arange(length), indexing="ij")
-        jac[segment, frame, 0, feet[lowest], 2] = 1.0 / weights.contact_m
+        np.put_along_axis(jac[:, :, 0, :, 2], feet[lowest][..., None],
+                          1.0 / weights.contact_m, axis=2)
         jacobians.append(jac)
     if not residuals:
         return np.zeros((n, length, 0)), np.zeros((n, length, 0, m * 3))
@@ -425,17 +425,18 @@ def constraint_plan(wanted: list[str], learnt: LearntConstraints | None,
     return used, skipped
 
 
-def check_constraint_kinds(kinds: list[str],
-                           allowed: tuple[str, ...] = CONSTRAINT_KINDS) -> None:
+def check_constraint_kinds(kinds: list[str], allowed: tuple[str, ...] = CONSTRAINT_KINDS,
+                           why_not: str = "") -> None:
     """Refuse names that are not constraint kinds of the solver (``allowed``), naming
-    ``solver.constraints``; a kind another solver may have is said to be one."""
+    ``solver.constraints``; a kind known here that the solver lacks is said to be one, with
+    the solver's ``why_not`` (what to use instead)."""
     unknown = [c for c in kinds if c not in allowed]
     if not unknown:
         return
     others = [c for c in unknown if c in (*CONSTRAINT_KINDS, CONTACT)]
     if others:
         raise ConfigError("solver.constraints",
-                          f"constraint(s) {others} not handled by this solver; choose from "
-                          f"{list(allowed)}")
+                          f"constraint(s) {others} not handled by this solver"
+                          f"{': ' + why_not if why_not else ''}; choose from {list(allowed)}")
     raise ConfigError("solver.constraints", f"unknown constraint(s) {unknown}; "
                                             f"choose from {list(allowed)}")

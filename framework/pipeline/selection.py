@@ -77,23 +77,27 @@ def select_plugins(cfg: ExperimentConfig, registry: PluginRegistry
                                     f"{kind}=NAME (available: {', '.join(registry.names(kind))})")
     classes = {kind: s.cls for kind, s in selected.items()}
     check_combination(classes)
-    for label, node in (cfg.sources or {}).items():
-        name = _plugin_name(node)
-        key = f"sources.{label}"
-        if not name:
-            raise ConfigError(key, f"no plugin selected; add one with +source@{key}=NAME")
-        cls = registry.get("source", name)
-        selected[key] = SelectedPlugin(cls, plugin_config(key, node, cls))
-    for label, node in (cfg.observations or {}).items():
-        name = _plugin_name(node)
-        key = f"observations.{label}"
-        if not name:
-            raise ConfigError(key, "no plugin selected; add one with "
-                                   f"+observation@{key}=NAME")
-        cls = registry.get("observation", name)
-        selected[key] = SelectedPlugin(cls, plugin_config(key, node, cls))
-        check_combination({**classes, "observation": cls})   # every part meets the solver
+    selected.update(_named_plugins(cfg.sources, "sources", "source", registry))
+    further = _named_plugins(cfg.observations, "observations", "observation", registry)
+    for part in further.values():
+        check_combination({**classes, "observation": part.cls})  # every part meets the solver
+    selected.update(further)
     return selected
+
+
+def _named_plugins(group: dict | None, field: str, kind: str, registry: PluginRegistry
+                   ) -> dict[str, SelectedPlugin]:
+    """The plugins of a group the user names entries of (``sources.NAME``,
+    ``observations.NAME``), each of ``kind``, under the key ``FIELD.NAME``."""
+    out = {}
+    for label, node in (group or {}).items():
+        key = f"{field}.{label}"
+        name = _plugin_name(node)
+        if not name:
+            raise ConfigError(key, f"no plugin selected; add one with +{kind}@{key}=NAME")
+        cls = registry.get(kind, name)
+        out[key] = SelectedPlugin(cls, plugin_config(key, node, cls))
+    return out
 
 
 def observation_parts(plugins: dict[str, SelectedPlugin]) -> list[Observation]:

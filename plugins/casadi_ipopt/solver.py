@@ -271,12 +271,9 @@ class CasadiIpoptSolver(Solver):
     # ---------------------------------------------------------------- config
     def _check_config(self) -> None:
         cfg = self.config
-        if CONTACT in cfg.constraints:
-            raise ConfigError("solver.constraints", "constraint 'contact' is not handled by "
-                                                    "this solver: it follows whichever foot "
-                                                    "is lowest, which no smooth NLP row does; "
-                                                    "solver=gauss_newton has it")
-        check_constraint_kinds(list(cfg.constraints))
+        check_constraint_kinds(list(cfg.constraints), why_not=(
+            f"'{CONTACT}' follows whichever foot is lowest, which no smooth NLP row does "
+            f"(solver=gauss_newton has it)"))
         unknown = [s for s in cfg.starts if s not in START_KINDS]
         if unknown:
             raise ConfigError("solver.starts", f"unknown start(s) {unknown}; choose from "
