@@ -103,13 +103,13 @@ class GaussNewtonConfig(PluginConfig):
     # Standard deviations of the penalties: a bone off its length (metres; only sticks
     # that close a cycle, the others are held exactly), a hinge bent the wrong way (its
     # value over the typical one, about the sine of the bend), a foot below the floor (m).
-    bone_length_std: float = number(1e-3, gt=0, le=1e3)
-    hinge_std: float = number(1e-3, gt=0, le=1e3)
-    floor_std: float = number(1e-3, gt=0, le=1e3)
+    bone_length_std: float = number(PenaltyWeights.bone_length_m, gt=0, le=1e3)
+    hinge_std: float = number(PenaltyWeights.hinge, gt=0, le=1e3)
+    floor_std: float = number(PenaltyWeights.floor_m, gt=0, le=1e3)
     # How far each frame's lowest foot marker may be from the floor, either way (metres):
     # about the spread of the training frames' lowest foot heights (their robust std is
     # 0.032 m on the DeepMimic clips).
-    contact_std: float = number(0.03, gt=0, le=10)
+    contact_std: float = number(PenaltyWeights.contact_m, gt=0, le=10)
     # The floor: this percentile of the training foot heights, minus a margin (metres).
     floor_percentile: float = number(0.5, ge=0, le=100)
     floor_margin: float = number(0.0, ge=-10, le=10)

@@ -383,7 +383,12 @@ def test_a_stopped_run_leaves_its_record_alone(stop, returncode, status, line,
     process = start_a_slow_run(run, tmp_path, subprocess.PIPE)
     assert any(p.name.startswith(".bayesmotion-staging-") for p in run.iterdir())
     process.send_signal(stop)
-    stdout, stderr = process.communicate(timeout=60)
+    try:
+        stdout, stderr = process.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        stdout, stderr = process.communicate()
+        pytest.fail(f"the run went on for a minute after {stop.name}:\n{stdout}{stderr}")
     assert process.returncode == returncode, stdout + stderr
     assert stderr.strip().splitlines() == [line], stderr
     assert [p.name for p in run.iterdir()] == ["failure.json"]

@@ -152,6 +152,24 @@ def test_the_gate_is_the_mean_reprojection_error_of_the_kept_views():
     assert not tight.keep[3, 2, 2] and tight.keep.sum() == tight.keep.size - 1
 
 
+def test_a_long_recording_judged_in_blocks_is_judged_as_in_one(monkeypatch):
+    """Outvoted and unresolved keypoints on both sides of block edges: blocks of 7 of the
+    30 keypoints decide each one as a single pass does, and count the same."""
+    import bayesmotion.imaging.triangulation as triangulation
+
+    cameras, pixels, confidence = _views(np.random.default_rng(7))
+    for v, t, j in [(1, 1, 1), (3, 1, 2), (0, 4, 4)]:      # keypoints 6, 7 and 24
+        pixels[v, t, j] += [90.0, -60.0]
+    confidence[2:, 2, 3] = 0.1                             # keypoint 13: views 0 and 1 ...
+    pixels[1, 2, 3] += [0.0, 120.0]                        # ... which disagree
+    whole = agreeing_views(cameras, pixels, confidence, 15.0, 0.3)
+    monkeypatch.setattr(triangulation, "BLOCK", 7)
+    blocks = agreeing_views(cameras, pixels, confidence, 15.0, 0.3)
+    np.testing.assert_array_equal(blocks.keep, whole.keep)
+    assert (blocks.judged, blocks.unresolved) == (whole.judged, whole.unresolved) == (30, 1)
+    assert blocks.dropped.tolist() == whole.dropped.tolist() == [2, 2, 0, 1]
+
+
 @pytest.mark.parametrize("call, message", [
     (lambda c, p, w: agreeing_views(c, p[:, :, :, :1], w, 15.0, 0.3), "pixels"),
     (lambda c, p, w: agreeing_views(c[:3], p, w, 15.0, 0.3), "pixels"),

@@ -28,21 +28,22 @@ import numpy as np
 REFINE_STEPS = 4
 #: More views than this would mean ``2**V`` candidate sets per keypoint.
 MOST_VIEWS = 12
-#: Keypoints triangulated at once: a long recording's (frames x keypoints) in blocks, so the
-#: working arrays (``V x block x 3 x 3``) stay a few megabytes.
+#: Keypoints judged at once: a long recording's (frames x keypoints) in blocks, so the
+#: working arrays (``V x block x 3 x 3``, the rays) stay a few megabytes.
 BLOCK = 8192
 
 
-def triangulate(cameras: Sequence[Any], pixels: np.ndarray, weights: np.ndarray
-                ) -> np.ndarray:
+def triangulate(cameras: Sequence[Any], pixels: np.ndarray, weights: np.ndarray,
+                rays: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """World points ``(P, 3)`` from ``pixels (V, P, 2)`` seen by ``cameras`` (V), each
     view weighted by ``weights (V, P)`` (0: not seen); NaN where the seen views' rays do
-    not fix a point (fewer than two, or parallel)."""
+    not fix a point (fewer than two, or parallel). ``rays``: the pixels' rays
+    (:func:`view_rays`) where the caller has them already, as a caller that triangulates
+    many sets of the same views does."""
     pixels = np.asarray(pixels, dtype=np.float64)
     weights = np.where(np.isfinite(pixels).all(axis=-1), np.asarray(weights, float), 0.0)
     filled = np.where(weights[..., None] > 0, pixels, 0.0)
-    origins, directions = zip(*(_rays(camera, view) for camera, view in zip(cameras, filled)))
-    origins, directions = np.stack(origins), np.stack(directions)            # (V, P, 3)
+    origins, directions = view_rays(cameras, filled) if rays is None else rays  # (V, P, 3)
     across = np.eye(3) - directions[..., :, None] * directions[..., None, :]  # (V, P, 3, 3)
     normal = np.einsum("vp,vpij->pij", weights, across)
     rhs = np.einsum("vp,vpij,vpj->pi", weights, across, origins)
@@ -66,11 +67,18 @@ def triangulate(cameras: Sequence[Any], pixels: np.ndarray, weights: np.ndarray
     return points
 
 
-def _rays(camera: Any, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    rays = camera.rays(pixels)
-    if rays is None:
-        raise ValueError(f"camera '{camera.name}' cannot back-project pixels (Camera.rays)")
-    return rays
+def view_rays(cameras: Sequence[Any], pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rays of ``pixels (V, P, 2)`` (finite) through their views' ``cameras``: origins
+    and unit directions, each ``(V, P, 3)``."""
+    origins, directions = [], []
+    for camera, view in zip(cameras, pixels):
+        rays = camera.rays(view)
+        if rays is None:
+            raise ValueError(f"camera '{camera.name}' cannot back-project pixels "
+                             f"(Camera.rays)")
+        origins.append(rays[0])
+        directions.append(rays[1])
+    return np.stack(origins), np.stack(directions)
 
 
 @dataclass(frozen=True)
@@ -109,20 +117,36 @@ def agreeing_views(cameras: Sequence[Any], pixels: np.ndarray, confidence: np.nd
     seen = (weight >= min_confidence) & (weight > 0) & np.isfinite(flat).all(axis=-1)
     count = seen.sum(axis=0)
     chosen = np.zeros(seen.shape, dtype=bool)
-    open_ = count >= 2
-    judged = int(open_.sum())
+    unresolved = np.zeros(len(count), dtype=bool)
+    for block in np.array_split(np.arange(len(count)), max(1, -(-len(count) // BLOCK))):
+        chosen[:, block], unresolved[block] = _agree(cameras, flat[:, block],
+                                                     weight[:, block], seen[:, block], gate_px)
+    keep = ~seen | chosen | (count < 2)
+    return ViewAgreement(keep.reshape((n_views,) + shape), int((count >= 2).sum()),
+                         int(unresolved.sum()), (~keep).sum(axis=1))
+
+
+def _agree(cameras: Sequence[Any], pixels: np.ndarray, weight: np.ndarray, seen: np.ndarray,
+           gate_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pose2Sim's rule on one block of keypoints ``pixels (V, P, 2)``: the views chosen
+    for each ``(V, P)`` and the keypoints no two views agree on ``(P,)``. Each detection's
+    ray is found once; every candidate set of views reuses its members' rays."""
+    n_views, n_points = seen.shape
+    origins, directions = view_rays(cameras, np.where(seen[..., None], pixels, 0.0))
+    chosen = np.zeros(seen.shape, dtype=bool)
+    open_ = seen.sum(axis=0) >= 2
     for size in range(n_views, 1, -1):
-        best = np.full(len(count), np.inf)
+        best = np.full(n_points, np.inf)
         best_set = np.zeros(seen.shape, dtype=bool)
         for subset in itertools.combinations(range(n_views), size):
             members = list(subset)
             usable = np.flatnonzero(open_ & seen[members].all(axis=0))
             if not len(usable):
                 continue
-            error = np.concatenate([
-                _reprojection_error([cameras[v] for v in members], flat[members][:, block],
-                                    weight[members][:, block])
-                for block in np.array_split(usable, -(-len(usable) // BLOCK))])
+            error = _reprojection_error([cameras[v] for v in members],
+                                        pixels[members][:, usable], weight[members][:, usable],
+                                        (origins[members][:, usable],
+                                         directions[members][:, usable]))
             better = error < best[usable]
             best[usable[better]] = error[better]
             best_set[:, usable[better]] = False
@@ -130,16 +154,15 @@ def agreeing_views(cameras: Sequence[Any], pixels: np.ndarray, confidence: np.nd
         accepted = open_ & (best <= gate_px)
         chosen[:, accepted] = best_set[:, accepted]
         open_ &= ~accepted
-    keep = ~seen | chosen | (count < 2)
-    return ViewAgreement(keep.reshape((n_views,) + shape), judged, int(open_.sum()),
-                         (~keep).sum(axis=1))
+    return chosen, open_
 
 
-def _reprojection_error(cameras: Sequence[Any], pixels: np.ndarray, weights: np.ndarray
-                        ) -> np.ndarray:
+def _reprojection_error(cameras: Sequence[Any], pixels: np.ndarray, weights: np.ndarray,
+                        rays: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
     """The mean distance (pixels) between each view's detection and the projection of the
-    point triangulated from all of them; inf where they fix no point."""
-    points = triangulate(cameras, pixels, weights)
+    point triangulated from all of them (``rays``: the detections'); inf where they fix no
+    point."""
+    points = triangulate(cameras, pixels, weights, rays)
     fixed = np.isfinite(points).all(axis=-1)
     error = np.full(len(points), np.inf)
     if fixed.any():

@@ -211,13 +211,13 @@ class PenaltyWeights:
     bend the wrong way (its value divided by :attr:`Hinge.scale`, about the sine of the
     bend); ``floor_m``: how far a foot may sink below the floor (metres); ``contact_m``:
     how far each frame's lowest foot marker lies from the floor, either way (metres). A
-    penalty method
-    holds a constraint to about its standard deviation times the square root of the ratio
-    of the data's pull to the penalty's.
+    penalty method holds a constraint to about its standard deviation times the square
+    root of the ratio of the data's pull to the penalty's. These defaults are a solver's
+    defaults (a solver's config reads them from here).
     """
 
     bone_length_m: float = 1e-3
-    hinge: float = 1e-2
+    hinge: float = 1e-3
     floor_m: float = 1e-3
     contact_m: float = 0.03
 

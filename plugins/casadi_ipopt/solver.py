@@ -105,6 +105,9 @@ CACHE_SIZE = 4
 #: iterations at 1e-4, pruning after 5) took 0.6 of the time on jump and spin but raised the
 #: mixture prior's error on the default experiment from 193 to 202 mm.
 GAUSS_NEWTON_OPTIONS = Options(max_iterations=200, tolerance=1e-6, prune_after=15)
+#: The penalties of the Gauss-Newton starts: hinges ten times softer than gauss_newton's
+#: default (IPOPT then holds every constraint exactly from the starts).
+GAUSS_NEWTON_PENALTIES = PenaltyWeights(hinge=1e-2)
 
 
 class BoneLengthSource(str, Enum):
@@ -376,7 +379,7 @@ class CasadiIpoptSolver(Solver):
         if segment_space and residual_std is None:
             residual_std = self.residual_std(prior)
         plan = make_plan(prior, observation, batch, layout, self.learnt_, used,
-                         PenaltyWeights(), float(self.config.floor_margin), segment_space,
+                         GAUSS_NEWTON_PENALTIES, float(self.config.floor_margin), segment_space,
                          residual_std)
         keep = int(self.config.gauss_newton_candidates)
         found = solve_from_starts(plan, prior, observation, batch, layout,
