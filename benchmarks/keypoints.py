@@ -64,9 +64,10 @@ CMU_TRAINING = ["131_01.bvh", "131_02.bvh", "131_03.bvh", "01_01.bvh"]
 
 
 def synthetic(data: Path) -> None:
-    print("experiment=keypoints, walk held out (split.mode=named split.test=[walk])")
-    print(f"{'solver':40s} {'prior':13s} {'PA-MPJPE':>9s} {'MPJPE':>7s} {'std':>6s} "
-          f"{'1 sd':>5s} {'2 sd':>5s} {'s':>6s}")
+    print("experiment=keypoints, walk held out (split.mode=named split.test=[walk]); "
+          "PA-MPJPE over the test segments, and over the exported track's frames, each once")
+    print(f"{'solver':40s} {'prior':13s} {'PA-MPJPE':>9s} {'track':>6s} {'MPJPE':>7s} "
+          f"{'std':>6s} {'1 sd':>5s} {'2 sd':>5s} {'s':>6s}")
     for label, options in SYNTHETIC.items():
         for prior in ("pca_gaussian", "gmm"):
             extra = [] if prior == "pca_gaussian" else [
@@ -75,7 +76,8 @@ def synthetic(data: Path) -> None:
                                        "split.test=[walk]", *options, *extra])
             m = results["metrics"]["bayes"]
             std = m.get("posterior_std_mm", float("nan"))
-            print(f"{label:40s} {prior:13s} {m['pa_mpjpe_mm']:9.1f} {m['mpjpe_mm']:7.1f} "
+            print(f"{label:40s} {prior:13s} {m['pa_mpjpe_mm']:9.1f} "
+                  f"{results['track_metrics']['pa_mpjpe_mm']:6.1f} {m['mpjpe_mm']:7.1f} "
                   f"{std:6.1f} {m.get('within_1sd', float('nan')):5.2f} "
                   f"{m.get('within_2sd', float('nan')):5.2f} {seconds:6.1f}")
     # Every bone at its length by construction (the closed form and IPOPT refuse its
@@ -86,25 +88,29 @@ def synthetic(data: Path) -> None:
         results, _, seconds = run(["experiment=keypoints", "split.mode=named",
                                    "split.test=[walk]", "prior=bone_directions", *options])
         m = results["metrics"]["bayes"]
-        print(f"{label:40s} {'bone_dirs':13s} {m['pa_mpjpe_mm']:9.1f} {m['mpjpe_mm']:7.1f} "
+        print(f"{label:40s} {'bone_dirs':13s} {m['pa_mpjpe_mm']:9.1f} "
+              f"{results['track_metrics']['pa_mpjpe_mm']:6.1f} {m['mpjpe_mm']:7.1f} "
               f"{m.get('posterior_std_mm', float('nan')):6.1f} "
               f"{m.get('within_1sd', float('nan')):5.2f} "
               f"{m.get('within_2sd', float('nan')):5.2f} {seconds:6.1f}")
-    print("gauss_newton with bone lengths over four noise draws (seed=0..3), PA-MPJPE mm: "
-          "trained on the DeepMimic clips, and with CMU's trials too (sources.cmu, "
-          "markers.normalize_bones=true)")
+    print("gauss_newton with bone lengths over four noise draws (seed=0..3), PA-MPJPE mm "
+          "over the segments | over the track's frames: trained on the DeepMimic clips, and "
+          "with CMU's trials too (sources.cmu, markers.normalize_bones=true)")
     more = ["+source@sources.cmu=bvh", "sources.cmu.paths=[" + ",".join(
         str(data / "cmu" / name) for name in CMU_TRAINING) + "]", "markers.normalize_bones=true"]
     print("  (and with contact too: solver.constraints=[bone_lengths,contact], each frame's "
           "lowest foot on the floor within 3 cm)")
     for label, options in (("DeepMimic", []), ("DeepMimic + CMU", more)):
         for constraints in ("bone_lengths", "bone_lengths,contact"):
-            row = [run(["experiment=keypoints", "split.mode=named", "split.test=[walk]",
-                        f"solver.constraints=[{constraints}]", f"seed={seed}", *options])[0][
-                            "metrics"]["bayes"]["pa_mpjpe_mm"] for seed in range(4)]
+            draws = [run(["experiment=keypoints", "split.mode=named", "split.test=[walk]",
+                          f"solver.constraints=[{constraints}]", f"seed={seed}", *options])[0]
+                     for seed in range(4)]
+            row = [r["metrics"]["bayes"]["pa_mpjpe_mm"] for r in draws]
+            track = [r["track_metrics"]["pa_mpjpe_mm"] for r in draws]
             name = label + (", contact" if "contact" in constraints else "")
             print(f"  {name:25s} " + "  ".join(f"{v:6.1f}" for v in row)
-                  + f"   mean {np.mean(row):6.1f}")
+                  + f"   mean {np.mean(row):6.1f} | " + "  ".join(f"{v:6.1f}" for v in track)
+                  + f"   mean {np.mean(track):6.1f}")
 
 
 def triangulated(data: Path, person: str) -> tuple[np.ndarray, list[str]]:

@@ -64,6 +64,10 @@ def render(results: dict) -> str:
     for name, metric in results["metrics"].items():
         lines.append(f"| {name} | " + " | ".join(_mm(metric.get(d["key"])) for d in definitions)
                      + " |")
+    tracks = results.get("track_metrics")
+    if tracks and results["metrics"]:
+        lines.append(f"| exported tracks, each of their {tracks['frames']} frames once | "
+                     + " | ".join(_mm(tracks.get(d["key"])) for d in definitions) + " |")
     names = list(results["metrics"])
     if not names:
         lines += ["", "No truth (a user's video): no reconstruction error."]

@@ -328,9 +328,12 @@ def write_outputs(state: RunState, results: dict, run_dir: Path) -> None:
     write_npz(run_dir / "estimates.npz", estimate_arrays(state))
     if state.cfg.outputs.sequences:
         from bayesmotion.outputs.sequence_files import write_sequence_outputs
+        from bayesmotion.pipeline.evaluation import track_metric_overall
 
         sequences, video_files = write_sequence_outputs(state, run_dir)
         results["sequences"] = sequences
+        results["track_metrics"] = track_metric_overall(
+            {name: item.get("metrics", {}) for name, item in sequences.items()})
         figures = figures + video_files
     results["figures"] = [str(path.relative_to(run_dir)) for path in figures]
     write_text(run_dir / "report.md", report.render(results))

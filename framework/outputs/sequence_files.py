@@ -11,7 +11,8 @@ side-by-side MP4 go to ``figures/``.
 
 The numbers come back for results.json: per sequence the MPJPE of the blended track and of
 the fitted figure against the truth (raw, and with one depth offset for the whole sequence
-removed: what continuity leaves), and the figure's fit residual.
+removed: what continuity leaves), the figure's fit residual, and the run's metrics over the
+track, each frame once (:func:`bayesmotion.pipeline.evaluation.track_metric_summary`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from bayesmotion.interfaces import MarkerTrack
+from bayesmotion.interfaces import MarkerTrack, MetricContext
+from bayesmotion.pipeline.evaluation import track_metric_summary
 from bayesmotion.progress import progress
 
 if TYPE_CHECKING:
@@ -83,9 +85,15 @@ def write_sequence_outputs(state: RunState, run_dir: Path) -> tuple[dict, list[P
                                             desc="sequences", unit="sequence"):
         clip = state.test_clips[sequence]
         item: dict[str, Any] = {"frames": int(track.shape[0])}
-        truth = clip.markers
+        truth = fold.test_markers.get(sequence, clip.markers)
         raw, aligned = _depth_aligned_error_mm(track, truth, view)
         item.update(track_mpjpe_mm=raw, track_mpjpe_sequence_aligned_mm=aligned)
+        posterior = fold.sequence_posteriors.get(sequence)
+        scored = track_metric_summary(state.metrics, track, truth,
+                                      MetricContext(state.layout, view),
+                                      None if posterior is None else posterior.std)
+        if scored:
+            item["metrics"] = scored
         fitted = None
         figure_markers = None
         covered = np.all(np.isfinite(track), axis=(1, 2))
@@ -100,7 +108,6 @@ def write_sequence_outputs(state: RunState, run_dir: Path) -> tuple[dict, list[P
                         figure_fit_rms_mm=1000.0 * fitted.rms,
                         figure_lengths_m=fitted.lengths.tolist(),
                         figure_fit_s=fitted.seconds)
-        posterior = fold.sequence_posteriors.get(sequence)
         extra = {}
         if posterior is not None:
             item["posterior"] = _posterior_summary(posterior, track, truth, view)

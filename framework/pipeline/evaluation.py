@@ -8,6 +8,7 @@ averaged over all segments and per sequence, for every estimator, into results.j
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Sequence
 
 import numpy as np
@@ -85,3 +86,65 @@ def estimator_metrics(state: RunState) -> dict:
                 f"reach {np.abs(estimate).max():.3g} m, from observations that reach "
                 f"{observed.max():.3g}")
     return metrics
+
+
+def track_metric_summary(metrics: Sequence[Metric], track: np.ndarray, truth: np.ndarray,
+                         context: MetricContext, posterior_std: np.ndarray | None = None
+                         ) -> dict:
+    """Each metric over one whole exported track ``(T, M, 3)`` against ``truth (T, M, 3)``,
+    every frame with an estimate of every marker counted once (``frames``: how many).
+
+    Why beside :func:`metric_summary`: overlapping segments cover a frame as often as the
+    stride allows (twice at the default stride, once at a clip's ends), so the segments'
+    mean weights a clip's middle above its ends; the field scores each frame of the output
+    once. Each run of consecutive estimated frames is cut into pieces of the segments'
+    length (the last of a run shorter), the metrics score the pieces, and each piece's
+    value is weighted by its frames: for a metric that averages over frames, the mean over
+    the frames themselves (one over frame-to-frame differences loses those across pieces;
+    a piece too short to have any is left out of it).
+    """
+    track, truth = np.asarray(track, dtype=float), np.asarray(truth, dtype=float)
+    counted = np.isfinite(track).all(axis=(1, 2))
+    if not counted.any() or not np.isfinite(truth[counted]).any():
+        return {}
+    length = context.layout.n_frames
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], counted.astype(int), [0]])))
+    by_length: dict[int, list[int]] = {}
+    for first, end in zip(edges[::2], edges[1::2]):
+        for start in range(first, end, length):
+            by_length.setdefault(min(length, end - start), []).append(start)
+    totals: dict[str, list[float]] = {}
+    for size, starts in by_length.items():
+        rows = np.asarray(starts)[:, None] + np.arange(size)
+        std = None if posterior_std is None else np.asarray(posterior_std, float)[rows]
+        piece_context = MetricContext(dataclasses.replace(context.layout, n_frames=size),
+                                      context.view_direction, std)
+        for metric in metrics:
+            if "posterior" in metric.capabilities and std is None:
+                continue
+            values = np.asarray(metric.per_segment(track[rows], truth[rows], piece_context),
+                                dtype=float)
+            scored = np.isfinite(values)
+            total = totals.setdefault(metric.key(), [0.0, 0.0])
+            total[0] += float(np.sum(values[scored]) * size)
+            total[1] += float(scored.sum() * size)
+    summary: dict = {key: value / weight for key, (value, weight) in totals.items() if weight}
+    summary["frames"] = int(counted.sum())
+    return summary
+
+
+def track_metric_overall(per_sequence: dict[str, dict]) -> dict:
+    """The tracks' metrics (:func:`track_metric_summary` of each sequence) over every
+    counted frame of them all: each sequence's values weighted by its frames."""
+    scored = [entry for entry in per_sequence.values() if entry.get("frames")]
+    if not scored:
+        return {}
+    frames = sum(entry["frames"] for entry in scored)
+    keys = dict.fromkeys(key for entry in scored for key in entry if key != "frames")
+    out: dict = {}
+    for key in keys:
+        having = [entry for entry in scored if key in entry]
+        out[key] = (sum(entry[key] * entry["frames"] for entry in having)
+                    / sum(entry["frames"] for entry in having))
+    out["frames"] = frames
+    return out

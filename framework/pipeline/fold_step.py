@@ -167,7 +167,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
         timings["sequence_s"] = timings.get("sequence_s", 0.0) + time.perf_counter() - tick
     return FoldResult(index, fold, prior, n_train, test, batch, solution, analysis, estimates,
                       dropped, context, extra, agreement, posterior_std, signs, whole,
-                      consensus)
+                      consensus, {clip.name: clip.markers for clip in test_clips})
 
 
 def laplace_posterior(prior: Prior, observation: Observation, batch: ObservationBatch,

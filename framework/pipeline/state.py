@@ -73,6 +73,9 @@ class FoldResult:
     # Several views fused: the detections dropped as outvoted, per sequence and view
     # (bayesmotion.pipeline.keypoint_views), where keypoints.consensus judged any.
     view_consensus: dict[str, Any] | None = None
+    # Each test sequence's true markers (T, M, 3) as this fold scored them: the test
+    # source's clip, its bones rescaled to the training mean under markers.normalize_bones.
+    test_markers: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass
