@@ -30,15 +30,16 @@ def drifting_track(frames: int = 23):
 
 
 def test_every_estimated_frame_counts_once():
-    """Frames 0 to 19 estimated but frame 7 (a gap) and the last three not: pieces of 7, 10
-    and 2 frames, weighted by their frames, give the mean over the 19 frames themselves."""
+    """Frames 0 to 19 estimated but frames 7 and 9 (gaps) and the last three not: pieces of
+    7, 1 and 10 frames, weighted by their frames, give the mean over the 18 frames
+    themselves; the one-frame piece has no velocity, and is left out of the velocity's."""
     track, truth = drifting_track()
-    track[7] = np.nan
+    track[[7, 9]] = np.nan
     track[20:] = np.nan
     std = np.full(track.shape, 0.01)
     scored = track_metric_summary(METRICS, track, truth, MetricContext(LAYOUT), std)
-    frames = [f for f in range(20) if f != 7]
-    assert scored["frames"] == 19
+    frames = [f for f in range(20) if f not in (7, 9)]
+    assert scored["frames"] == 18
     assert scored["mpjpe_mm"] == pytest.approx(np.mean(frames), rel=1e-12)
     assert scored["mpjve_mm"] == pytest.approx(1.0, rel=1e-9)
     assert scored["acceleration_error_mm"] == pytest.approx(0.0, abs=1e-9)

@@ -81,7 +81,9 @@ class Metric(Plugin):
     def per_segment(self, estimate: np.ndarray, truth: np.ndarray,
                     context: MetricContext) -> np.ndarray:
         """One value per segment, ``(N,)``, of ``estimate`` and ``truth`` ``(N, L, M, 3)``
-        in metres (NaN in the truth: a marker not captured, to be left out)."""
+        in metres (NaN in the truth: a marker not captured, to be left out). Also called on
+        consecutive pieces of each exported track (``context.layout.n_frames`` is their
+        length, which may be shorter, down to one frame): NaN where a piece is too short."""
 
     def per_joint(self, estimate: np.ndarray, truth: np.ndarray,
                   context: MetricContext) -> np.ndarray | None:
