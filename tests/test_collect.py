@@ -23,6 +23,7 @@ def results(bayes: float, total: float) -> dict:
     return {"schema_version": 1,
             "metrics": {"bayes": {"mpjpe_mm": bayes * 3, "mpjpe_depth_aligned_mm": bayes,
                                   "per_sequence": {"walk": {"mpjpe_mm": 1.0}}}},
+            "track_metrics": {"mpjpe_mm": bayes * 2, "frames": 40},
             "timings": {"fit_s": total / 2, "total_s": total, "segments_solved": 17}}
 
 
@@ -65,11 +66,13 @@ def test_swept_keys_become_columns_and_jobs_sort_by_number(sweep, monkeypatch, c
     with open(sweep / "summary.csv", newline="") as stream:
         rows = list(csv.DictReader(stream))
     assert list(rows[0]) == ["job", "seed", "status", "bayes.mpjpe_mm",
-                             "bayes.mpjpe_depth_aligned_mm", "timings.fit_s",
-                             "timings.total_s", "timings.segments_solved"]
+                             "bayes.mpjpe_depth_aligned_mm", "tracks.mpjpe_mm",
+                             "tracks.frames", "timings.fit_s", "timings.total_s",
+                             "timings.segments_solved"]
     assert [row["job"] for row in rows] == ["0", "1", "2", "10", "11", "12"]
     assert float(rows[3]["bayes.mpjpe_depth_aligned_mm"]) == 110.0
     assert float(rows[3]["timings.total_s"]) == 10.5
+    assert float(rows[3]["tracks.mpjpe_mm"]) == 220.0 and rows[3]["tracks.frames"] == "40"
     assert rows[4]["status"] == "failed: config key 'x': bad | worse second line"
     assert rows[4]["timings.total_s"] == ""
     assert rows[5]["status"].startswith("missing: no results.json or failure.json")

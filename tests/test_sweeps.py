@@ -80,10 +80,12 @@ def assert_row_matches_results(row: dict[str, str], results: dict) -> None:
                 for estimator, values in results["metrics"].items()
                 for key, value in values.items() if not isinstance(value, dict)}
     expected.update({f"timings.{key}": value for key, value in results["timings"].items()})
+    expected.update({f"tracks.{key}": value
+                     for key, value in results.get("track_metrics", {}).items()})
     for column, value in expected.items():
         assert float(row[column]) == value, column
     for column, cell in row.items():
-        if column.startswith("timings.") or column.split(".", 1)[0] in {
+        if column.startswith(("timings.", "tracks.")) or column.split(".", 1)[0] in {
                 "bayes", "likelihood_only", "mixture_mean"}:
             assert column in expected or cell == "", column
 

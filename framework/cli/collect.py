@@ -17,7 +17,8 @@ the jobs means opening every one of them, so this module reads them all into one
   running, or the whole sweep was killed);
 * the metrics: for each estimator in results.json ``metrics`` (``bayes``,
   ``likelihood_only``, ...) its scalar numbers, as ``ESTIMATOR.KEY`` (the per-sequence
-  breakdowns stay in each results.json);
+  breakdowns stay in each results.json), and ``track_metrics`` (the exported tracks scored
+  each frame once) as ``tracks.KEY``;
 * the timings: results.json ``timings``, as ``timings.KEY``.
 
 The CSV keeps the exact numbers (Python's shortest round-trip repr); the markdown table
@@ -47,6 +48,8 @@ MULTIRUN_FILE = "multirun.yaml"
 OVERRIDES_FILE = Path(".hydra") / "overrides.yaml"
 STATUS = "status"
 JOB = "job"
+#: The columns of results.json ``track_metrics``: the exported tracks, each frame once.
+TRACKS = "tracks"
 
 Cell = str | int | float | bool | None
 
@@ -171,6 +174,7 @@ def _job_row(job_dir: Path) -> tuple[list[str], dict[str, Cell]]:
                                      f"{type(metrics).__name__}")
         for estimator, values in metrics.items():
             row.update(_scalars(values, f"{estimator}."))
+        row.update(_scalars(data.get("track_metrics"), f"{TRACKS}."))
         row.update(_scalars(data.get("timings"), "timings."))
     else:
         row[STATUS] = (f"missing: no {RESULTS_FILE} or {FAILURE_FILE} (still running, "
