@@ -135,12 +135,15 @@ class ClosedFormSolver(Solver):
     # Eq. 5 is exact only where the segments are linear in the coefficients.
     refuses: ClassVar[dict] = {"prior": frozenset({"nonlinear_decode"})}
 
-    def solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
-              layout: SegmentLayout) -> Solution:
-        if has_heavy_tails(observation, layout):
+    def check(self, observation: Observation) -> None:
+        if has_heavy_tails(observation):
             raise CapabilityError(f"the closed form is the posterior of Gaussian noise; "
                                   f"observation '{observation.name}' has heavy-tailed noise: "
                                   f"use solver=gauss_newton or solver=scipy")
+
+    def solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
+              layout: SegmentLayout) -> Solution:
+        self.check(observation)
         projection = observation.matrix(layout)
         mixture = prior.gaussian_mixture()
         design_all = projection @ prior.basis_

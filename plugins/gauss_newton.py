@@ -148,6 +148,9 @@ class GaussNewtonSolver(Solver):
         self.skipped_: dict[str, str] = {}      # constraints asked for but not usable, why
 
     # ---------------------------------------------------------------- config
+    def check(self, observation: Observation) -> None:
+        self._check_config()
+
     def _check_config(self) -> None:
         cfg = self.config
         check_constraint_kinds(list(cfg.constraints), (*CONSTRAINT_KINDS, CONTACT))

@@ -333,3 +333,20 @@ def test_the_hessian_is_exact_for_linear_models_and_limited_memory_otherwise():
         == "limited_memory"
     assert hessian_choice("exact", _NoJacobian(OrthographicConfig(plugin="orthographic"))) \
         == "exact"
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["observation.noise=student_t"], "heavy-tailed noise (Student-t): use solver=gauss_newton"),
+    (["solver.constraints=[bone_lengths,contact]"], "not handled by this solver"),
+])
+def test_what_its_config_cannot_do_is_refused_before_any_data_is_loaded(cli, tmp_path,
+                                                                        overrides, message):
+    """A further source that does not exist would be the first thing loaded: the solver's
+    refusal comes first, in one line, and the run directory holds only its record."""
+    missing = tmp_path / "nowhere.bvh"
+    done = cli(["experiment=keypoints", "solver=casadi_ipopt", *overrides,
+                "+source@sources.more=bvh", f"sources.more.paths=[{missing}]"])
+    assert done.returncode == 2, done.output
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and "nowhere" not in lines[0], lines
+    assert [p.name for p in done.run_dir.iterdir()] == ["failure.json"]

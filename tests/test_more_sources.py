@@ -49,3 +49,16 @@ def test_a_bad_further_source_is_one_line_naming_it(cli, extra, key, message):
     assert last.startswith("bayesmotion: error: ") and "Traceback" not in done.stderr
     assert key in last and (message is None or message in last), last
     assert not (done.run_dir / "results.json").exists()
+
+
+def test_a_further_sources_own_error_names_its_key(cli, tmp_path):
+    """The bvh source names its option ``source.paths``; chosen as ``sources.more`` (or as
+    the test source), the error names the key the user wrote."""
+    missing = tmp_path / "nowhere.bvh"
+    done = cli([*QUICK, "+source@sources.more=bvh", f"sources.more.paths=[{missing}]"])
+    assert done.returncode == 2, done.output
+    assert done.stderr.strip().startswith("bayesmotion: error: config key "
+                                          "'sources.more.paths': "), done.stderr
+    done = cli([*QUICK, "test_source=bvh", f"test_source.paths=[{missing}]"])
+    assert done.returncode == 2, done.output
+    assert "config key 'test_source.paths': " in done.stderr, done.stderr

@@ -223,6 +223,8 @@ def test_the_closed_form_refuses_a_linear_model_with_heavy_tails(walk):
     _, test, prior, _ = walk
     model = HeavyTailedMarkers(OrthographicConfig(plugin="orthographic"))
     batch = model.simulate(test.segments, test.layout, np.random.default_rng(4))
+    solver = ClosedFormSolver(ClosedFormConfig(plugin="closed_form"))
     with pytest.raises(CapabilityError, match="heavy-tailed.*solver=gauss_newton"):
-        ClosedFormSolver(ClosedFormConfig(plugin="closed_form")).solve(prior, model, batch,
-                                                                       test.layout)
+        solver.check(model)                 # what a run asks before it loads any data
+    with pytest.raises(CapabilityError, match="heavy-tailed.*solver=gauss_newton"):
+        solver.solve(prior, model, batch, test.layout)

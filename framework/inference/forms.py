@@ -253,10 +253,14 @@ def loss_columns(observation: Observation, layout: SegmentLayout
     return [(slice(0, len(observation.noise_std(layout))), observation.residual_loss())]
 
 
-def has_heavy_tails(observation: Observation, layout: SegmentLayout) -> bool:
+def has_heavy_tails(observation: Observation) -> bool:
     """Whether any of the observation's values (any part's, for a sum) has a heavy-tailed
     likelihood: what a solver of Gaussian energies only refuses."""
-    return any(loss is not None for _, loss in loss_columns(observation, layout))
+    from bayesmotion.inference.composite_observation import CompositeObservation
+
+    parts = (observation.parts if isinstance(observation, CompositeObservation)
+             else [observation])
+    return any(part.residual_loss() is not None for part in parts)
 
 
 def has_linear_form(observation: Observation) -> bool:

@@ -71,6 +71,13 @@ class Solver(Plugin):
 
     kind: ClassVar[str] = "solver"
 
+    def check(self, observation: Observation) -> None:
+        """Refuse, before any data is loaded, what this solver cannot do with its own config
+        and the run's observation model: a constraint it does not have, a noise model it
+        does not minimise. Raise one :class:`~bayesmotion.errors.ConfigError` or
+        :class:`~bayesmotion.errors.CapabilityError`. What declared capabilities cannot
+        say, since it depends on the plugins' configs; no-op by default."""
+
     def prepare(self, train: np.ndarray, layout: SegmentLayout) -> None:
         """Learn what the solver needs from a fold's training segments ``(N, D)`` before it
         solves that fold (a constrained solver: bone lengths, how joints bend). No-op by

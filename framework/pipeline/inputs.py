@@ -60,7 +60,8 @@ def load_inputs(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin],
                               registry)
     if "test_source" in plugins:
         test_source: Source = plugins["test_source"].make()
-        test_pool = _map_markers(_load_clips(test_source, float(cfg.fps)), cfg, registry)
+        test_pool = _map_markers(_load_clips(test_source, float(cfg.fps), "test_source"),
+                                 cfg, registry)
         _check_same_markers(train_pool, test_pool)
         unknown = [name for name in cfg.split.test if name not in test_pool]
         if unknown:
@@ -130,7 +131,8 @@ def _more_training_clips(plugins: dict[str, SelectedPlugin], cfg: ExperimentConf
     for key, selected in plugins.items():
         if not key.startswith("sources."):
             continue
-        clips = _map_markers(_load_clips(selected.make(), float(cfg.fps)), cfg, registry)
+        clips = _map_markers(_load_clips(selected.make(), float(cfg.fps), key), cfg,
+                             registry)
         _check_same_markers(train_pool, clips)
         taken = sorted((set(train_pool) | set(extra)) & set(clips))
         if taken:
@@ -158,10 +160,18 @@ def test_segments(inputs: Inputs, cfg: ExperimentConfig) -> list[tuple[Fold, Seg
     return tests
 
 
-def _load_clips(source: Source, fps: float) -> dict[str, Clip]:
-    clips = source.load(fps)
+def _load_clips(source: Source, fps: float, key: str = "source") -> dict[str, Clip]:
+    """The source's clips by name; ``key``: where the source is configured (``source``,
+    ``test_source``, ``sources.NAME``), which its own errors are re-keyed to (a source
+    plugin names its options as ``source.OPTION``, not knowing where it was chosen)."""
+    try:
+        clips = source.load(fps)
+    except ConfigError as error:
+        if key == "source" or not (error.key == "source" or error.key.startswith("source.")):
+            raise
+        raise ConfigError(key + error.key[len("source"):], error.reason) from None
     if not clips:
-        raise ConfigError("source", f"source '{source.name}' produced no clips")
+        raise ConfigError(key, f"source '{source.name}' produced no clips")
     by_name: dict[str, Clip] = {}
     for clip in clips:
         _check_clip_values(clip, source.name)

@@ -272,6 +272,15 @@ class CasadiIpoptSolver(Solver):
         self._cache: OrderedDict[tuple, _Problem] = OrderedDict()
 
     # ---------------------------------------------------------------- config
+    def check(self, observation: Observation) -> None:
+        self._check_config()
+        if has_heavy_tails(observation):
+            # Measured: IPOPT stops with Error_In_Step_Computation on the Student-t energy
+            # (indefinite beyond s = dof), even from Gauss-Newton's minimum.
+            raise CapabilityError(f"casadi_ipopt minimises Gaussian observation energies; "
+                                  f"observation '{observation.name}' has heavy-tailed noise "
+                                  f"(Student-t): use solver=gauss_newton or solver=scipy")
+
     def _check_config(self) -> None:
         cfg = self.config
         check_constraint_kinds(list(cfg.constraints), why_not=(
@@ -396,14 +405,8 @@ class CasadiIpoptSolver(Solver):
               layout: SegmentLayout) -> ConstrainedSolution:
         """Every segment from every start; per segment the lowest-energy converged run
         (per mixture component, then Laplace-weighted, for a mixture prior)."""
-        self._check_config()
+        self.check(observation)
         batch.validate()
-        if has_heavy_tails(observation, layout):
-            # Measured: IPOPT stops with Error_In_Step_Computation on the Student-t energy
-            # (indefinite beyond s = dof), even from Gauss-Newton's minimum.
-            raise CapabilityError(f"casadi_ipopt minimises Gaussian observation energies; "
-                                  f"observation '{observation.name}' has heavy-tailed noise "
-                                  f"(Student-t): use solver=gauss_newton or solver=scipy")
         return solve_with_mixture(lambda p: self._solve(p, observation, batch, layout),
                                   self.config.mixture, prior, observation, batch, layout)
 
