@@ -100,17 +100,38 @@ def synthetic(data: Path) -> None:
         str(data / "cmu" / name) for name in CMU_TRAINING) + "]", "markers.normalize_bones=true"]
     print("  (and with contact too: solver.constraints=[bone_lengths,contact], each frame's "
           "lowest foot on the floor within 3 cm)")
-    for label, options in (("DeepMimic", []), ("DeepMimic + CMU", more)):
-        for constraints in ("bone_lengths", "bone_lengths,contact"):
-            draws = [run(["experiment=keypoints", "split.mode=named", "split.test=[walk]",
-                          f"solver.constraints=[{constraints}]", f"seed={seed}", *options])[0]
-                     for seed in range(4)]
-            row = [r["metrics"]["bayes"]["pa_mpjpe_mm"] for r in draws]
-            track = [r["track_metrics"]["pa_mpjpe_mm"] for r in draws]
-            name = label + (", contact" if "contact" in constraints else "")
-            print(f"  {name:25s} " + "  ".join(f"{v:6.1f}" for v in row)
-                  + f"   mean {np.mean(row):6.1f} | " + "  ".join(f"{v:6.1f}" for v in track)
-                  + f"   mean {np.mean(track):6.1f}")
+    student_t = ["solver.constraints=[bone_lengths,hinges,contact]", "observation.noise=student_t"]
+    rows = [(label + (", contact" if "contact" in constraints else ""),
+             [f"solver.constraints=[{constraints}]", *options])
+            for label, options in (("DeepMimic", []), ("DeepMimic + CMU", more))
+            for constraints in ("bone_lengths", "bone_lengths,contact")]
+    rows.append(("DeepMimic + CMU, hinges, contact, Student-t", [*student_t, *more]))
+    for name, options in rows:
+        draws = [run(["experiment=keypoints", "split.mode=named", "split.test=[walk]",
+                      f"seed={seed}", *options])[0] for seed in range(4)]
+        row = [r["metrics"]["bayes"]["pa_mpjpe_mm"] for r in draws]
+        track = [r["track_metrics"]["pa_mpjpe_mm"] for r in draws]
+        print(f"  {name:45s} " + "  ".join(f"{v:6.1f}" for v in row)
+              + f"   mean {np.mean(row):6.1f} | " + "  ".join(f"{v:6.1f}" for v in track)
+              + f"   mean {np.mean(track):6.1f}")
+    # The same choices on another subject's walk, never tuned on: CMU's 131_02 held out.
+    print("Held out instead: CMU 131_02 (subject 131's walk; trained on DeepMimic and CMU's "
+          "other three trials), seeds 0 and 1, PA-MPJPE mm over the segments | the track")
+    others = ["+source@sources.cmu=bvh", "sources.cmu.paths=[" + ",".join(
+        str(data / "cmu" / name) for name in CMU_TRAINING if name != "131_02.bvh") + "]",
+        "markers.normalize_bones=true", "test_source=bvh", "split.test=[]",
+        f"test_source.paths=[{data / 'cmu' / '131_02.bvh'}]"]
+    for name, options in (("bone lengths, contact", ["solver.constraints=[bone_lengths,"
+                                                      "contact]"]),
+                          ("bone lengths, hinges, contact", [
+                              "solver.constraints=[bone_lengths,hinges,contact]"]),
+                          ("bone lengths, hinges, contact, Student-t", student_t)):
+        draws = [run(["experiment=keypoints", f"seed={seed}", *others, *options])[0]
+                 for seed in range(2)]
+        row = [r["metrics"]["bayes"]["pa_mpjpe_mm"] for r in draws]
+        track = [r["track_metrics"]["pa_mpjpe_mm"] for r in draws]
+        print(f"  {name:45s} " + "  ".join(f"{v:6.1f}" for v in row) + " | "
+              + "  ".join(f"{v:6.1f}" for v in track))
 
 
 def triangulated(data: Path, person: str) -> tuple[np.ndarray, list[str]]:
@@ -249,9 +270,12 @@ def pose2sim(data: Path) -> None:
     base = ["experiment=keypoints_file", "keypoints.layout=BODY_25B", "keypoints.fps=60",
             f"camera.path={root / 'calibration.toml'}"]
     step = 3                                   # 60 fps detections, 20 fps experiment
-    print("Pose2Sim demo, one camera at a time (experiment=keypoints_file), PA-MPJPE mm; and "
-          "with solver.constraints=[bone_lengths,contact]")
-    for extra in ([], ["solver.constraints=[bone_lengths,contact]"]):
+    print("Pose2Sim demo, one camera at a time (experiment=keypoints_file), PA-MPJPE mm; with "
+          "solver.constraints=[bone_lengths,contact]; and with hinges and Student-t noise too")
+    choices = {"": [], ", contact": ["solver.constraints=[bone_lengths,contact]"],
+               ", hinges, contact, Student-t": ["solver.constraints=[bone_lengths,hinges,"
+                                                "contact]", "observation.noise=student_t"]}
+    for label, extra in choices.items():
         for person, cameras in PEOPLE.items():
             reference, names = triangulated(data, person)
             row = []
@@ -260,7 +284,7 @@ def pose2sim(data: Path) -> None:
                 _, folder, _ = run([*base, f"keypoints.path={path}", f"camera.name=cam_{camera}",
                                     *[f"keypoints.{c}" for c in choice], *extra])
                 row.append(pa_mpjpe(folder, f"cam{camera}", reference, names, step))
-            print(f"  {person}{', contact' if extra else ''}: "
+            print(f"  {person}{label}: "
                   + "  ".join(f"cam{c} {v:6.1f}" for c, v in zip(cameras, row)))
     print("The same with perfect detections: the reference itself projected through each "
           "camera (every keypoint it has, confidence 1), lifted the same way")
