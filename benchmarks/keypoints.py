@@ -272,9 +272,12 @@ def pose2sim(data: Path) -> None:
     step = 3                                   # 60 fps detections, 20 fps experiment
     print("Pose2Sim demo, one camera at a time (experiment=keypoints_file), PA-MPJPE mm; with "
           "solver.constraints=[bone_lengths,contact]; and with hinges and Student-t noise too")
+    robust = ["solver.constraints=[bone_lengths,hinges,contact]", "observation.noise=student_t"]
+    more = ["+source@sources.cmu=bvh", "sources.cmu.paths=[" + ",".join(
+        str(data / "cmu" / name) for name in CMU_TRAINING) + "]", "markers.normalize_bones=true"]
     choices = {"": [], ", contact": ["solver.constraints=[bone_lengths,contact]"],
-               ", hinges, contact, Student-t": ["solver.constraints=[bone_lengths,hinges,"
-                                                "contact]", "observation.noise=student_t"]}
+               ", hinges, contact, Student-t": robust,
+               ", the same with CMU's trials": [*robust, *more]}
     for label, extra in choices.items():
         for person, cameras in PEOPLE.items():
             reference, names = triangulated(data, person)
