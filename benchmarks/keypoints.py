@@ -102,13 +102,14 @@ def synthetic(data: Path) -> None:
           "lowest foot on the floor within 3 cm)")
     student_t = ["solver.constraints=[bone_lengths,hinges,contact]", "observation.noise=student_t"]
     rows = [(label + (", contact" if "contact" in constraints else ""),
-             [f"solver.constraints=[{constraints}]", *options])
+             [f"solver.constraints=[{constraints}]", *options], 4)
             for label, options in (("DeepMimic", []), ("DeepMimic + CMU", more))
             for constraints in ("bone_lengths", "bone_lengths,contact")]
-    rows.append(("DeepMimic + CMU, hinges, contact, Student-t", [*student_t, *more]))
-    for name, options in rows:
+    # Eight draws: four put its mean just under 50 mm, which four more do not confirm.
+    rows.append(("DeepMimic + CMU, hinges, contact, Student-t", [*student_t, *more], 8))
+    for name, options, n_draws in rows:
         draws = [run(["experiment=keypoints", "split.mode=named", "split.test=[walk]",
-                      f"seed={seed}", *options])[0] for seed in range(4)]
+                      f"seed={seed}", *options])[0] for seed in range(n_draws)]
         row = [r["metrics"]["bayes"]["pa_mpjpe_mm"] for r in draws]
         track = [r["track_metrics"]["pa_mpjpe_mm"] for r in draws]
         print(f"  {name:45s} " + "  ".join(f"{v:6.1f}" for v in row)
