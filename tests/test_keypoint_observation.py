@@ -249,8 +249,11 @@ def test_real_detections_are_lifted_in_the_calibrations_world(tmp_path):
     track = np.load(folder / "cam02.npz")
     assert track["markers"].shape == (34, 17, 3) and float(track["fps"]) == 20.0
     assert tuple(track["names"]) == COMMON_MARKERS
+    # Every frame of the user's detections is estimated: the preset covers the last four,
+    # which segments of 10 frames every 5 would leave out.
+    assert np.isfinite(track["markers"]).all()
     # The person chosen (index 1 on the first frame) is P2 of the triangulation: seen
-    # through the camera, the track's centre follows P2's (measured: 46 px from P2, 381 px
+    # through the camera, the track's centre follows P2's (measured: 47 px from P2, 377 px
     # from P1). Its depth along the line of sight is what one view knows least (1.3 m off:
     # a smaller figure nearer looks the same), so only the image is compared.
     from bayesmotion.plugins.trc import parse_trc
@@ -320,7 +323,7 @@ def test_four_cameras_fused_come_within_15_mm_of_the_triangulation(tmp_path):
     four = _fused(tmp_path, ["02", "03", "04", "01"], persons)
     assert four["uncertainty"]["cam02"]["mean_mm"] < 0.7 * one["uncertainty"]["cam02"][
         "mean_mm"]
-    assert _pa_mpjpe_to_triangulation(four, "P1") < 15.0       # measured 3.3 mm
+    assert _pa_mpjpe_to_triangulation(four, "P1") < 15.0       # measured 3.5 mm
 
 
 @pytest.mark.slow
@@ -340,7 +343,7 @@ def test_the_detections_other_views_outvote_are_dropped_before_fusing(tmp_path):
     assert "## Views fused (fold 1)" in summary
     assert f"| cam02 | {report['judged']} | {report['unresolved']} | " + " | ".join(
         str(n) for n in report["dropped"]) + " |" in summary
-    assert _pa_mpjpe_to_triangulation(agreed, "P2") < 15.0      # measured 5.4 mm
+    assert _pa_mpjpe_to_triangulation(agreed, "P2") < 15.0      # measured 5.2 mm
     every = _fused(tmp_path / "every", views, persons, {"01": extra},
                    ("keypoints.consensus.gate_px=null",))
     assert every["view_consensus"] == []

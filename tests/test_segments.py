@@ -60,6 +60,15 @@ def test_starts_for_length_10_stride_5():
     np.testing.assert_array_equal(segment_starts(9, 10, 5), [])
 
 
+def test_covering_the_end_adds_a_last_window_only_where_the_stride_misses_it():
+    np.testing.assert_array_equal(segment_starts(26, 10, 5, cover_end=True),
+                                  [0, 5, 10, 15, 16])
+    np.testing.assert_array_equal(segment_starts(14, 10, 5, cover_end=True), [0, 4])
+    np.testing.assert_array_equal(segment_starts(25, 10, 5, cover_end=True), [0, 5, 10, 15])
+    np.testing.assert_array_equal(segment_starts(10, 10, 5, cover_end=True), [0])
+    np.testing.assert_array_equal(segment_starts(9, 10, 5, cover_end=True), [])
+
+
 def test_cut_records_sequence_and_start_and_skips_short_clips():
     clips = [coded_clip("long", 26), coded_clip("short", 9), coded_clip("exact", 10)]
     cut = cut_segments(clips, length=10, stride=5)

@@ -62,9 +62,10 @@ def test_a_users_video_gives_the_same_outputs_without_metrics(cli, tmp_path, wal
                  "my_walk_side_by_side.mp4"):
         assert (result.run_dir / "figures" / name).is_file()
     track = np.load(result.run_dir / "sequences" / "my_walk.npz")["markers"]
-    # 26 frames, segments of 10 every 5: frames 0-24 are estimated, the last one is not.
-    assert track.shape == (26, 18, 3) and np.isfinite(track[:25]).all()
-    assert np.isnan(track[25]).all()
+    # 26 frames, segments of 10 every 5 and one on the last ten (segments.cover_end, as the
+    # preset sets it): every frame is estimated, the last one too.
+    assert track.shape == (26, 18, 3) and np.isfinite(track).all()
+    assert results["data"]["test_segments"] == 5
     assert (result.run_dir / "sequences" / "my_walk.bvh").is_file()
     # The clicks pin the first frame: the recovered figure, projected through the camera
     # the run fitted to the video, lands on them. The clicks are within 1 px of the truth

@@ -16,6 +16,8 @@ defaults:
 markers:
   set: common
 segments:
+  # Every frame of the user's file estimated (a last segment on the last frames).
+  cover_end: true
   augment_angles_deg: [0, 30, 60, 90, 120, 150, 180, 210, 240, 270, 300, 330]
 prior:
   n_components: 50

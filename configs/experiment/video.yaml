@@ -31,3 +31,6 @@ analysis:
 outputs:
   figure_fit: true
   formats: [npz, csv, c3d, bvh]
+segments:
+  # Every frame of the user's file estimated (a last segment on the last frames).
+  cover_end: true

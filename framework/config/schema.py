@@ -43,6 +43,11 @@ class SplitMode(str, Enum):
 class SegmentsConfig:
     length: int = number(10, ge=2, le=1000)
     stride: int = number(5, ge=1, le=1000)
+    # Test sequences get one more segment ending on their last frame where the stride does
+    # not land there, so that the exported track has every frame (without it up to
+    # stride - 1 final frames are left out). Off by default, which keeps the segments the
+    # published numbers were measured on; on in the presets for a user's own files.
+    cover_end: bool = False
     normalize: Normalization = Normalization.none
     # Training copies turned about the vertical axis; the paper added one turned by 90.
     augment_angles_deg: list[float] = number(default_factory=lambda: [0.0, 90.0], ge=-360,

@@ -64,11 +64,17 @@ class SegmentSet:
                           self.layout)
 
 
-def segment_starts(n_frames: int, length: int, stride: int) -> np.ndarray:
-    """First frames of the full windows of ``length`` frames, ``stride`` apart."""
+def segment_starts(n_frames: int, length: int, stride: int, cover_end: bool = False
+                   ) -> np.ndarray:
+    """First frames of the full windows of ``length`` frames, ``stride`` apart; with
+    ``cover_end``, one more window ending on the last frame where the stride does not land
+    there (so that every frame is in some window)."""
     if n_frames < length:
         return np.zeros(0, dtype=np.int64)
-    return np.arange(0, n_frames - length + 1, stride, dtype=np.int64)
+    starts = np.arange(0, n_frames - length + 1, stride, dtype=np.int64)
+    if cover_end and starts[-1] != n_frames - length:
+        starts = np.append(starts, n_frames - length)
+    return starts
 
 
 def _common_layout(clips: list[Clip], length: int) -> SegmentLayout:
@@ -84,15 +90,17 @@ def _common_layout(clips: list[Clip], length: int) -> SegmentLayout:
     return SegmentLayout(length, names, clips[0].sticks)
 
 
-def cut_segments(clips: list[Clip], length: int, stride: int) -> SegmentSet:
-    """Cut every clip into windows of ``length`` frames, ``stride`` apart, flattened.
+def cut_segments(clips: list[Clip], length: int, stride: int, cover_end: bool = False
+                 ) -> SegmentSet:
+    """Cut every clip into windows of ``length`` frames, ``stride`` apart, flattened
+    (``cover_end``: :func:`segment_starts`).
 
     Clips shorter than ``length`` give no segments. All clips must share their markers.
     """
     layout = _common_layout(clips, length)
     rows, sequence, start = [], [], []
     for clip in clips:
-        starts = segment_starts(clip.n_frames, length, stride)
+        starts = segment_starts(clip.n_frames, length, stride, cover_end)
         if len(starts) == 0:
             continue
         windows = np.stack([clip.markers[s:s + length] for s in starts])
