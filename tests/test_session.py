@@ -130,3 +130,17 @@ def test_springs_in_pixels_are_placed_through_the_video_camera(pieces):
     clicked.solve_all()
     scale = np.abs(plain.estimates).max()
     assert np.abs(clicked.estimates - plain.estimates).max() < 1e-6 * scale
+
+
+def test_covering_the_end_estimates_the_clips_last_frames(pieces):
+    """The spin's 89 frames in segments of 10 every 5 end at frame 84; with cover_end one
+    more segment (frames 79-88) estimates the last four, as a user's video run does."""
+    clip, prior = pieces
+    camera = OrthographicObservation(OrthographicConfig(plugin="orthographic", noise_std=0.02))
+    springs = SpringsObservation(SpringsConfig(plugin="springs"))
+    solver = GaussNewtonSolver(GaussNewtonConfig(plugin="gauss_newton"))
+    plain = Session(prior, camera, springs, solver, clip)
+    whole = Session(prior, camera, springs, solver, clip, cover_end=True)
+    assert plain.segments.start[-1] == 75 and whole.segments.start[-1] == 79
+    assert np.isnan(plain.solve_all()[85:]).all()
+    assert np.isfinite(whole.solve_all()).all()

@@ -289,6 +289,7 @@ def test_a_users_video_without_clicks_starts_from_a_guessed_camera(tmp_path):
     video, clicks = user_video(tmp_path, walk)
     guessed = load_source(str(video), ["solver.starts=[prior_mean]"], tmp_path / "guess")
     assert guessed.clip.name == "my_walk" and not np.isfinite(guessed.clip.markers).any()
+    assert guessed.cover_end          # a user's video is estimated to its last frame
     assert guessed.initial_springs == []
     assert guessed.camera == guess_for(guessed)
     # with the clicks of frame 0 the camera is fitted to them, as experiment=video fits it

@@ -90,7 +90,7 @@ class Session:
     def __init__(self, prior: Prior, observation: Observation, springs: Observation,
                  solver: Solver, clip: Clip, initial_springs: Iterable = (),
                  segment_length: int = 10, step: int = 5, seed: int = 0,
-                 context: ObservationContext | None = None) -> None:
+                 context: ObservationContext | None = None, cover_end: bool = False) -> None:
         if not isinstance(springs, SpringModel):
             raise TypeError(f"observation '{springs.name}' has no set_springs(): the session "
                             f"cannot change its point constraints")
@@ -99,7 +99,8 @@ class Session:
         if context is not None:     # the video's frames and camera (springs in pixels)
             observation.bind(context)
             springs.bind(context)
-        self.segments: SegmentSet = cut_segments([clip], segment_length, step)
+        # cover_end: one more segment on the clip's last frames where ``step`` misses them.
+        self.segments: SegmentSet = cut_segments([clip], segment_length, step, cover_end)
         if not len(self.segments):
             raise ObservationError(f"clip '{clip.name}' has {clip.n_frames} frames, fewer "
                                    f"than one segment of {segment_length}")

@@ -90,6 +90,7 @@ class StudioSource:
     exporters: list[Exporter]
     segment_length: int
     stride: int
+    cover_end: bool
     fps: float
     spring_std_px: float
     output_dir: Path
@@ -291,7 +292,8 @@ def load_source(path: str | None = None, overrides: list[str] | None = None,
         video_renderer=models.video_renderer,
         metric=metrics[0].make() if metrics else None,
         exporters=[e.make() for e in exporters], segment_length=int(cfg.segments.length),
-        stride=int(cfg.segments.stride), fps=float(cfg.fps), spring_std_px=float(std),
+        stride=int(cfg.segments.stride), cover_end=bool(cfg.segments.cover_end),
+        fps=float(cfg.fps), spring_std_px=float(std),
         output_dir=folder, replay=replay, initial_springs=initial, seed=int(cfg.seed))
 
 

@@ -286,7 +286,8 @@ class StudioModel:
                               [dataclasses.replace(s, frame=int(s.frame) - start)
                                for s in inside],
                               source.segment_length, source.stride, source.seed,
-                              context=source.context(self.camera, start, stop))
+                              context=source.context(self.camera, start, stop),
+                              cover_end=source.cover_end)
             session.solve_all()
         except BayesmotionError as exc:
             raise StudioError(str(exc)) from exc
