@@ -91,6 +91,10 @@ def test_a_run_scores_each_exported_track_frame_by_frame(cli):
         / sum(frames.values()), rel=1e-12)
     assert f"| exported tracks, each of their {sum(frames.values())} frames once |" in \
         (done.run_dir / "report.md").read_text()
+    headline = out["metrics"]["bayes"][key]
+    assert done.stdout.strip().splitlines()[-1].startswith(
+        f"bayesmotion: depth-aligned MPJPE {headline:.1f} mm "
+        f"({out['track_metrics'][key]:.1f} per frame of the exported tracks); outputs in ")
 
 
 def test_the_runs_tracks_weigh_each_sequence_by_its_frames():

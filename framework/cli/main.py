@@ -244,7 +244,10 @@ def _announce(results: dict | None, run_dir: Path) -> float | None:
                         f"standard deviations); outputs in {run_dir}"))
         return None
     unit = f" {first['unit']}" if first["unit"] else ""
-    print(printable(f"bayesmotion: {first['label']} {value:.1f}{unit}; outputs in {run_dir}"))
+    tracks = (results.get("track_metrics") or {}).get(first["key"])
+    per_frame = "" if tracks is None else f" ({tracks:.1f} per frame of the exported tracks)"
+    print(printable(f"bayesmotion: {first['label']} {value:.1f}{unit}{per_frame}; outputs in "
+                    f"{run_dir}"))
     return value
 
 
