@@ -258,3 +258,15 @@ def test_the_default_run_table_quotes_the_default_run(tmp_path):
             f"{metrics['likelihood_only']['mpjpe_mm']:.0f} mm",
     }
     assert rows == expected
+
+
+def test_every_key_of_results_json_is_described(cli):
+    """The file formats page's row for results.json names every top-level key a run
+    writes (a quick run with its sequences, so ``sequences`` and ``track_metrics`` too)."""
+    done = cli(["experiment=quick", "analysis.figures=false"])
+    assert done.returncode == 0, done.output
+    keys = json.loads((done.run_dir / "results.json").read_text())
+    row = next(line for line in (REPO / "docs" / "file-formats.md").read_text().splitlines()
+               if line.startswith("| `results.json` |"))
+    missing = [key for key in keys if f"`{key}`" not in row]
+    assert not missing, missing
