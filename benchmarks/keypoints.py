@@ -63,6 +63,14 @@ def run(overrides: list[str]) -> tuple[dict, Path, float]:
 CMU_TRAINING = ["131_01.bvh", "131_02.bvh", "131_03.bvh", "01_01.bvh"]
 
 
+def cmu_training(data: Path, leave_out: str | None = None) -> list[str]:
+    """The overrides that learn CMU's trials (but ``leave_out``) with the DeepMimic clips,
+    every figure at the training mean's bone lengths."""
+    paths = [str(data / "cmu" / name) for name in CMU_TRAINING if name != leave_out]
+    return ["+source@sources.cmu=bvh", f"sources.cmu.paths=[{','.join(paths)}]",
+            "markers.normalize_bones=true"]
+
+
 def synthetic(data: Path) -> None:
     print("experiment=keypoints, walk held out (split.mode=named split.test=[walk]); "
           "PA-MPJPE over the test segments, and over the exported track's frames, each once")
@@ -96,8 +104,7 @@ def synthetic(data: Path) -> None:
     print("gauss_newton with bone lengths over four noise draws (seed=0..3), PA-MPJPE mm "
           "over the segments | over the track's frames: trained on the DeepMimic clips, and "
           "with CMU's trials too (sources.cmu, markers.normalize_bones=true)")
-    more = ["+source@sources.cmu=bvh", "sources.cmu.paths=[" + ",".join(
-        str(data / "cmu" / name) for name in CMU_TRAINING) + "]", "markers.normalize_bones=true"]
+    more = cmu_training(data)
     print("  (and with contact too: solver.constraints=[bone_lengths,contact], each frame's "
           "lowest foot on the floor within 3 cm)")
     student_t = ["solver.constraints=[bone_lengths,hinges,contact]", "observation.noise=student_t"]
@@ -118,10 +125,8 @@ def synthetic(data: Path) -> None:
     # The same choices on another subject's walk, never tuned on: CMU's 131_02 held out.
     print("Held out instead: CMU 131_02 (subject 131's walk; trained on DeepMimic and CMU's "
           "other three trials), seeds 0 and 1, PA-MPJPE mm over the segments | the track")
-    others = ["+source@sources.cmu=bvh", "sources.cmu.paths=[" + ",".join(
-        str(data / "cmu" / name) for name in CMU_TRAINING if name != "131_02.bvh") + "]",
-        "markers.normalize_bones=true", "test_source=bvh", "split.test=[]",
-        f"test_source.paths=[{data / 'cmu' / '131_02.bvh'}]"]
+    others = [*cmu_training(data, leave_out="131_02.bvh"), "test_source=bvh", "split.test=[]",
+              f"test_source.paths=[{data / 'cmu' / '131_02.bvh'}]"]
     for name, options in (("bone lengths, contact", ["solver.constraints=[bone_lengths,"
                                                       "contact]"]),
                           ("bone lengths, hinges, contact", [
@@ -274,8 +279,7 @@ def pose2sim(data: Path) -> None:
     print("Pose2Sim demo, one camera at a time (experiment=keypoints_file), PA-MPJPE mm; with "
           "solver.constraints=[bone_lengths,contact]; and with hinges and Student-t noise too")
     robust = ["solver.constraints=[bone_lengths,hinges,contact]", "observation.noise=student_t"]
-    more = ["+source@sources.cmu=bvh", "sources.cmu.paths=[" + ",".join(
-        str(data / "cmu" / name) for name in CMU_TRAINING) + "]", "markers.normalize_bones=true"]
+    more = cmu_training(data)
     choices = {"": [], ", contact": ["solver.constraints=[bone_lengths,contact]"],
                ", hinges, contact, Student-t": robust,
                ", the same with CMU's trials": [*robust, *more]}

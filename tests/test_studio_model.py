@@ -307,6 +307,9 @@ def test_a_users_video_without_clicks_starts_from_a_guessed_camera(tmp_path):
     model = StudioModel(clicked)
     assert model.score() is None and not model.has_truth
     assert model.springs_path.is_file()
+    # The session covers the video to its last frame (segments.cover_end from the preset):
+    # 26 frames in segments of 10 every 5 and one on the last ten.
+    assert len(model.session.segments) == 5 and np.isfinite(model.track()).all()
 
 
 def test_opening_another_video_replaces_the_session_or_changes_nothing(source, model,

@@ -85,7 +85,7 @@ def write_sequence_outputs(state: RunState, run_dir: Path) -> tuple[dict, list[P
                                             desc="sequences", unit="sequence"):
         clip = state.test_clips[sequence]
         item: dict[str, Any] = {"frames": int(track.shape[0])}
-        truth = fold.test_markers.get(sequence, clip.markers)
+        truth = fold.test_markers[sequence]
         raw, aligned = _depth_aligned_error_mm(track, truth, view)
         item.update(track_mpjpe_mm=raw, track_mpjpe_sequence_aligned_mm=aligned)
         posterior = fold.sequence_posteriors.get(sequence)

@@ -19,6 +19,17 @@ from bayesmotion.interfaces import Metric, MetricContext
 from bayesmotion.pipeline.state import PRIMARY_ESTIMATOR, RunState
 
 
+def _per_segment(metric: Metric, estimate: np.ndarray, truth: np.ndarray,
+                 context: MetricContext) -> np.ndarray:
+    """The metric's ``(N,)`` values of ``estimate`` against ``truth`` ``(N, L, M, 3)``,
+    checked to be one per segment."""
+    values = np.asarray(metric.per_segment(estimate, truth, context), dtype=float)
+    if values.shape != (len(estimate),):
+        raise ValueError(f"metric '{metric.name}' returned shape {values.shape} for "
+                         f"{len(estimate)} segments; it must give one value per segment")
+    return values
+
+
 def metric_summary(metrics: Sequence[Metric], estimate: np.ndarray, truth: np.ndarray,
                    sequence: np.ndarray, context: MetricContext) -> dict:
     """Each metric's mean over all segments and per sequence, for one estimator's
@@ -27,11 +38,7 @@ def metric_summary(metrics: Sequence[Metric], estimate: np.ndarray, truth: np.nd
     for metric in metrics:
         if "posterior" in metric.capabilities and context.posterior_std is None:
             continue
-        per_segment = np.asarray(metric.per_segment(estimate, truth, context), dtype=float)
-        if per_segment.shape != (len(estimate),):
-            raise ValueError(f"metric '{metric.name}' returned shape {per_segment.shape} for "
-                             f"{len(estimate)} segments; it must give one value per segment")
-        values[metric.key()] = per_segment
+        values[metric.key()] = _per_segment(metric, estimate, truth, context)
         per_joint = metric.per_joint(estimate, truth, context)
         if per_joint is not None:
             per_joint = np.asarray(per_joint, dtype=float)
@@ -122,8 +129,7 @@ def track_metric_summary(metrics: Sequence[Metric], track: np.ndarray, truth: np
         for metric in metrics:
             if "posterior" in metric.capabilities and std is None:
                 continue
-            values = np.asarray(metric.per_segment(track[rows], truth[rows], piece_context),
-                                dtype=float)
+            values = _per_segment(metric, track[rows], truth[rows], piece_context)
             scored = np.isfinite(values)
             total = totals.setdefault(metric.key(), [0.0, 0.0])
             total[0] += float(np.sum(values[scored]) * size)

@@ -148,7 +148,7 @@ def test_segments(inputs: Inputs, cfg: ExperimentConfig) -> list[tuple[Fold, Seg
     a segment is skipped (said in the log), and a run with none left is refused."""
     tests = []
     for fold in inputs.folds:
-        test = cut(inputs.fold_clips(fold)[1], cfg.segments, cfg.segments.cover_end)
+        test = cut(inputs.fold_clips(fold)[1], cfg.segments, test_sequences=True)
         if len(test) == 0:
             log.warning("test sequence(s) %s are shorter than a segment; fold skipped",
                         ", ".join(fold.test))
@@ -196,10 +196,12 @@ def _check_clip_values(clip: Clip, source: str) -> None:
         raise DataError(where, "holds infinite marker positions", frame=frame)
 
 
-def cut(clips: list[Clip], options: SegmentsConfig, cover_end: bool = False) -> SegmentSet:
-    """The clips cut into segments and normalised as ``segments`` says (``cover_end``: a
-    last segment on every clip's last frames too, for the test sequences)."""
-    segments = cut_segments(clips, options.length, options.stride, cover_end)
+def cut(clips: list[Clip], options: SegmentsConfig, *, test_sequences: bool = False
+        ) -> SegmentSet:
+    """The clips cut into segments and normalised as ``segments`` says; test sequences
+    also get a last segment on their last frames where ``segments.cover_end`` asks."""
+    segments = cut_segments(clips, options.length, options.stride,
+                            test_sequences and options.cover_end)
     normalized = normalize_segments(segments.segments, segments.layout,
                                     options.normalize.value)
     return SegmentSet(normalized, segments.sequence, segments.start, segments.layout)
