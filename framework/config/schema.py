@@ -176,11 +176,14 @@ class KeypointsConfig:
 
 class SequenceInference(str, Enum):
     """How a test sequence's segments are estimated: ``independent``, each alone (the
-    paper's), or ``bone_signs``: what the observations fix kept, every bone at its
-    training length, each bone's depth sign chosen over the whole sequence
-    (bayesmotion.pipeline.sequence_inference)."""
+    paper's); ``blend_restart``: each solved again from its piece of its sequence's blended
+    track, so that its neighbours choose which minimum of its own energy it ends in
+    (bayesmotion.pipeline.blend_restart); or ``bone_signs``: what the observations fix
+    kept, every bone at its training length, each bone's depth sign chosen over the whole
+    sequence (bayesmotion.pipeline.sequence_inference)."""
 
     independent = "independent"
+    blend_restart = "blend_restart"
     bone_signs = "bone_signs"
 
 
@@ -217,6 +220,8 @@ class SequencesConfig:
     # Also export each frame's full covariance (T, 3M, 3M) over its marker coordinates:
     # (3M)^2 numbers a frame, so off unless asked for.
     export_covariance: bool = False
+    # blend_restart: how many times every segment is solved again from the blended track.
+    restart_rounds: int = number(1, ge=1, le=20)
     # bone_signs: how far the solver's own depth difference of a bone is trusted (metres);
     # null leaves the solver's depths out (the signs then come from the bone-vector prior
     # and time alone).

@@ -206,12 +206,16 @@ def _uncertainty(state: RunState) -> dict:
 
 
 def _sequence_inference(state: RunState) -> dict:
-    """``sequences.inference`` and, for bone_signs, per test sequence what was chosen and
+    """``sequences.inference``; for blend_restart, per fold how far each round moved the
+    segments and how far apart overlapping ones were; for bone_signs, per test sequence what was chosen and
     the fraction of bone-frames whose depth sign matches the truth before and after (over
     every sequence too)."""
     chosen = {name: signs for fold in state.folds
               for name, signs in fold.sequence_signs.items()}
     out: dict = {"inference": state.cfg.sequences.inference.value}
+    reports = [fold.blend_restart for fold in state.folds if fold.blend_restart is not None]
+    if reports:
+        out["blend_restart"] = [report.summary() for report in reports]
     if not chosen:
         return out
     out["sequences"] = {name: signs.summary() for name, signs in chosen.items()}

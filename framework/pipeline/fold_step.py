@@ -37,6 +37,7 @@ from bayesmotion.interfaces import (
     Solution,
     Solver,
 )
+from bayesmotion.pipeline.blend_restart import restart_from_blend, solution_segments
 from bayesmotion.pipeline.inputs import Inputs, cut, without_nan
 from bayesmotion.pipeline.keypoint_input import camera_named, reference_markers, view_tracks
 from bayesmotion.pipeline.keypoint_views import KeypointViews
@@ -99,7 +100,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
     context = fold_context(fold, models, inputs, cfg, train_clips, test_clips, views)
     observation = models.observation
     observation.bind(context)
-    consensus = views.agree(cfg.keypoints.consensus.gate_px,
+    views_dropped = views.agree(cfg.keypoints.consensus.gate_px,
                             float(cfg.keypoints.consensus.min_confidence))
     if file_batch is not None:
         batch = file_batch
@@ -112,13 +113,27 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
 
     tick = time.perf_counter()
     solver = models.solver
-    solution = solver.solve(prior, observation, batch, layout)
-    check_solution(solution, test, batch, prior.n_components, f"solver '{solver.name}'")
-    if solution.components is not None and \
-            cfg.sequences.mixture is MixtureChoice.along_sequence:
-        solution = components_along_sequences(solution, test, observation.unseen_offset())
-        check_solution(solution, test, batch, prior.n_components,
-                       f"solver '{solver.name}' (components along the sequences)")
+
+    def solve(initial: np.ndarray | None = None, label: str = "") -> Solution:
+        named = f"solver '{solver.name}'{label}"
+        solution = (solver.solve(prior, observation, batch, layout) if initial is None
+                    else solver.solve(prior, observation, batch, layout, initial=initial))
+        check_solution(solution, test, batch, prior.n_components, named)
+        if solution.components is not None and \
+                cfg.sequences.mixture is MixtureChoice.along_sequence:
+            solution = components_along_sequences(solution, test, observation.unseen_offset())
+            check_solution(solution, test, batch, prior.n_components,
+                           f"{named} (components along the sequences)")
+        return solution
+
+    solution = solve()
+    restart, alone = None, None
+    if cfg.sequences.inference is SequenceInference.blend_restart:
+        alone = solution_segments(prior, solution)
+        solution, restart = restart_from_blend(
+            lambda initial: solve(initial, " (sequences.inference=blend_restart)"), prior,
+            solution, test, layout, {clip.name: clip.n_frames for clip in test_clips},
+            observation.unseen_offset(), int(cfg.sequences.restart_rounds))
     extra = {}
     for label, (part, columns) in models.reduced.items():
         part.bind(context)
@@ -141,13 +156,15 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
     timings["analysis_s"] += time.perf_counter() - tick
 
     estimates = _estimates(prior, solution, extra)
+    if alone is not None:       # blend_restart: the segments as first solved, to compare
+        estimates[INDEPENDENT_ESTIMATOR] = alone
     for name, estimate in estimates.items():
         check_rows(estimate, f"estimate '{name}' (prior '{prior.name}' decoding solver "
                              f"'{solver.name}''s coefficients)", test, batch)
     whole = {}
     # A track rebuilt by sequence inference does not carry the segments' posterior.
     if posterior_covariance is not None and \
-            cfg.sequences.inference is SequenceInference.independent:
+            cfg.sequences.inference is not SequenceInference.bone_signs:
         tick = time.perf_counter()
         whole = sequence_posteriors(
             estimates[PRIMARY_ESTIMATOR], solution.coeffs, posterior_covariance, prior, test,
@@ -155,7 +172,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
             {clip.name: clip.n_frames for clip in test_clips}, cfg.sequences)
         timings["analysis_s"] += time.perf_counter() - tick
     signs = {}
-    if cfg.sequences.inference is not SequenceInference.independent:
+    if cfg.sequences.inference is SequenceInference.bone_signs:
         tick = time.perf_counter()
         estimates[INDEPENDENT_ESTIMATOR] = estimates[PRIMARY_ESTIMATOR]
         estimates[PRIMARY_ESTIMATOR], signs = infer_signs(
@@ -167,7 +184,8 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
         timings["sequence_s"] = timings.get("sequence_s", 0.0) + time.perf_counter() - tick
     return FoldResult(index, fold, prior, n_train, test, batch, solution, analysis, estimates,
                       dropped, context, extra, agreement, posterior_std, signs, whole,
-                      consensus, {clip.name: clip.markers for clip in test_clips})
+                      views_dropped, {clip.name: clip.markers for clip in test_clips},
+                      restart)
 
 
 def laplace_posterior(prior: Prior, observation: Observation, batch: ObservationBatch,
@@ -247,13 +265,9 @@ def _estimates(prior: Prior, solution: Solution, extra: dict[str, Solution]
                ) -> dict[str, np.ndarray]:
     """Every estimator's segments ``(N, D)``: the solver's primary one, its alternatives
     (the likelihood-only estimate), and each ``compare_without`` solve."""
-    def segments(result: Solution) -> np.ndarray:
-        return np.asarray(result.segments if result.segments is not None
-                          else prior.decode(result.coeffs))
-
-    estimates = {PRIMARY_ESTIMATOR: segments(solution)}
+    estimates = {PRIMARY_ESTIMATOR: solution_segments(prior, solution)}
     estimates.update({name: prior.decode(c) for name, c in solution.alternatives.items()})
-    estimates.update({label: segments(other) for label, other in extra.items()})
+    estimates.update({label: solution_segments(prior, other) for label, other in extra.items()})
     return estimates
 
 

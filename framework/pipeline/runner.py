@@ -78,7 +78,8 @@ def _run_folds(cfg: ExperimentConfig, registry: PluginRegistry, started: float,
     check_run_options(cfg, plugins, registry)
     models = fold_models(cfg, plugins, registry)
     models.solver.check(models.observation)
-    check_sequence_inference(cfg.sequences, models.observation, models.camera_model)
+    check_sequence_inference(cfg.sequences, models.observation, models.camera_model,
+                             models.solver)
 
     tick = time.perf_counter()
     inputs = load_inputs(cfg, plugins, registry, models.observes_images,

@@ -29,7 +29,7 @@ from bayesmotion.inference.depth_signs import (
     sign_agreement,
 )
 from bayesmotion.inference.forms import has_linear_form, linear_form
-from bayesmotion.interfaces import Camera, Observation, ObservationBatch
+from bayesmotion.interfaces import Camera, Observation, ObservationBatch, Solver
 from bayesmotion.segments.cutting import SegmentSet
 from bayesmotion.segments.sequences import assemble_sequence
 
@@ -74,13 +74,24 @@ class SequenceSigns:
 
 
 def check_sequence_inference(options: SequencesConfig, observation: Observation,
-                             camera: Camera | None = None) -> None:
-    """Refuse, before any work, what ``bone_signs`` cannot do with this observation.
+                             camera: Camera | None = None, solver: Solver | None = None
+                             ) -> None:
+    """Refuse, before any work, what ``sequences.inference`` cannot do with these plugins:
+    ``blend_restart`` a solver that cannot start from a given solution, ``bone_signs`` an
+    observation with no line of sight.
 
     An observation that projects through the experiment's ``camera`` knows its line of
     sight only once bound to it (each fold); before that, an affine camera's own line of
     sight answers for it (weak perspective projects along parallel rays too)."""
-    if options.inference is SequenceInference.independent:
+    if options.inference is SequenceInference.blend_restart:
+        if solver is not None and "warm_start" not in solver.capabilities:
+            raise ConfigError("sequences.inference",
+                              f"blend_restart solves every segment again from its sequence's "
+                              f"blended track; solver '{solver.name}' does not take a start "
+                              f"(capability 'warm_start'): use a solver that does "
+                              f"(`bayesmotion plugins`) or sequences.inference=independent")
+        return
+    if options.inference is not SequenceInference.bone_signs:
         return
     view, offset = observation.view_direction(), observation.unseen_offset()
     if view is None and camera is not None and "affine" in camera.capabilities:

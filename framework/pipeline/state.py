@@ -76,6 +76,9 @@ class FoldResult:
     # Each test sequence's true markers (T, M, 3) as this fold scored them: the test
     # source's clip, its bones rescaled to the training mean under markers.normalize_bones.
     test_markers: dict[str, np.ndarray] = field(default_factory=dict)
+    # sequences.inference=blend_restart: how far each round moved the segments and how far
+    # apart overlapping ones were (bayesmotion.pipeline.blend_restart.RestartReport).
+    blend_restart: Any = None
 
 
 @dataclass
