@@ -114,12 +114,18 @@ def synthetic(data: Path) -> None:
             for constraints in ("bone_lengths", "bone_lengths,contact")]
     # Eight draws: four put its mean just under 50 mm, which four more do not confirm.
     rows.append(("DeepMimic + CMU, hinges, contact, Student-t", [*student_t, *more], 8))
+    # Every segment solved again from the blended track (sequences.inference=blend_restart).
+    restart = ["sequences.inference=blend_restart"]
+    rows += [("DeepMimic, bone lengths, blend_restart",
+              ["solver.constraints=[bone_lengths]", *restart], 4),
+             ("DeepMimic + CMU, hinges, contact, Student-t, blend_restart",
+              [*student_t, *more, *restart], 8)]
     for name, options, n_draws in rows:
         draws = [run(["experiment=keypoints", "split.mode=named", "split.test=[walk]",
                       f"seed={seed}", *options])[0] for seed in range(n_draws)]
         row = [r["metrics"]["bayes"]["pa_mpjpe_mm"] for r in draws]
         track = [r["track_metrics"]["pa_mpjpe_mm"] for r in draws]
-        print(f"  {name:45s} " + "  ".join(f"{v:6.1f}" for v in row)
+        print(f"  {name:58s} " + "  ".join(f"{v:6.1f}" for v in row)
               + f"   mean {np.mean(row):6.1f} | " + "  ".join(f"{v:6.1f}" for v in track)
               + f"   mean {np.mean(track):6.1f}")
     # The same choices on another subject's walk, never tuned on: CMU's 131_02 held out.
@@ -131,7 +137,8 @@ def synthetic(data: Path) -> None:
                                                       "contact]"]),
                           ("bone lengths, hinges, contact", [
                               "solver.constraints=[bone_lengths,hinges,contact]"]),
-                          ("bone lengths, hinges, contact, Student-t", student_t)):
+                          ("bone lengths, hinges, contact, Student-t", student_t),
+                          ("the same, blend_restart", [*student_t, *restart])):
         draws = [run(["experiment=keypoints", f"seed={seed}", *others, *options])[0]
                  for seed in range(2)]
         row = [r["metrics"]["bayes"]["pa_mpjpe_mm"] for r in draws]
@@ -282,7 +289,8 @@ def pose2sim(data: Path) -> None:
     more = cmu_training(data)
     choices = {"": [], ", contact": ["solver.constraints=[bone_lengths,contact]"],
                ", hinges, contact, Student-t": robust,
-               ", the same with CMU's trials": [*robust, *more]}
+               ", the same with CMU's trials": [*robust, *more],
+               ", and blend_restart": [*robust, *more, "sequences.inference=blend_restart"]}
     for label, extra in choices.items():
         for person, cameras in PEOPLE.items():
             reference, names = triangulated(data, person)
