@@ -6,7 +6,9 @@ built-in skeleton maps to (the ``common`` set, ``markers.set=common``). A knee i
 BODY_25's mid hip lies halfway between the hips (COCO has none: the hips observe the
 pelvis through the prior); BODY_25B's upper neck a quarter of the way from the neck marker
 to the head top; a big toe (or MediaPipe's foot index) the toe marker. Eyes, ears, the nose,
-heels, fingers have no marker to match and are not used.
+heels, fingers have no marker to match and are not used. The hips are the mocap hips: an
+offset outward, measured on Pose2Sim's BODY_25B detections, made the lifted tracks worse
+(docs/user-guide.md, "2-D keypoints").
 """
 
 from __future__ import annotations
