@@ -207,9 +207,9 @@ def _uncertainty(state: RunState) -> dict:
 
 def _sequence_inference(state: RunState) -> dict:
     """``sequences.inference``; for blend_restart, per fold how far each round moved the
-    segments and how far apart overlapping ones were; for bone_signs, per test sequence what was chosen and
-    the fraction of bone-frames whose depth sign matches the truth before and after (over
-    every sequence too)."""
+    segments and how far apart overlapping ones were; for bone_signs, per test sequence
+    what was chosen and the fraction of bone-frames whose depth sign matches the truth
+    before and after (over every sequence too)."""
     chosen = {name: signs for fold in state.folds
               for name, signs in fold.sequence_signs.items()}
     out: dict = {"inference": state.cfg.sequences.inference.value}

@@ -101,7 +101,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
     observation = models.observation
     observation.bind(context)
     views_dropped = views.agree(cfg.keypoints.consensus.gate_px,
-                            float(cfg.keypoints.consensus.min_confidence))
+                                float(cfg.keypoints.consensus.min_confidence))
     if file_batch is not None:
         batch = file_batch
     else:
