@@ -180,11 +180,16 @@ def test_a_key_no_config_has_is_refused_with_the_closest_one(override, key, mess
                               "without the leading '+'"),
     ("prior.n_components=[1,", "config key 'prior.n_components=[1,': cannot be parsed as "
                                "an override (no viable alternative at input '[1,'"),
+    # A further source's option set before the source is added.
+    ("sources.cmu.paths=[a.bvh]", "config key 'sources.cmu.paths': no such key: the run has "
+                                  "no further source 'cmu'; add it with "
+                                  "+source@sources.cmu=FORMAT (installed: bvh, trc)"),
 ])
 def test_hydras_composition_errors_become_one_line_naming_the_key(override, text):
     with pytest.raises(Exception) as raised:
         composed(override)
-    error = hydra_error(raised.value, {"prior": ["gmm", "pca_gaussian"]})
+    error = hydra_error(raised.value, {"prior": ["gmm", "pca_gaussian"],
+                                       "source": ["trc", "bvh"]})
     assert isinstance(error, ConfigError)
     assert str(error).startswith(text), str(error)
     assert "\n" not in str(error)

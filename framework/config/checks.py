@@ -265,6 +265,13 @@ def hydra_error(exc: BaseException, known_options: Mapping[str, Iterable[str]] |
             return _unknown_key_error(full_key, f"'{full_key.rsplit('.', 1)[0]}'"
                                       if "." in full_key else "the experiment's config",
                                       known)
+        further = re.match(r"sources\.([^.]+)\.", full_key)
+        if further:
+            formats = ", ".join(sorted((known_options or {}).get("source", ()))) or "none"
+            return ConfigError(full_key, f"no such key: the run has no further source "
+                                         f"'{further.group(1)}'; add it with "
+                                         f"+source@sources.{further.group(1)}=FORMAT "
+                                         f"(installed: {formats})")
         return ConfigError(full_key, "no such key")
     if "Could not append to config" in message:
         found = re.search(r"at '([^']+)'", message)
