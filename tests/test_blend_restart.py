@@ -126,6 +126,21 @@ def test_a_run_restarts_from_the_blend_keeps_the_posterior_and_beats_the_segment
     assert out["sequences"]["walk"]["frames"] == len(track)
 
 
+def test_where_the_energy_has_one_minimum_the_restart_lands_on_it_again(cli):
+    """Orthographic markers with no constraints: each segment's energy is quadratic in its
+    coefficients, so from any start Gauss-Newton returns its one minimum."""
+    done = cli(["experiment=quick", "solver=gauss_newton", "sequences.inference=blend_restart"])
+    assert done.returncode == 0, done.output
+    out = _results(done.run_dir)
+    for fold in out["sequence_inference"]["blend_restart"]:
+        assert fold["moved_mm"][0] < 1e-3
+        assert fold["disagreement_mm"][1] == pytest.approx(fold["disagreement_mm"][0],
+                                                           abs=1e-3)
+    metrics = out["metrics"]
+    assert metrics["bayes"]["mpjpe_depth_aligned_mm"] == pytest.approx(
+        metrics["independent"]["mpjpe_depth_aligned_mm"], abs=1e-3)
+
+
 def test_two_rounds_are_two_restarts(cli):
     done = cli(["experiment=keypoints", "solver.constraints=[bone_lengths]",
                 "sequences.inference=blend_restart", "sequences.restart_rounds=2"])
