@@ -68,9 +68,10 @@ BUILT_IN: tuple[Capability, ...] = (
     Capability("solver", "constraints", "honours constraints (bone lengths, joint limits)"),
     Capability("solver", "batched", "solves all segments in one batched computation"),
     Capability("solver", "exact", "the exact posterior, not an approximation"),
-    Capability("solver", "warm_start", "solve(..., initial=coeffs) also starts from the "
+    Capability("solver", "warm_start", "solve(..., initial=coeffs) starts from the "
                                        "caller's coefficients (an interactive session's "
-                                       "last solution)"),
+                                       "last solution, sequences.inference=blend_restart's "
+                                       "blended track)"),
     Capability("metric", "depth_aligned", "leaves out the rigid offset along the line of "
                                           "sight, which a single view cannot see"),
     Capability("metric", "posterior", "scores the posterior standard deviations "

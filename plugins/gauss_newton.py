@@ -63,7 +63,7 @@ from bayesmotion.inference.kinematic_constraints import (
 )
 from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
 from bayesmotion.inference.segment_prior import Formulation, residual_std_for
-from bayesmotion.inference.solver_starts import moment_matched
+from bayesmotion.inference.solver_starts import checked_initial, moment_matched
 from bayesmotion.interfaces import Observation, ObservationBatch, Prior, Solution, Solver
 from bayesmotion.progress import progress_bar
 from bayesmotion.segments.cutting import SegmentLayout
@@ -210,11 +210,7 @@ class GaussNewtonSolver(Solver):
         self._check_config()
         batch.validate()
         if initial is not None:
-            initial = np.asarray(initial, dtype=np.float64)
-            if initial.shape != (len(batch), prior.n_components) or \
-                    not np.all(np.isfinite(initial)):
-                raise ValueError(f"initial must be finite coefficients ({len(batch)}, "
-                                 f"{prior.n_components}), got shape {initial.shape}")
+            initial = checked_initial(initial, len(batch), prior.n_components)
         return solve_with_mixture(lambda p: self._solve(p, observation, batch, layout, initial),
                                   self.config.mixture, prior, observation, batch, layout)
 

@@ -284,11 +284,30 @@ def test_missing_hinge_markers_are_skipped():
     assert learnt.feet == [4]
 
 
+def test_a_callers_start_is_the_only_one_and_keeps_the_constraints(walk20, walk20_all):
+    """solve(..., initial=...) (an interactive session, sequences.inference=blend_restart):
+    IPOPT runs from the caller's coefficients alone, under the same constraints."""
+    s = solver()
+    s.prepare(walk20.train.segments, walk20.train.layout)
+    restarted = s.solve(walk20.prior, walk20.observation, walk20.batch, walk20.layout,
+                        initial=walk20_all.coeffs)
+    assert restarted.info["starts"] == ["initial"]
+    assert set(restarted.info["winner_per_segment"]) == {"initial"}
+    assert restarted.converged.all(), restarted.info["failures"]
+    learnt = learn_constraints(walk20.train.segments, walk20.train.layout, 0.5)
+    error = np.abs(stick_lengths(walk20.layout, restarted.segments) - learnt.bone_lengths)
+    assert error.max() < LENGTH_TOL
+    with pytest.raises(ValueError, match="initial must be finite coefficients"):
+        s.solve(walk20.prior, walk20.observation, walk20.batch, walk20.layout,
+                initial=walk20_all.coeffs[:, :3])
+
+
 def test_plugin_declarations_and_config_errors():
     assert bayesmotion_plugins() == [CasadiIpoptSolver]
     assert CasadiIpoptSolver.name == "casadi_ipopt"
     assert CasadiIpoptSolver.requires == {"prior": {"casadi"}, "observation": {"casadi"}}
-    assert {"iterative", "constraints", "multi_start"} <= CasadiIpoptSolver.capabilities
+    assert {"iterative", "constraints", "multi_start", "warm_start"} <= \
+        CasadiIpoptSolver.capabilities
     train = np.zeros((3, 6))
     layout = SegmentLayout(1, ("a", "b"))
     with pytest.raises(ConfigError, match="solver.constraints"):

@@ -125,3 +125,13 @@ def closed_form_estimates(prior: Prior, observation: Observation, batch: Observa
                                          noise[rows[0], observed] ** 2)
         estimates[rows] = mu + residuals @ post.gain.T
     return estimates, len(groups)
+
+
+def checked_initial(initial: np.ndarray, n_segments: int, n_components: int) -> np.ndarray:
+    """A caller's start per segment (``solve(..., initial=...)``), refused unless it is
+    finite coefficients ``(n_segments, n_components)``."""
+    initial = np.asarray(initial, dtype=np.float64)
+    if initial.shape != (n_segments, n_components) or not np.all(np.isfinite(initial)):
+        raise ValueError(f"initial must be finite coefficients ({n_segments}, "
+                         f"{n_components}), got shape {initial.shape}")
+    return initial

@@ -73,6 +73,7 @@ from bayesmotion.inference.kinematic_constraints import (
 )
 from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
 from bayesmotion.inference.segment_prior import Formulation, residual_std_for
+from bayesmotion.inference.solver_starts import checked_initial
 from bayesmotion.interfaces import (
     Observation,
     ObservationBatch,
@@ -256,7 +257,7 @@ class CasadiIpoptSolver(Solver):
     name: ClassVar[str] = "casadi_ipopt"
     Config: ClassVar[type] = CasadiIpoptConfig
     capabilities: ClassVar[frozenset[str]] = frozenset(
-        {"iterative", "constraints", "multi_start"})
+        {"iterative", "constraints", "multi_start", "warm_start"})
     requires: ClassVar[dict] = {
         "prior": frozenset({"casadi"}),
         "observation": frozenset({"casadi"}),
@@ -402,26 +403,34 @@ class CasadiIpoptSolver(Solver):
 
     # ---------------------------------------------------------------- solving
     def solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
-              layout: SegmentLayout) -> ConstrainedSolution:
+              layout: SegmentLayout, initial: np.ndarray | None = None
+              ) -> ConstrainedSolution:
         """Every segment from every start; per segment the lowest-energy converged run
-        (per mixture component, then Laplace-weighted, for a mixture prior)."""
+        (per mixture component, then Laplace-weighted, for a mixture prior). With
+        ``initial (N, K)``, the caller's start per segment (its last solution, or a blended
+        track's: sequences.inference=blend_restart), IPOPT runs from that alone."""
         self.check(observation)
         batch.validate()
-        return solve_with_mixture(lambda p: self._solve(p, observation, batch, layout),
-                                  self.config.mixture, prior, observation, batch, layout)
+        if initial is not None:
+            initial = checked_initial(initial, len(batch), prior.n_components)
+        return solve_with_mixture(
+            lambda p: self._solve(p, observation, batch, layout, initial),
+            self.config.mixture, prior, observation, batch, layout)
 
     def _solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
-               layout: SegmentLayout) -> ConstrainedSolution:
+               layout: SegmentLayout, initial: np.ndarray | None = None
+               ) -> ConstrainedSolution:
         started = time.perf_counter()
         used, skipped = self._constraint_plan(layout)
         builds_before = self.builds_
         n_values = batch.values.shape[1]
         self._check_degrees_of_freedom(prior, layout, used)
         problem = self._problem(prior, observation, layout, n_values, used)
-        starts = starting_segments(list(self.config.starts), prior, observation, batch,
-                                   layout, skipped)
+        starts = ([("initial", prior.decode(initial))] if initial is not None else
+                  starting_segments(list(self.config.starts), prior, observation, batch,
+                                    layout, skipped))
         gauss_newton_seconds = 0.0
-        if "gauss_newton" in self.config.starts:
+        if "gauss_newton" in self.config.starts and initial is None:
             tick = time.perf_counter()
             try:
                 starts += self._gauss_newton_starts(prior, observation, batch, layout, used,
