@@ -34,6 +34,10 @@ keeps the lowest final energy:
     best result of the starts before it in that segment (so a nonlinear observation gets mirrored
     starts).
 
+The caller's own start (``solve(..., initial=...)``: an interactive session's last
+solution, or ``sequences.inference=blend_restart``'s blended track) replaces them all: the
+minimum nearest to it is what the caller asks for.
+
 Why a change of variables ``alpha = T z`` (the preconditioner): the prior's variances span
 orders of magnitude and the image term is much stiffer than the prior, so in ``alpha`` the
 Hessian's condition number is ~1e6 on the embedded data: L-BFGS then needs hundreds of
@@ -74,6 +78,7 @@ from bayesmotion.inference.forms import (
 )
 from bayesmotion.inference.mixture_components import MixtureStrategy, solve_with_mixture, strategy
 from bayesmotion.inference.solver_starts import (
+    checked_initial,
     closed_form_estimates,
     depth_mirrored_starts,
     moment_matched,
@@ -113,6 +118,15 @@ class StartName(str, Enum):
     closed_form = "closed_form"
     warm = "warm"
     mirrored = "mirrored"
+
+
+class _CallerStart(str, Enum):
+    """The caller's own start (``solve(..., initial=...)``), not a configurable kind."""
+
+    initial = "initial"
+
+
+CALLER_START = _CallerStart.initial
 
 
 class Preconditioner(str, Enum):
@@ -372,7 +386,8 @@ class ScipySolver(Solver):
 
     name: ClassVar[str] = "scipy"
     Config: ClassVar[type] = ScipyConfig
-    capabilities: ClassVar[frozenset[str]] = frozenset({"iterative", "multi_start"})
+    capabilities: ClassVar[frozenset[str]] = frozenset({"iterative", "multi_start",
+                                                        "warm_start"})
     requires: ClassVar[dict] = {}
 
     def _checked_options(self) -> tuple[str, float, dict, list[StartName], Preconditioner]:
@@ -396,16 +411,23 @@ class ScipySolver(Solver):
         return method, float(cfg.tolerance), options, list(dict.fromkeys(starts)), mode
 
     def solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
-              layout: SegmentLayout) -> Solution:
+              layout: SegmentLayout, initial: np.ndarray | None = None) -> Solution:
+        """Every segment from every start; ``initial (N, K)``: the caller's start per
+        segment, which then is the only one."""
         batch.validate()
         self._checked_options()
-        return solve_with_mixture(lambda p: self._solve(p, observation, batch, layout),
-                                  self.config.mixture, prior, observation, batch, layout)
+        if initial is not None:
+            initial = checked_initial(initial, len(batch), prior.n_components)
+        return solve_with_mixture(
+            lambda p: self._solve(p, observation, batch, layout, initial),
+            self.config.mixture, prior, observation, batch, layout)
 
     def _solve(self, prior: Prior, observation: Observation, batch: ObservationBatch,
-               layout: SegmentLayout) -> Solution:
+               layout: SegmentLayout, initial: np.ndarray | None = None) -> Solution:
         started = time.perf_counter()
         method, tolerance, options, start_names, mode = self._checked_options()
+        if initial is not None:
+            start_names = [CALLER_START]
         n = len(batch)
         analytic = ("gradient" in prior.capabilities
                     and "gradient" in observation.capabilities)
@@ -436,6 +458,8 @@ class ScipySolver(Solver):
                                     metric.transform(i, prior_mean), analytic)
 
             def starts_of(name: StartName, best: _Run | None) -> list[np.ndarray]:
+                if name is CALLER_START:
+                    return [initial[i]]
                 if name is StartName.prior_mean:
                     return [prior_mean]
                 if name is StartName.closed_form:

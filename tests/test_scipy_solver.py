@@ -278,6 +278,23 @@ def test_the_lowest_energy_start_wins():
     assert (total_energy(prior, obs, batch, capped.coeffs) >= e_every - 1e-9).all()
 
 
+def test_a_callers_start_is_the_only_one_and_its_minimum_is_kept():
+    """solve(..., initial=...): from the prior mean's local minimum (b behind the root) the
+    solver stays there, though a lower one exists: the minimum nearest the caller's start."""
+    prior, obs, batch = toy_problem()
+    alone = scipy_solver(starts=["prior_mean"]).solve(prior, obs, batch, TOY)
+    every = scipy_solver().solve(prior, obs, batch, TOY)
+    restarted = scipy_solver().solve(prior, obs, batch, TOY, initial=alone.coeffs)
+    assert restarted.info["wins"] == {"initial": len(batch)}
+    assert restarted.info["starts_tried"] == len(batch)
+    a, b = limb_depths(prior, restarted.coeffs)
+    assert (a > 0.3).all() and (b < -0.3).all()
+    assert (total_energy(prior, obs, batch, restarted.coeffs)
+            > total_energy(prior, obs, batch, every.coeffs) + 3.0).all()
+    with pytest.raises(ValueError, match="initial must be finite coefficients"):
+        scipy_solver().solve(prior, obs, batch, TOY, initial=np.full_like(alone.coeffs, np.nan))
+
+
 # -- convergence, determinism, config ---------------------------------------------------------
 
 def test_max_iterations_one_is_counted_as_not_converged(embedded, pca_prior):
@@ -340,7 +357,7 @@ def test_config_is_validated():
 def test_plugin_declaration():
     assert bayesmotion_plugins() == [ScipySolver]
     assert ScipySolver.name == "scipy" and ScipySolver.requires == {}
-    assert ScipySolver.capabilities == {"iterative", "multi_start"}
+    assert ScipySolver.capabilities == {"iterative", "multi_start", "warm_start"}
 
 
 def test_a_segment_with_nothing_observed_gets_the_prior_mean(embedded, pca_prior):
