@@ -121,6 +121,9 @@ def test_a_run_restarts_from_the_blend_keeps_the_posterior_and_beats_the_segment
     assert 0.3 < metrics["bayes"]["within_1sd"] < 1.0
     estimates = np.load(done.run_dir / "estimates.npz")
     assert np.abs(estimates["estimate"] - estimates["independent_estimate"]).max() > 0.01
+    report_md = (done.run_dir / "report.md").read_text()
+    assert (f"1 round(s), the segments moved {report[0]['moved_mm'][0]:.1f} mm"
+            in report_md), report_md
     # The track exported is the restarted segments' blend.
     track = np.load(done.run_dir / "sequences" / "walk.npz")["markers"]
     assert out["sequences"]["walk"]["frames"] == len(track)

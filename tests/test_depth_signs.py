@@ -174,6 +174,8 @@ def test_a_run_with_bone_signs_reports_agreement_and_beats_independent_segments(
     assert set(inference["sequences"]) == {"walk", "run", "jump", "kick"}
     before, after = inference["sign_agreement_before"], inference["sign_agreement_after"]
     assert 0.5 < before < after <= 1.0
+    assert (f"true sign on {before:.1%} of the significant bone-frames before, {after:.1%} "
+            f"after" in (done.run_dir / "report.md").read_text())
     metrics = out["metrics"]
     chosen = metrics["bayes"]["mpjpe_depth_aligned_mm"]
     alone = metrics["independent"]["mpjpe_depth_aligned_mm"]

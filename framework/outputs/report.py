@@ -80,6 +80,7 @@ def render(results: dict) -> str:
             row = [_mm(results["metrics"][n]["per_sequence"][sequence].get(first["key"]))
                    for n in names]
             lines.append(f"| {sequence} | " + " | ".join(row) + " |")
+    lines += _sequence_inference(results.get("sequence_inference") or {})
     for fold in results.get("view_consensus") or []:
         lines += ["", f"## Views fused (fold {fold['fold'] + 1})", "",
                   f"Detections the other views outvote were dropped before the solve (views "
@@ -99,6 +100,33 @@ def render(results: dict) -> str:
         lines += ["## Figures", ""] + [f"![{path}]({path})" for path in results["figures"]]
         lines.append("")
     return "\n".join(lines)
+
+
+def _sequence_inference(inference: dict) -> list[str]:
+    """What ``sequences.inference`` did beyond the segments alone (which the metrics table
+    scores as ``independent``): each blend restart's movement and the overlaps' agreement,
+    or how often the chosen depth signs are the true ones."""
+    kind = inference.get("inference")
+    if kind == "blend_restart":
+        lines = ["", "## Sequence inference", "",
+                 "`blend_restart`: every segment solved again from its piece of the blended "
+                 "track (`independent` above: the segments as first solved)."]
+        for index, fold in enumerate(inference.get("blend_restart", [])):
+            apart = " -> ".join(_mm(d) for d in fold["disagreement_mm"])
+            lines.append(f"- Fold {index + 1}: {fold['rounds']} round(s), the segments moved "
+                         f"{', '.join(_mm(m) for m in fold['moved_mm'])} mm (RMS); "
+                         f"overlapping segments {apart} mm apart on their shared frames.")
+        return lines
+    if kind == "bone_signs":
+        before, after = (inference.get("sign_agreement_before"),
+                         inference.get("sign_agreement_after"))
+        line = ("`bone_signs`: each bone's depth sign chosen over its whole sequence, every "
+                "bone at its training length (`independent` above: the segments alone)")
+        if before is not None and after is not None:
+            line += (f"; the true sign on {before:.1%} of the significant bone-frames before, "
+                     f"{after:.1%} after")
+        return ["", "## Sequence inference", "", line + "."]
+    return []
 
 
 def _header(definition: dict) -> str:
