@@ -126,7 +126,7 @@ class _CallerStart(str, Enum):
     initial = "initial"
 
 
-CALLER_START = _CallerStart.initial
+_CALLER_START = _CallerStart.initial
 
 
 class Preconditioner(str, Enum):
@@ -427,7 +427,7 @@ class ScipySolver(Solver):
         started = time.perf_counter()
         method, tolerance, options, start_names, mode = self._checked_options()
         if initial is not None:
-            start_names = [CALLER_START]
+            start_names = [_CALLER_START]
         n = len(batch)
         analytic = ("gradient" in prior.capabilities
                     and "gradient" in observation.capabilities)
@@ -458,7 +458,7 @@ class ScipySolver(Solver):
                                     metric.transform(i, prior_mean), analytic)
 
             def starts_of(name: StartName, best: _Run | None) -> list[np.ndarray]:
-                if name is CALLER_START:
+                if name is _CALLER_START:
                     return [initial[i]]
                 if name is StartName.prior_mean:
                     return [prior_mean]

@@ -15,7 +15,7 @@ from bayesmotion.pipeline.blend_restart import (
     overlap_disagreement,
     restart_from_blend,
 )
-from bayesmotion.segments.cutting import cut_segments
+from bayesmotion.segments.cutting import SegmentLayout, cut_segments
 from bayesmotion.segments.sequences import assemble_all
 
 N_FRAMES, STRIDE = 10, 5
@@ -124,9 +124,21 @@ def test_a_run_restarts_from_the_blend_keeps_the_posterior_and_beats_the_segment
     report_md = (done.run_dir / "report.md").read_text()
     assert (f"1 round(s), the segments moved {report[0]['moved_mm'][0]:.1f} mm"
             in report_md), report_md
-    # The track exported is the restarted segments' blend.
+    # The track exported is the restarted segments' blend (a perspective camera: no depth
+    # alignment), not the independent ones'.
     track = np.load(done.run_dir / "sequences" / "walk.npz")["markers"]
     assert out["sequences"]["walk"]["frames"] == len(track)
+    layout = SegmentLayout(int(estimates["frames_per_segment"]),
+                           tuple(str(n) for n in estimates["marker_names"]))
+    frames = {"walk": len(track)}
+
+    def blend(name):
+        return assemble_all(estimates[name], estimates["sequence"], estimates["start"], layout,
+                            frames, None)["walk"]
+
+    covered = np.isfinite(track).all(axis=(1, 2))
+    np.testing.assert_allclose(track[covered], blend("estimate")[covered], atol=1e-9)
+    assert np.abs(track[covered] - blend("independent_estimate")[covered]).max() > 0.01
 
 
 def test_where_the_energy_has_one_minimum_the_restart_lands_on_it_again(cli):

@@ -200,10 +200,9 @@ def laplace_log_weights(components: list[ComponentPrior], solutions: list[Soluti
             log_weights[c] = np.log(component.weight_) + np.asarray(solution.log_evidence)
         return log_weights - logsumexp(log_weights, axis=0)
     for c, (component, solution) in enumerate(zip(components, solutions)):
-        segments = (solution.segments if solution.segments is not None
-                    else component.decode(solution.coeffs))
         energy = (component.energy(solution.coeffs)
-                  + observation.energy(segments, batch, layout))
+                  + observation.energy(solution.estimated_segments(component), batch,
+                                       layout))
         data = _data_hessians(component, observation, batch, layout, solution.coeffs)
         hessians = (component.precision_ if data is None
                     else component.precision_[None] + data)
@@ -241,8 +240,7 @@ def solve_by_component(solve_one: Callable[[Prior], Solution], prior: Prior,
     mmse = mixture_estimate(prior) == "mmse"
     segments = answers = None
     if any(s.segments is not None for s in solutions):
-        stacked = np.stack([s.segments if s.segments is not None
-                            else prior.decode(s.coeffs) for s in solutions])
+        stacked = np.stack([s.estimated_segments(prior) for s in solutions])
         segments = (np.einsum("cn,cnd->nd", weights, stacked) if mmse
                     else stacked[heaviest, rows])
         residual_std = solutions[0].residual_std

@@ -45,6 +45,12 @@ class Solution:
     components: ComponentAnswers | None = None
     residual_std: float | None = None
 
+    def estimated_segments(self, prior: Prior) -> np.ndarray:
+        """The segments ``(N, D)`` this solution stands for: ``segments`` where the solver
+        left the prior's subspace, else ``prior``'s decoding of ``coeffs``."""
+        return np.asarray(self.segments if self.segments is not None
+                          else prior.decode(self.coeffs))
+
 
 @dataclass(frozen=True)
 class ComponentAnswers:

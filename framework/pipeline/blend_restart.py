@@ -37,13 +37,6 @@ from bayesmotion.segments.sequences import align_depths, assemble_all
 log = logging.getLogger(__name__)
 
 
-def solution_segments(prior: Prior, solution: Solution) -> np.ndarray:
-    """The segments ``(N, D)`` a solution stands for: its own where a solver left the
-    prior's subspace (``Solution.segments``), else the prior's decoding of its coefficients."""
-    return np.asarray(solution.segments if solution.segments is not None
-                      else prior.decode(solution.coeffs))
-
-
 @dataclass(frozen=True)
 class RestartReport:
     """``disagreement_mm``: the RMS difference of overlapping segments on their shared
@@ -88,12 +81,8 @@ def blended_pieces(segments: np.ndarray, test: SegmentSet, layout: SegmentLayout
     """Every segment's frames ``(N, D)`` cut from its sequence's blended track (the track
     the run exports: :func:`~bayesmotion.segments.sequences.assemble_all`)."""
     tracks = assemble_all(segments, test.sequence, test.start, layout, frames, view)
-    pieces = np.array(layout.unflatten(np.asarray(segments, dtype=np.float64)), copy=True)
-    for row, (name, start) in enumerate(zip(test.sequence, test.start)):
-        piece = tracks[name][int(start):int(start) + layout.n_frames]
-        # A marker no covering segment estimated stays the segment's own.
-        pieces[row] = np.where(np.isfinite(piece), piece, pieces[row])
-    return pieces.reshape(len(pieces), -1)
+    return np.stack([tracks[name][int(start):int(start) + layout.n_frames].ravel()
+                     for name, start in zip(test.sequence, test.start)])
 
 
 def restart_from_blend(solve_from: Callable[[np.ndarray], Solution], prior: Prior,
@@ -104,13 +93,13 @@ def restart_from_blend(solve_from: Callable[[np.ndarray], Solution], prior: Prio
     the prior's coefficients of its piece of the blended tracks of ``solution``
     (``frames``: each sequence's length; ``view``: the direction the blend aligns along);
     the last solution and the report."""
-    segments = solution_segments(prior, solution)
+    segments = solution.estimated_segments(prior)
     disagreement = [overlap_disagreement(segments, test, layout, view)]
     moved = []
     for round_index in range(int(rounds)):
         starts = blended_pieces(segments, test, layout, frames, view)
         solution = solve_from(prior.encode(starts))
-        solved = solution_segments(prior, solution)
+        solved = solution.estimated_segments(prior)
         moved.append(float(np.sqrt(np.mean((solved - segments) ** 2))) * 1000.0)
         segments = solved
         disagreement.append(overlap_disagreement(segments, test, layout, view))

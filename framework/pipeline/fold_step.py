@@ -37,7 +37,7 @@ from bayesmotion.interfaces import (
     Solution,
     Solver,
 )
-from bayesmotion.pipeline.blend_restart import restart_from_blend, solution_segments
+from bayesmotion.pipeline.blend_restart import restart_from_blend
 from bayesmotion.pipeline.inputs import Inputs, cut, without_nan
 from bayesmotion.pipeline.keypoint_input import camera_named, reference_markers, view_tracks
 from bayesmotion.pipeline.keypoint_views import KeypointViews
@@ -129,7 +129,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
     solution = solve()
     restart, alone = None, None
     if cfg.sequences.inference is SequenceInference.blend_restart:
-        alone = solution_segments(prior, solution)
+        alone = solution.estimated_segments(prior)
         solution, restart = restart_from_blend(
             lambda initial: solve(initial, " (sequences.inference=blend_restart)"), prior,
             solution, test, layout, {clip.name: clip.n_frames for clip in test_clips},
@@ -265,9 +265,9 @@ def _estimates(prior: Prior, solution: Solution, extra: dict[str, Solution]
                ) -> dict[str, np.ndarray]:
     """Every estimator's segments ``(N, D)``: the solver's primary one, its alternatives
     (the likelihood-only estimate), and each ``compare_without`` solve."""
-    estimates = {PRIMARY_ESTIMATOR: solution_segments(prior, solution)}
+    estimates = {PRIMARY_ESTIMATOR: solution.estimated_segments(prior)}
     estimates.update({name: prior.decode(c) for name, c in solution.alternatives.items()})
-    estimates.update({label: solution_segments(prior, other) for label, other in extra.items()})
+    estimates.update({label: other.estimated_segments(prior) for label, other in extra.items()})
     return estimates
 
 

@@ -74,8 +74,7 @@ class SequenceSigns:
 
 
 def check_sequence_inference(options: SequencesConfig, observation: Observation,
-                             camera: Camera | None = None, solver: Solver | None = None
-                             ) -> None:
+                             camera: Camera | None, solver: Solver) -> None:
     """Refuse, before any work, what ``sequences.inference`` cannot do with these plugins:
     ``blend_restart`` a solver that cannot start from a given solution, ``bone_signs`` an
     observation with no line of sight.
@@ -84,7 +83,7 @@ def check_sequence_inference(options: SequencesConfig, observation: Observation,
     sight only once bound to it (each fold); before that, an affine camera's own line of
     sight answers for it (weak perspective projects along parallel rays too)."""
     if options.inference is SequenceInference.blend_restart:
-        if solver is not None and "warm_start" not in solver.capabilities:
+        if "warm_start" not in solver.capabilities:
             raise ConfigError("sequences.inference",
                               f"blend_restart solves every segment again from its sequence's "
                               f"blended track; solver '{solver.name}' does not take a start "

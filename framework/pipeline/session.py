@@ -142,10 +142,8 @@ class Session:
         return solution
 
     def _take(self, rows: np.ndarray, solution: Solution) -> None:
-        segments = (solution.segments if solution.segments is not None
-                    else self.prior.decode(solution.coeffs))
         self.coeffs[rows] = solution.coeffs
-        self.estimates[rows] = segments
+        self.estimates[rows] = solution.estimated_segments(self.prior)
 
     def _assemble(self) -> np.ndarray:
         view = self.model.view_direction()
