@@ -213,9 +213,13 @@ def _sequence_inference(state: RunState) -> dict:
     chosen = {name: signs for fold in state.folds
               for name, signs in fold.sequence_signs.items()}
     out: dict = {"inference": state.cfg.sequences.inference.value}
-    reports = [fold.blend_restart for fold in state.folds if fold.blend_restart is not None]
-    if reports:
-        out["blend_restart"] = [report.summary() for report in reports]
+    restarted = [fold for fold in state.folds if fold.blend_restart is not None]
+    if restarted:
+        out["blend_restart"] = [
+            dict(fold.blend_restart.summary(), **({"compare_without": {
+                label: report.summary() for label, report in fold.extra_restarts.items()}}
+                if fold.extra_restarts else {}))
+            for fold in restarted]
     if not chosen:
         return out
     out["sequences"] = {name: signs.summary() for name, signs in chosen.items()}

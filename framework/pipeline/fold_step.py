@@ -37,7 +37,7 @@ from bayesmotion.interfaces import (
     Solution,
     Solver,
 )
-from bayesmotion.pipeline.blend_restart import restart_from_blend
+from bayesmotion.pipeline.blend_restart import RestartReport, restart_from_blend
 from bayesmotion.pipeline.inputs import Inputs, cut, without_nan
 from bayesmotion.pipeline.keypoint_input import camera_named, reference_markers, view_tracks
 from bayesmotion.pipeline.keypoint_views import KeypointViews
@@ -113,34 +113,44 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
 
     tick = time.perf_counter()
     solver = models.solver
+    frames = {clip.name: clip.n_frames for clip in test_clips}
 
-    def solve(initial: np.ndarray | None = None, label: str = "") -> Solution:
-        named = f"solver '{solver.name}'{label}"
-        solution = (solver.solve(prior, observation, batch, layout) if initial is None
-                    else solver.solve(prior, observation, batch, layout, initial=initial))
-        check_solution(solution, test, batch, prior.n_components, named)
-        if solution.components is not None and \
-                cfg.sequences.mixture is MixtureChoice.along_sequence:
-            solution = components_along_sequences(solution, test, observation.unseen_offset())
-            check_solution(solution, test, batch, prior.n_components,
-                           f"{named} (components along the sequences)")
-        return solution
+    def estimate(part: Observation, part_batch: ObservationBatch, label: str = ""
+                 ) -> tuple[Solution, Solution, RestartReport | None]:
+        """The solver's answer for ``part``'s energy as the run's options shape it (the
+        mixture's components chosen along the sequences, blend_restart), the solution as
+        first solved, and the restart's report: the same method for the primary
+        observation and for each ``compare_without`` one, so a comparison differs only by
+        the observation left out."""
+        def solve(initial: np.ndarray | None = None, how: str = "") -> Solution:
+            named = f"solver '{solver.name}'{label}{how}"
+            solution = (solver.solve(prior, part, part_batch, layout) if initial is None
+                        else solver.solve(prior, part, part_batch, layout, initial=initial))
+            check_solution(solution, test, part_batch, prior.n_components, named)
+            if solution.components is not None and \
+                    cfg.sequences.mixture is MixtureChoice.along_sequence:
+                solution = components_along_sequences(solution, test, part.unseen_offset())
+                check_solution(solution, test, part_batch, prior.n_components,
+                               f"{named} (components along the sequences)")
+            return solution
 
-    solution = solve()
-    restart, alone = None, None
-    if cfg.sequences.inference is SequenceInference.blend_restart:
-        alone = solution.estimated_segments(prior)
-        solution, restart = restart_from_blend(
+        first = solve()
+        if cfg.sequences.inference is not SequenceInference.blend_restart:
+            return first, first, None
+        solution, report = restart_from_blend(
             lambda initial: solve(initial, " (sequences.inference=blend_restart)"), prior,
-            solution, test, layout, {clip.name: clip.n_frames for clip in test_clips},
-            observation.unseen_offset(), int(cfg.sequences.restart_rounds))
-    extra = {}
+            first, test, layout, frames, part.unseen_offset(),
+            int(cfg.sequences.restart_rounds))
+        return solution, first, report
+
+    solution, first, restart = estimate(observation, batch)
+    extra, extra_restarts, reduced_batches = {}, {}, {}
     for label, (part, columns) in models.reduced.items():
         part.bind(context)
-        reduced_batch = batch_columns(batch, columns(layout))
-        extra[label] = solver.solve(prior, part, reduced_batch, layout)
-        check_solution(extra[label], test, reduced_batch, prior.n_components,
-                       f"solver '{solver.name}' ({label})")
+        reduced_batches[label] = batch_columns(batch, columns(layout))
+        extra[label], _, report = estimate(part, reduced_batches[label], f" ({label})")
+        if report is not None:
+            extra_restarts[label] = report
     timings["solve_s"] += time.perf_counter() - tick
 
     tick = time.perf_counter()
@@ -156,8 +166,8 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
     timings["analysis_s"] += time.perf_counter() - tick
 
     estimates = _estimates(prior, solution, extra)
-    if alone is not None:       # blend_restart: the segments as first solved, to compare
-        estimates[INDEPENDENT_ESTIMATOR] = alone
+    if restart is not None:     # blend_restart: the segments as first solved, to compare
+        estimates[INDEPENDENT_ESTIMATOR] = first.estimated_segments(prior)
     for name, estimate in estimates.items():
         check_rows(estimate, f"estimate '{name}' (prior '{prior.name}' decoding solver "
                              f"'{solver.name}''s coefficients)", test, batch)
@@ -168,8 +178,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
         tick = time.perf_counter()
         whole = sequence_posteriors(
             estimates[PRIMARY_ESTIMATOR], solution.coeffs, posterior_covariance, prior, test,
-            observation.unseen_offset(), train_clips,
-            {clip.name: clip.n_frames for clip in test_clips}, cfg.sequences)
+            observation.unseen_offset(), train_clips, frames, cfg.sequences)
         timings["analysis_s"] += time.perf_counter() - tick
     signs = {}
     if cfg.sequences.inference is SequenceInference.bone_signs:
@@ -179,13 +188,19 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
             estimates[PRIMARY_ESTIMATOR], test, batch, observation, train_clips, cfg.sequences)
         check_rows(estimates[PRIMARY_ESTIMATOR], "estimate after sequences.inference",
                    test, batch)
+        for label, reduced_batch in reduced_batches.items():     # compare_without alike
+            estimates[label], _ = infer_signs(estimates[label], test, reduced_batch,
+                                              models.reduced[label][0], train_clips,
+                                              cfg.sequences)
+            check_rows(estimates[label], f"estimate '{label}' after sequences.inference",
+                       test, reduced_batch)
         # The Laplace posterior belongs to the per-segment solution, not to the rebuilt one.
         posterior_std = None
         timings["sequence_s"] = timings.get("sequence_s", 0.0) + time.perf_counter() - tick
     return FoldResult(index, fold, prior, n_train, test, batch, solution, analysis, estimates,
                       dropped, context, extra, agreement, posterior_std, signs, whole,
                       views_dropped, {clip.name: clip.markers for clip in test_clips},
-                      restart)
+                      restart, extra_restarts)
 
 
 def laplace_posterior(prior: Prior, observation: Observation, batch: ObservationBatch,

@@ -79,6 +79,8 @@ class FoldResult:
     # sequences.inference=blend_restart: how far each round moved the segments and how far
     # apart overlapping ones were (bayesmotion.pipeline.blend_restart.RestartReport).
     blend_restart: Any = None
+    # The same for each compare_without solve, by its label.
+    extra_restarts: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
