@@ -150,12 +150,12 @@ def synthetic(data: Path) -> None:
 def triangulated(data: Path, person: str) -> tuple[np.ndarray, list[str]]:
     """The four-camera triangulation in the calibration's world (TRC (X, Y, Z) is the
     world's (y, z, x): pose2sim/README.md), with the layouts' keypoint names."""
-    from bayesmotion.keypoints.pose2sim import layout_name
+    from bayesmotion.keypoints.pose2sim import calibration_world, layout_name
     from bayesmotion.plugins.trc import parse_trc
 
     path = data / "pose2sim" / "two_people" / f"triangulated_{person}.trc"
     markers, names, _, _ = parse_trc(path.read_text(), path)
-    return markers[..., [2, 0, 1]], [layout_name(n) for n in names]
+    return calibration_world(markers), [layout_name(n) for n in names]
 
 
 def pa_mpjpe(folder: Path, sequence: str, reference: np.ndarray, names: list[str],

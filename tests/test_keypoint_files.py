@@ -308,6 +308,7 @@ def test_each_real_track_follows_its_person_through_every_frame():
     """The detector's order of the two people (and of its spurious detections) changes from
     frame to frame; every track's centre stays nearer its own person's triangulated
     position (projected through the camera) than the other's on every frame it has."""
+    from bayesmotion.keypoints.pose2sim import calibration_world
     from bayesmotion.plugins.cameras import PinholeCamera, PinholeConfig
     from bayesmotion.plugins.trc import parse_trc
 
@@ -315,7 +316,7 @@ def test_each_real_track_follows_its_person_through_every_frame():
     centres = {}
     for person in POSE2SIM_PEOPLE:
         trc = pose2sim("cam01").parent / f"triangulated_{person}.trc"
-        centres[person] = parse_trc(trc.read_text(), trc)[0][..., [2, 0, 1]].mean(axis=1)
+        centres[person] = calibration_world(parse_trc(trc.read_text(), trc)[0]).mean(axis=1)
     for person, cameras in POSE2SIM_PEOPLE.items():
         other = "P2" if person == "P1" else "P1"
         for camera, (choice, point, frame) in cameras.items():

@@ -17,6 +17,7 @@ import pytest
 
 from bayesmotion import ConfigError, ObservationContext
 from bayesmotion.keypoints.layouts import BODY_25B
+from bayesmotion.keypoints.pose2sim import calibration_world
 from bayesmotion.keypoints.tracking import KeypointTrack
 from bayesmotion.plugins.cameras import (
     OrthographicCamera,
@@ -265,7 +266,7 @@ def test_real_detections_are_lifted_in_the_calibrations_world(tmp_path):
     gaps = []
     for person in (1, 2):
         trc = pose2sim(f"two_people/triangulated_P{person}.trc")
-        reference = parse_trc(trc.read_text(), trc)[0][::3][:34][..., [2, 0, 1]]
+        reference = calibration_world(parse_trc(trc.read_text(), trc)[0][::3][:34])
         gaps.append(np.median(np.linalg.norm(
             camera.project(reference[covered].mean(axis=1)) - centre, axis=1)))
     assert gaps[1] < 80.0 and gaps[0] > 3 * gaps[1]
@@ -303,7 +304,7 @@ def _pa_mpjpe_to_triangulation(results: dict, person: str) -> float:
 
     trc = pose2sim(f"two_people/triangulated_{person}.trc")
     reference, trc_names, _, _ = parse_trc(trc.read_text(), trc)
-    reference = reference[::3][..., [2, 0, 1]]
+    reference = calibration_world(reference[::3])
     names = tuple(layout_name(n) for n in trc_names)
     track = np.load(results["_dir"] + "/sequences/cam02.npz")
     estimate, joints = keypoint_positions(track["markers"], tuple(track["names"]), names)
