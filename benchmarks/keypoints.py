@@ -1,6 +1,6 @@
 """Lifting 2-D keypoints: the README's tables, from the runs they describe.
 
-    python benchmarks/keypoints.py [--synthetic] [--pose2sim] [--data ../shared/data]
+    python benchmarks/keypoints.py [--synthetic] [--pose2sim] [--coverage] [--data ../shared/data]
 
 ``--synthetic``: experiment=keypoints on the held-out walk (a 1920 x 1080 pinhole camera 4 m
 away, BODY_25B keypoints with 1.5 px noise, 5 % dropped, 2 % outliers, through OpenPose
@@ -13,6 +13,11 @@ calibrated: 0.683 and 0.954), and seconds.
 cameras): each person from each camera alone, then fused from every camera, scored against
 the four-camera triangulation (PA-MPJPE over the 15 joints both have), with the posterior's
 mean standard deviation as cameras are added.
+
+``--coverage``: how far the poses lifted are from every pose the prior was trained on: for
+each (20 fps) frame of the held-out walk and of Pose2Sim's two people, the PA-MPJPE to the
+nearest training frame (the DeepMimic clips and CMU's trials, over the 16 joints the
+triangulation and the markers share).
 
 Every number comes from ``bayesmotion`` runs as a user would start them (one process each,
 results.json read back); the printed commands reproduce them.
@@ -354,17 +359,82 @@ def pose2sim(data: Path) -> None:
                   f"{error:6.1f} ({frames} frames)")
 
 
+def training_clips(overrides: list[str]) -> tuple[list, list]:
+    """The first fold's training and test clips of the run ``overrides`` describe, loaded
+    as a run loads them (markers mapped, bones normalised)."""
+    from bayesmotion.pipeline.inputs import load_inputs, test_segments
+    from bayesmotion.pipeline.runner import fold_models
+    from bayesmotion.pipeline.selection import check_config, check_run_options, select_plugins
+    from bayesmotion.plugin_manager import discover
+    from bayesmotion.studio.loading import compose
+
+    registry = discover()
+    cfg = check_config(compose(overrides, registry), registry)
+    plugins = select_plugins(cfg, registry)
+    check_run_options(cfg, plugins, registry)
+    models = fold_models(cfg, plugins, registry)
+    inputs = load_inputs(cfg, plugins, registry, models.observes_images,
+                         models.observation.name)
+    fold, _ = test_segments(inputs, cfg)[0]
+    return inputs.fold_clips(fold)
+
+
+def nearest_training_mm(poses: np.ndarray, training: np.ndarray) -> np.ndarray:
+    """Per pose ``(J, 3)`` of ``poses``, the PA-MPJPE (mm) to the nearest of ``training``'s."""
+    from bayesmotion.plugins.pose_metrics import similarity_align
+
+    return np.array([
+        np.linalg.norm(similarity_align(training, np.broadcast_to(pose, training.shape))
+                       - pose, axis=-1).mean(axis=1).min() * 1000.0 for pose in poses])
+
+
+def coverage(data: Path) -> None:
+    from bayesmotion.keypoints.marker_map import keypoint_positions
+
+    _, names = triangulated(data, "P1")
+    root = data / "pose2sim"
+    print("Each frame's PA-MPJPE to the nearest training frame (mm): median (min to max)")
+    runs = {"held-out walk (experiment=keypoints)": ["experiment=keypoints"],
+            "Pose2Sim (experiment=keypoints_file)": [
+                "experiment=keypoints_file", "keypoints.layout=BODY_25B", "keypoints.fps=60",
+                f"keypoints.path={root / 'two_people' / 'cam02'}",
+                f"camera.path={root / 'calibration.toml'}", "camera.name=cam_02"]}
+    for label, overrides in runs.items():
+        train, test = training_clips([*overrides, *cmu_training(data)])
+
+        def keypoints(clip):
+            return keypoint_positions(clip.markers, tuple(clip.marker_names), tuple(names))
+
+        poses = np.concatenate([keypoints(clip)[0] for clip in train])
+        joints = keypoints(train[0])[1]
+        if "walk" in label:
+            queries = {clip.name: keypoints(clip)[0] for clip in test}
+        else:
+            queries = {person: triangulated(data, person)[0][::3][:, [names.index(j)
+                                                                   for j in joints]]
+                       for person in PEOPLE}
+        for name, frames in queries.items():
+            near = nearest_training_mm(frames[np.isfinite(frames).all(axis=(1, 2))], poses)
+            print(f"  {label}, {name}: {np.median(near):.1f} ({near.min():.1f} to "
+                  f"{near.max():.1f}), {len(near)} frames against {len(poses)} training "
+                  f"frames, {len(joints)} joints")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--synthetic", action="store_true")
     parser.add_argument("--pose2sim", action="store_true")
+    parser.add_argument("--coverage", action="store_true")
     parser.add_argument("--data", type=Path,
                         default=Path(__file__).resolve().parents[1].parent / "shared" / "data")
     args = parser.parse_args()
-    if args.synthetic or not args.pose2sim:
+    chosen = args.synthetic or args.pose2sim or args.coverage
+    if args.synthetic or not chosen:
         synthetic(args.data)
-    if args.pose2sim or not args.synthetic:
+    if args.pose2sim or not chosen:
         pose2sim(args.data)
+    if args.coverage or not chosen:
+        coverage(args.data)
 
 
 if __name__ == "__main__":
