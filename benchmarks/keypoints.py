@@ -10,8 +10,10 @@ calibration (the fraction of true coordinates within one and two standard deviat
 calibrated: 0.683 and 0.954), and seconds.
 
 ``--pose2sim``: the real OpenPose detections of Pose2Sim's demo (two people, four calibrated
-cameras): each person from each camera alone, then fused from every camera, scored against
-the four-camera triangulation (PA-MPJPE over the 15 joints both have), with the posterior's
+cameras): each person from each camera alone (with the median distance in pixels of the
+track, seen through the camera, from the detections: results.json
+``sequences.NAME.reprojection``), then fused from every camera, scored against the
+four-camera triangulation (PA-MPJPE over the 16 joints both have), with the posterior's
 mean standard deviation as cameras are added.
 
 ``--coverage``: how far the poses lifted are from every pose the prior was trained on: for
@@ -299,14 +301,17 @@ def pose2sim(data: Path) -> None:
     for label, extra in choices.items():
         for person, cameras in PEOPLE.items():
             reference, names = triangulated(data, person)
-            row = []
+            row, pixels = [], []
             for camera, choice in cameras.items():
                 path = root / "two_people" / f"cam{camera}"
-                _, folder, _ = run([*base, f"keypoints.path={path}", f"camera.name=cam_{camera}",
-                                    *[f"keypoints.{c}" for c in choice], *extra])
+                results, folder, _ = run([*base, f"keypoints.path={path}",
+                                          f"camera.name=cam_{camera}",
+                                          *[f"keypoints.{c}" for c in choice], *extra])
                 row.append(pa_mpjpe(folder, f"cam{camera}", reference, names, step))
+                pixels.append(results["sequences"][f"cam{camera}"]["reprojection"]["median_px"])
             print(f"  {person}{label}: "
-                  + "  ".join(f"cam{c} {v:6.1f}" for c, v in zip(cameras, row)))
+                  + "  ".join(f"cam{c} {v:6.1f} ({px:4.1f} px)"
+                              for c, v, px in zip(cameras, row, pixels)))
     print("The same with perfect detections: the reference itself projected through each "
           "camera (every keypoint it has, confidence 1), lifted the same way")
     for person in PEOPLE:

@@ -271,6 +271,41 @@ def test_real_detections_are_lifted_in_the_calibrations_world(tmp_path):
             camera.project(reference[covered].mean(axis=1)) - centre, axis=1)))
     assert gaps[1] < 80.0 and gaps[0] > 3 * gaps[1]
     assert results["solver"]["info"][0]["failures"] == 0
+    _check_reprojection_report(results, track["markers"], camera)
+
+
+def _check_reprojection_report(results: dict, markers: np.ndarray, camera) -> None:
+    """results.json's reprojection is the exported track's keypoints, projected through the
+    calibrated camera, against the detections of the person followed (P2: index 1 on the
+    first frame), resampled from 60 to 20 fps by the nearest frame: recomputed here from
+    the files; its figures and its report.md table are there."""
+    from bayesmotion.keypoints.formats import read_detections
+    from bayesmotion.keypoints.marker_map import keypoint_positions
+    from bayesmotion.keypoints.tracking import follow_person
+
+    detections = read_detections(pose2sim("two_people/cam02"), "openpose", "BODY_25B")
+    followed = follow_person(detections, "cam02", "1")
+    frames = np.arange(len(markers)) * 3
+    points, names = keypoint_positions(markers, COMMON_MARKERS, BODY_25B.names)
+    columns = [BODY_25B.names.index(n) for n in names]
+    seen = followed.pixels[frames][:, columns]
+    found = (followed.confidence[frames][:, columns] > 0) & np.isfinite(seen).all(axis=-1)
+    errors = np.linalg.norm(camera.project(points) - seen, axis=-1)[found]
+    report = results["sequences"]["cam02"]["reprojection"]
+    assert report["keypoints_counted"] == int(found.sum()) > 400
+    assert report["median_px"] == pytest.approx(np.median(errors), rel=1e-9)
+    assert report["p90_px"] == pytest.approx(np.percentile(errors, 90), rel=1e-9)
+    assert report["rms_px"] == pytest.approx(np.sqrt(np.mean(errors ** 2)), rel=1e-9)
+    assert report["per_keypoint_median_px"]["upper_neck"] == pytest.approx(
+        np.median(np.linalg.norm(camera.project(points[:, names.index("upper_neck")])
+                                 - seen[:, names.index("upper_neck")], axis=-1)[
+            found[:, names.index("upper_neck")]]), rel=1e-9)
+    run = Path(results["_dir"])
+    for name in ("cam02_keypoints.png", "cam02_reprojection.png"):
+        assert f"figures/{name}" in results["figures"]
+        assert (run / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (f"| cam02 | {report['keypoints_counted']} | {report['median_px']:.1f} | "
+            in (run / "report.md").read_text())
 
 
 def _fused(tmp_path, views: list[str], persons: dict[str, str],

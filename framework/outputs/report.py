@@ -81,6 +81,7 @@ def render(results: dict) -> str:
                    for n in names]
             lines.append(f"| {sequence} | " + " | ".join(row) + " |")
     lines += _sequence_inference(results.get("sequence_inference") or {})
+    lines += _reprojection(results.get("sequences") or {})
     for fold in results.get("view_consensus") or []:
         lines += ["", f"## Views fused (fold {fold['fold'] + 1})", "",
                   f"Detections the other views outvote were dropped before the solve (views "
@@ -100,6 +101,24 @@ def render(results: dict) -> str:
         lines += ["## Figures", ""] + [f"![{path}]({path})" for path in results["figures"]]
         lines.append("")
     return "\n".join(lines)
+
+
+def _reprojection(sequences: dict) -> list[str]:
+    """How far each track, seen through the camera, lands from the detections it was lifted
+    from (results.json ``sequences.NAME.reprojection``), where the run read any."""
+    rows = [(name, item["reprojection"]) for name, item in sequences.items()
+            if item.get("reprojection", {}).get("keypoints_counted")]
+    if not rows:
+        return []
+    lines = ["", "## The track against the detections", "",
+             "The exported track seen through the camera, against every keypoint the detector "
+             "found (pixels):", "",
+             "| sequence | detections | median | 90th percentile | RMS |",
+             "| --- | ---: | ---: | ---: | ---: |"]
+    for name, fit in rows:
+        lines.append(f"| {name} | {fit['keypoints_counted']} | {fit['median_px']:.1f} | "
+                     f"{fit['p90_px']:.1f} | {fit['rms_px']:.1f} |")
+    return lines
 
 
 def _sequence_inference(inference: dict) -> list[str]:
