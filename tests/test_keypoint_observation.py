@@ -384,6 +384,16 @@ def test_the_detections_other_views_outvote_are_dropped_before_fusing(tmp_path):
                    ("keypoints.consensus.gate_px=null",))
     assert every["view_consensus"] == []
     assert _pa_mpjpe_to_triangulation(every, "P2") > 15.0       # measured 22.0 mm
+    # Each view's detections against the fused track seen through its own camera: the
+    # experiment's view is the headline; camera 3's outvoted detections are not counted.
+    fits = agreed["sequences"]["cam02"]["reprojection_views"]
+    assert list(fits) == agreed["view_consensus"][0]["views"]
+    assert fits[list(fits)[0]] == agreed["sequences"]["cam02"]["reprojection"]
+    unchecked = every["sequences"]["cam02"]["reprojection_views"]
+    camera_3 = list(fits)[1]
+    assert camera_3.endswith("cam03")
+    assert unchecked[camera_3]["keypoints_counted"] > fits[camera_3]["keypoints_counted"]
+    assert all(fit["median_px"] < 15.0 for fit in fits.values()), fits
 
 
 @pytest.mark.slow

@@ -8,7 +8,7 @@ the exporters of ``outputs.formats`` under ``sequences/NAME.EXT`` (those that wr
 markers always, those that write the fitted figure where there is one). Where the experiment
 observed video (``video`` in the fold's context), the paper's Fig. 7 strips and a
 side-by-side MP4 go to ``figures/``; where it read 2-D keypoint detections, how far the
-track seen through the camera is from them (:mod:`bayesmotion.outputs.keypoint_fit`).
+track seen through each view's camera is from them (:mod:`bayesmotion.outputs.keypoint_fit`).
 
 The numbers come back for results.json: per sequence the MPJPE of the blended track and of
 the fitted figure against the truth (raw, and with one depth offset for the whole sequence
@@ -124,15 +124,17 @@ def write_sequence_outputs(state: RunState, run_dir: Path) -> tuple[dict, list[P
         if context is not None and sequence in context.frames:
             figures += _video_figures(state, run_dir, sequence, context, track,
                                       figure_markers, truth)
-        if context is not None and sequence in context.keypoints \
-                and context.camera_model is not None:
-            fit = keypoint_fit(track, tuple(state.layout.marker_names),
-                               context.keypoints[sequence], context.camera_model)
-            if fit is not None:
-                item["reprojection"] = fit.summary()
-                figures += write_keypoint_figures(fit, tuple(state.layout.sticks),
-                                                  float(state.cfg.fps), run_dir / "figures",
-                                                  sequence)
+        views = [(label, keypoint_fit(track, tuple(state.layout.marker_names),
+                                      tracks[sequence], camera))
+                 for label, camera, tracks in fold.keypoint_views if sequence in tracks]
+        views = [(label, fit) for label, fit in views if fit is not None]
+        if views:
+            item["reprojection"] = views[0][1].summary()
+            if len(views) > 1:
+                item["reprojection_views"] = {label: fit.summary() for label, fit in views}
+            figures += write_keypoint_figures(views[0][1], tuple(state.layout.sticks),
+                                              float(state.cfg.fps), run_dir / "figures",
+                                              sequence)
         summary[sequence] = item
     return summary, figures
 

@@ -200,7 +200,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
     return FoldResult(index, fold, prior, n_train, test, batch, solution, analysis, estimates,
                       dropped, context, extra, agreement, posterior_std, signs, whole,
                       views_dropped, {clip.name: clip.markers for clip in test_clips},
-                      restart, extra_restarts)
+                      restart, extra_restarts, views.each())
 
 
 def laplace_posterior(prior: Prior, observation: Observation, batch: ObservationBatch,

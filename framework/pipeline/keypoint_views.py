@@ -55,6 +55,11 @@ class KeypointViews:
                                 _own(self._read(path, person, point, camera, frame)))
         return self._views[key][2]
 
+    def each(self) -> list[tuple[str, Any, dict[str, KeypointTrack]]]:
+        """Every view so far: its label (the file), its camera and its tracks by sequence,
+        the experiment's own first."""
+        return list(self._views.values())
+
     def agree(self, gate_px: float | None, min_confidence: float) -> dict[str, Any] | None:
         """Drop the outvoted detections of every sequence seen by several views; what was
         dropped, per view (for results.json), or None where nothing was judged."""

@@ -81,6 +81,9 @@ class FoldResult:
     blend_restart: Any = None
     # The same for each compare_without solve, by its label.
     extra_restarts: dict[str, Any] = field(default_factory=dict)
+    # The keypoint views the fold read (bayesmotion.pipeline.keypoint_views.KeypointViews
+    # .each): (label, camera, tracks by sequence), the experiment's own first.
+    keypoint_views: list[tuple[str, Any, dict[str, Any]]] = field(default_factory=list)
 
 
 @dataclass
