@@ -2,11 +2,13 @@
 
 A user's own footage has no truth to score against; what a run can still show is whether
 its 3-D answer, seen through the calibrated camera, lands on the detector's keypoints. Per
-test sequence whose detections the run read (``ObservationContext.keypoints``), the blended
-track's keypoints (the markers' weighted means of :mod:`bayesmotion.keypoints.marker_map`,
-as the observation compares them) are projected through the experiment's camera and
-measured against every detection found (confidence above zero): the reprojection error in
-pixels, per keypoint and per frame (results.json ``sequences.NAME.reprojection``), and two
+test sequence and per view whose detections the run read (the fold's keypoint views,
+:mod:`bayesmotion.pipeline.keypoint_views`), the blended track's keypoints (the markers'
+weighted means of :mod:`bayesmotion.keypoints.marker_map`, as the observation compares
+them) are projected through that view's camera and measured against every detection found
+(confidence above zero; fused, those the views agreed on): the reprojection error in
+pixels, per keypoint and per frame (results.json ``sequences.NAME.reprojection``, and
+``reprojection_views`` for several views), and, for the experiment's own view, two
 figures: the detections and the projected figure on a few frames, and the error over time.
 
 The median and the 90th percentile lead, not the mean: detections include a detector's

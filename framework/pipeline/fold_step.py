@@ -113,7 +113,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
 
     tick = time.perf_counter()
     solver = models.solver
-    frames = {clip.name: clip.n_frames for clip in test_clips}
+    test_frames = {clip.name: clip.n_frames for clip in test_clips}
 
     def estimate(part: Observation, part_batch: ObservationBatch, label: str = ""
                  ) -> tuple[Solution, Solution, RestartReport | None]:
@@ -139,7 +139,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
             return first, first, None
         solution, report = restart_from_blend(
             lambda initial: solve(initial, " (sequences.inference=blend_restart)"), prior,
-            first, test, layout, frames, part.unseen_offset(),
+            first, test, layout, test_frames, part.unseen_offset(),
             int(cfg.sequences.restart_rounds))
         return solution, first, report
 
@@ -178,7 +178,7 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
         tick = time.perf_counter()
         whole = sequence_posteriors(
             estimates[PRIMARY_ESTIMATOR], solution.coeffs, posterior_covariance, prior, test,
-            observation.unseen_offset(), train_clips, frames, cfg.sequences)
+            observation.unseen_offset(), train_clips, test_frames, cfg.sequences)
         timings["analysis_s"] += time.perf_counter() - tick
     signs = {}
     if cfg.sequences.inference is SequenceInference.bone_signs:
