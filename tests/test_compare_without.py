@@ -8,7 +8,8 @@ import json
 import numpy as np
 import pytest
 
-BASE = ["experiment=quick", "solver=gauss_newton", "solver.constraints=[bone_lengths]"]
+BASE = ["experiment=quick", "solver=gauss_newton", "solver.constraints=[bone_lengths]",
+        "split.mode=named", "split.test=[walk]"]
 SPRINGS = ["+observation@observations.springs=springs", "observations.springs.every_n_frames=5"]
 
 
