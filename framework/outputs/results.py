@@ -205,6 +205,15 @@ def _uncertainty(state: RunState) -> dict:
     return out
 
 
+def _restart_summary(fold) -> dict:
+    """One fold's blend_restart report, with each compare_without solve's own."""
+    out = fold.blend_restart.summary()
+    if fold.extra_restarts:
+        out["compare_without"] = {label: report.summary()
+                                  for label, report in fold.extra_restarts.items()}
+    return out
+
+
 def _sequence_inference(state: RunState) -> dict:
     """``sequences.inference``; for blend_restart, per fold how far each round moved the
     segments and how far apart overlapping ones were; for bone_signs, per test sequence
@@ -215,11 +224,7 @@ def _sequence_inference(state: RunState) -> dict:
     out: dict = {"inference": state.cfg.sequences.inference.value}
     restarted = [fold for fold in state.folds if fold.blend_restart is not None]
     if restarted:
-        out["blend_restart"] = [
-            dict(fold.blend_restart.summary(), **({"compare_without": {
-                label: report.summary() for label, report in fold.extra_restarts.items()}}
-                if fold.extra_restarts else {}))
-            for fold in restarted]
+        out["blend_restart"] = [_restart_summary(fold) for fold in restarted]
     if not chosen:
         return out
     out["sequences"] = {name: signs.summary() for name, signs in chosen.items()}
