@@ -399,26 +399,27 @@ def coverage(data: Path) -> None:
     _, names = triangulated(data, "P1")
     root = data / "pose2sim"
     print("Each frame's PA-MPJPE to the nearest training frame (mm): median (min to max)")
-    runs = {"held-out walk (experiment=keypoints)": ["experiment=keypoints"],
-            "Pose2Sim (experiment=keypoints_file)": [
+
+    def keypoints(clip):
+        return keypoint_positions(clip.markers, tuple(clip.marker_names), tuple(names))
+
+    def held_out(test, joints):
+        return {clip.name: keypoints(clip)[0] for clip in test}
+
+    def people(test, joints):
+        return {person: triangulated(data, person)[0][::3][:, [names.index(j) for j in joints]]
+                for person in PEOPLE}
+
+    runs = [("held-out walk (experiment=keypoints)", ["experiment=keypoints"], held_out),
+            ("Pose2Sim (experiment=keypoints_file)", [
                 "experiment=keypoints_file", "keypoints.layout=BODY_25B", "keypoints.fps=60",
                 f"keypoints.path={root / 'two_people' / 'cam02'}",
-                f"camera.path={root / 'calibration.toml'}", "camera.name=cam_02"]}
-    for label, overrides in runs.items():
+                f"camera.path={root / 'calibration.toml'}", "camera.name=cam_02"], people)]
+    for label, overrides, queried in runs:
         train, test = training_clips([*overrides, *cmu_training(data)])
-
-        def keypoints(clip):
-            return keypoint_positions(clip.markers, tuple(clip.marker_names), tuple(names))
-
         poses = np.concatenate([keypoints(clip)[0] for clip in train])
         joints = keypoints(train[0])[1]
-        if "walk" in label:
-            queries = {clip.name: keypoints(clip)[0] for clip in test}
-        else:
-            queries = {person: triangulated(data, person)[0][::3][:, [names.index(j)
-                                                                   for j in joints]]
-                       for person in PEOPLE}
-        for name, frames in queries.items():
+        for name, frames in queried(test, joints).items():
             near = nearest_training_mm(frames[np.isfinite(frames).all(axis=(1, 2))], poses)
             print(f"  {label}, {name}: {np.median(near):.1f} ({near.min():.1f} to "
                   f"{near.max():.1f}), {len(near)} frames against {len(poses)} training "

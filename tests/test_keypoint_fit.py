@@ -97,7 +97,7 @@ def test_the_upper_neck_is_measured_where_the_map_puts_it():
 def test_nothing_to_compare_gives_no_fit_and_no_figures(tmp_path):
     track = _track()
     nothing = np.zeros((N_FRAMES, len(BODY_25B.names)))
-    assert keypoint_fit(track, ("a", "b", "c"), _detections(
+    assert keypoint_fit(track[:, :3], ("a", "b", "c"), _detections(
         track, np.zeros((N_FRAMES, len(BODY_25B.names), 2)), nothing), ScaledCamera()) is None
     unseen = keypoint_fit(track, COMMON_MARKERS, _detections(
         track, np.zeros((N_FRAMES, len(BODY_25B.names), 2)), nothing), ScaledCamera())

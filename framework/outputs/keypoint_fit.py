@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from bayesmotion.keypoints.marker_map import keypoint_weights
+from bayesmotion.keypoints.marker_map import keypoint_positions
 from bayesmotion.keypoints.tracking import KeypointTrack
 
 log = logging.getLogger(__name__)
@@ -70,16 +70,16 @@ def keypoint_fit(track: np.ndarray, marker_names: tuple[str, ...], detections: K
     """The track ``(T, M, 3)`` against one person's ``detections`` through ``camera`` (a
     :class:`~bayesmotion.interfaces.Camera`, bound); None where no keypoint of the layout
     is a point of these markers."""
-    weights, names = keypoint_weights(tuple(detections.layout.names), tuple(marker_names))
-    if not names:
-        return None
     n_frames = min(len(track), len(detections.pixels))
     track = np.asarray(track[:n_frames], dtype=np.float64)
-    columns = [detections.layout.names.index(name) for name in names]
+    points, names = keypoint_positions(track, tuple(marker_names), detections.layout.names)
+    if not names:
+        return None
+    columns = [detections.layout.index(name) for name in names]
     detected = np.asarray(detections.pixels[:n_frames][:, columns], dtype=np.float64)
     confidence = np.asarray(detections.confidence[:n_frames][:, columns], dtype=np.float64)
     projected = _project(camera, track)
-    keypoints = _project(camera, np.einsum("jm,tmk->tjk", weights, track))
+    keypoints = _project(camera, points)
     found = (confidence > 0) & np.isfinite(detected).all(axis=-1)
     errors = np.where(found, np.linalg.norm(keypoints - detected, axis=-1), np.nan)
     limbs = tuple((names.index(a), names.index(b)) for a, b in detections.layout.limbs

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.collections import LineCollection
+from matplotlib.colors import to_rgba
 
 from bayesmotion.outputs.plotting import _new_figure, _save
 
@@ -42,8 +43,7 @@ def plot_keypoint_frames(projected: np.ndarray, detected: np.ndarray, confidence
             ax.add_collection(LineCollection(seen[np.asarray(drawn, dtype=int)],
                                              colors=DETECTION_COLOR, linewidths=0.8,
                                              alpha=0.6))
-        colours = np.zeros((int(found.sum()), 4))
-        colours[:] = (0.12, 0.47, 0.71, 1.0)
+        colours = np.tile(to_rgba(DETECTION_COLOR), (int(found.sum()), 1))
         colours[:, 3] = np.clip(0.25 + 0.75 * weight[found], 0.0, 1.0)
         ax.scatter(seen[found, 0], seen[found, 1], s=14, c=colours, zorder=3)
         middle = float(np.nanmedian(error)) if np.isfinite(error).any() else float("nan")

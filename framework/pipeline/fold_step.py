@@ -144,11 +144,11 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
         return solution, first, report
 
     solution, first, restart = estimate(observation, batch)
-    extra, extra_restarts, reduced_batches = {}, {}, {}
+    extra, extra_restarts, reduced = {}, {}, {}
     for label, (part, columns) in models.reduced.items():
         part.bind(context)
-        reduced_batches[label] = batch_columns(batch, columns(layout))
-        extra[label], _, report = estimate(part, reduced_batches[label], f" ({label})")
+        reduced[label] = part, batch_columns(batch, columns(layout))
+        extra[label], _, report = estimate(*reduced[label], f" ({label})")
         if report is not None:
             extra_restarts[label] = report
     timings["solve_s"] += time.perf_counter() - tick
@@ -188,12 +188,11 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
             estimates[PRIMARY_ESTIMATOR], test, batch, observation, train_clips, cfg.sequences)
         check_rows(estimates[PRIMARY_ESTIMATOR], "estimate after sequences.inference",
                    test, batch)
-        for label, reduced_batch in reduced_batches.items():     # compare_without alike
-            estimates[label], _ = infer_signs(estimates[label], test, reduced_batch,
-                                              models.reduced[label][0], train_clips,
-                                              cfg.sequences)
+        for label, (part, part_batch) in reduced.items():     # compare_without alike
+            estimates[label], _ = infer_signs(estimates[label], test, part_batch, part,
+                                              train_clips, cfg.sequences)
             check_rows(estimates[label], f"estimate '{label}' after sequences.inference",
-                       test, reduced_batch)
+                       test, part_batch)
         # The Laplace posterior belongs to the per-segment solution, not to the rebuilt one.
         posterior_std = None
         timings["sequence_s"] = timings.get("sequence_s", 0.0) + time.perf_counter() - tick
