@@ -9,12 +9,14 @@ import json
 import numpy as np
 import pytest
 
+from bayesmotion.inference import depth_signs
 from bayesmotion.inference.depth_signs import (
     MAX_HINGE_SHARE,
     BoneVectorGaussian,
     _chain,
     _descend,
     _field_energy,
+    _frame_minima,
     _frame_terms,
     _Hinges,
     choose_signs,
@@ -110,6 +112,27 @@ def test_descent_ends_in_a_minimum_no_single_flip_improves():
                        - _field_energy(signs, linear, coupling, depth, np.full(3, np.inf)))
     assert pose_difference == pytest.approx(mahalanobis(other) - mahalanobis(signs),
                                             rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("blocks", [(2 ** 13, 256), (8, 3)], ids=["shipped", "tiny"])
+def test_each_frames_enumeration_is_its_exact_minimum(monkeypatch, blocks):
+    """Every field's energy on every frame, one at a time, against the blocked products
+    (blocks of 8 fields and 3 frames cross both kinds of boundary); a coupling that is not
+    symmetric counts both its halves."""
+    monkeypatch.setattr(depth_signs, "FIELD_BLOCK", blocks[0])
+    monkeypatch.setattr(depth_signs, "FRAME_BLOCK", blocks[1])
+    rng = np.random.default_rng(11)
+    n_frames, n_bones = 7, 6
+    linear = rng.normal(size=(n_frames, n_bones))
+    coupling = rng.normal(size=(n_frames, n_bones, n_bones))
+    coupling[:, np.arange(n_bones), np.arange(n_bones)] = 0.0
+    fields = np.array(list(itertools.product([1.0, -1.0], repeat=n_bones)))
+    chosen = _frame_minima(linear, coupling)
+    for t in range(n_frames):
+        energies = [f @ linear[t] + 0.5 * f @ coupling[t] @ f for f in fields]
+        np.testing.assert_array_equal(chosen[t], fields[int(np.argmin(energies))])
+    # Ties go to the first field: with no energy at all, every frame keeps all +1.
+    np.testing.assert_array_equal(_frame_minima(0 * linear, 0 * coupling), 1.0)
 
 
 def test_a_confident_estimate_decides_and_the_prior_alone_does_better_than_chance(

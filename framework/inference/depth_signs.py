@@ -30,7 +30,6 @@ final chains), the energy the best field with that one sign changed costs more.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +43,9 @@ from bayesmotion.segments.cutting import rotation_about_vertical
 #: starts from the estimate's signs alone: the enumeration's time grows as T 2^B B^2).
 MAX_ENUMERATED_BONES = 18
 MAX_ENUMERATED_FIELDS = 2 ** 26
+#: The enumeration's blocks: fields by frames of energies at a time (16 MiB).
+FIELD_BLOCK = 2 ** 13
+FRAME_BLOCK = 256
 #: A bone whose depth part is below this fraction of its length has no sign worth counting.
 SIGNIFICANT_DEPTH = 0.1
 #: A hinge's training share is held within [1/2, this] before its log-odds is taken: a hinge
@@ -310,14 +312,33 @@ def _descend(signs: np.ndarray, linear: np.ndarray, coupling: np.ndarray,
 
 
 def _frame_minima(linear: np.ndarray, coupling: np.ndarray) -> np.ndarray:
-    """Each frame's exact best signs, ignoring time: every one of the 2^B fields."""
-    n_bones = linear.shape[1]
-    fields = np.array(list(itertools.product([1.0, -1.0], repeat=n_bones)))
-    out = np.empty_like(linear)
-    for t in range(len(linear)):
-        energy = fields @ linear[t] + 0.5 * np.sum((fields @ coupling[t]) * fields, axis=1)
-        out[t] = fields[int(energy.argmin())]
-    return out
+    """Each frame's exact best signs, ignoring time: every one of the 2^B fields.
+
+    With ``s_a^2 = 1`` a field's energy is linear in its ``B`` signs and its ``B (B - 1) / 2``
+    pairwise products, so every frame's energy of every field is two matrix products,
+    taken in blocks of fields and frames (memory stays within ``FIELD_BLOCK`` fields times
+    ``FRAME_BLOCK`` frames); ties go to the first field, counting bone 0 as the most significant
+    sign and +1 before -1.
+    """
+    n_frames, n_bones = linear.shape
+    first, second = np.triu_indices(n_bones, k=1)
+    pair_weights = coupling[:, first, second] + coupling[:, second, first]       # (T, P)
+    best = np.full(n_frames, np.inf)
+    chosen = np.zeros(n_frames, dtype=np.int64)
+    powers = 1 << np.arange(n_bones - 1, -1, -1)
+    for start in range(0, 2 ** n_bones, FIELD_BLOCK):
+        index = np.arange(start, min(start + FIELD_BLOCK, 2 ** n_bones))
+        fields = 1.0 - 2.0 * ((index[:, None] & powers) > 0)                      # (F, B)
+        pairs = fields[:, first] * fields[:, second]                              # (F, P)
+        for frames in range(0, n_frames, FRAME_BLOCK):
+            rows = slice(frames, frames + FRAME_BLOCK)
+            energy = linear[rows] @ fields.T + 0.5 * (pair_weights[rows] @ pairs.T)
+            lowest = energy.argmin(axis=1)
+            value = energy[np.arange(len(lowest)), lowest]
+            better = value < best[rows]
+            best[rows] = np.where(better, value, best[rows])
+            chosen[rows] = np.where(better, index[lowest], chosen[rows])
+    return 1.0 - 2.0 * ((chosen[:, None] & powers) > 0)
 
 
 def choose_signs(image_vectors: np.ndarray, view: np.ndarray, model: BoneVectorGaussian,
