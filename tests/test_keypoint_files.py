@@ -139,6 +139,19 @@ def test_the_largest_person_is_the_default_choice(tmp_path):
     np.testing.assert_allclose(track.pixels[0, 0], people[0, 1, 0, :2])
 
 
+@pytest.mark.parametrize("person, message", [
+    ("-1", "must be largest, nearest or a person's index on that frame (0, 1, ...), got '-1'"),
+    ("tallest", "got 'tallest'"),
+    ("2", "person 2 chosen, the first frame with people has 2"),
+])
+def test_a_person_who_is_not_there_is_refused_naming_the_key(tmp_path, person, message):
+    detections = read_detections(write_openpose(tmp_path / "op", PEOPLE), "openpose",
+                                 "BODY_25B")
+    with pytest.raises(ConfigError) as refused:
+        follow_person(detections, "clip", person)
+    assert refused.value.key == "keypoints.person" and message in str(refused.value)
+
+
 def test_a_person_who_disappears_leaves_frames_without_detections(tmp_path):
     people = PEOPLE.copy()
     people[3:5, 0] = 0.0                                       # A not found on frames 3, 4

@@ -426,3 +426,30 @@ def test_a_preset_names_the_values_it_needs(tmp_path):
                         r"experiment needs it: add (keypoints|camera)\.path=\.\.\.", last)
     # The folder holds the failure's record and nothing else.
     assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]
+
+
+@pytest.mark.parametrize("override, message", [
+    ("keypoints.path={missing}", "missing: no such file or folder"),
+    ("keypoints.person=-1", "config key 'keypoints.person': must be largest, nearest or a "
+                            "person's index on that frame (0, 1, ...), got '-1'"),
+    ("keypoints.layout=BODY_99", "config key 'keypoints.layout': unknown layout 'BODY_99'"),
+    ("keypoints.format=xyz", "config key 'keypoints.format': unknown format 'xyz'"),
+])
+def test_a_slip_in_the_detections_options_is_refused_before_any_data_loads(
+        tmp_path, override, message):
+    """Judged from the options alone, before the training clips are read: the log holds no
+    source's line, and the folder the failure's record alone."""
+    folder = SHARED_DATA / "pose2sim"
+    require(folder.is_dir(), f"the Pose2Sim test data is not here: {folder}")
+    done = subprocess.run([sys.executable, "-m", "bayesmotion", "experiment=keypoints_file",
+                           f"keypoints.path={folder / 'two_people' / 'cam02'}",
+                           "keypoints.layout=BODY_25B",
+                           f"camera.path={folder / 'calibration.toml'}", "camera.name=cam_02",
+                           override.format(missing=tmp_path / "missing"),
+                           f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], done.stderr
+    assert " clips, " not in done.stdout + done.stderr                 # no source has loaded
+    assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]

@@ -424,11 +424,10 @@ FORMATS: dict[str, Callable] = {"openpose": read_openpose, "coco": read_coco,
                                 "mediapipe": read_mediapipe, "csv": read_csv}
 
 
-def read_detections(path: Path | str, fmt: str, layout: str | None = None, *,
-                    max_frames: int = 100_000,
-                    image_size: tuple[int, int] | None = None) -> Detections:
-    """The detections of the file or folder ``path`` in format ``fmt`` (``keypoints.format``)
-    with the layout ``layout`` (``keypoints.layout``; None: from the count)."""
+def check_detections_path(path: Path | str, fmt: str) -> Path:
+    """``path`` if it can hold detections of format ``fmt``: the format known, the path
+    there, a folder only for OpenPose's one file per frame. What a run checks before it
+    loads any training data, so that a mistyped path costs no wait."""
     if fmt not in FORMATS:
         raise ConfigError("keypoints.format", f"unknown format '{fmt}'; the formats are "
                                               f"{', '.join(FORMATS)}")
@@ -437,6 +436,15 @@ def read_detections(path: Path | str, fmt: str, layout: str | None = None, *,
         raise DataError(path, "no such file or folder")
     if path.is_dir() and fmt != "openpose":
         raise DataError(path, f"is a folder; the {fmt} format is one file")
+    return path
+
+
+def read_detections(path: Path | str, fmt: str, layout: str | None = None, *,
+                    max_frames: int = 100_000,
+                    image_size: tuple[int, int] | None = None) -> Detections:
+    """The detections of the file or folder ``path`` in format ``fmt`` (``keypoints.format``)
+    with the layout ``layout`` (``keypoints.layout``; None: from the count)."""
+    path = check_detections_path(path, fmt)
     if fmt == "csv":
         chosen = None if layout is None else layout_named(layout)
         frames, numbers, fps, found = read_csv(input_files.regular_file(path), max_frames,

@@ -21,6 +21,9 @@ from bayesmotion.config.checks import check_known_keys, check_values, closest, h
 from bayesmotion.config.schema import ExperimentConfig
 from bayesmotion.errors import ConfigError, PluginError
 from bayesmotion.interfaces import CONFIG_GROUPS, Observation, Plugin, PluginConfig
+from bayesmotion.keypoints.formats import check_detections_path
+from bayesmotion.keypoints.layouts import layout_named
+from bayesmotion.keypoints.tracking import checked_person
 from bayesmotion.pipeline.state import SelectedPlugin
 from bayesmotion.plugin_manager import PluginRegistry
 
@@ -182,7 +185,20 @@ def check_run_options(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin],
     if cfg.video.source == "file" and not cfg.video.path:
         raise ConfigError("video.path", "give the video to observe: video.path=FILE (a "
                                         "video file or a folder of images)")
+    _check_keypoint_files(cfg)
     _check_fit_chunk(cfg, plugins, registry)
+
+
+def _check_keypoint_files(cfg: ExperimentConfig) -> None:
+    """The detections' path, format, layout and person as far as they can be judged
+    without reading the files: before the training data is loaded, so that a typing
+    slip is refused at once."""
+    options = cfg.keypoints
+    checked_person(str(options.person))
+    if options.layout is not None:
+        layout_named(options.layout)
+    if options.path:
+        check_detections_path(options.path, str(options.format))
 
 
 def _check_fit_chunk(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin],
