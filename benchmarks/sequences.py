@@ -1,6 +1,6 @@
 """Depth signs chosen over whole sequences: the README's table, from the runs it describes.
 
-    python benchmarks/sequences.py [--data ../shared/data]
+    python benchmarks/sequences.py [--data ../shared/data] [--enumeration]
 
 Two runs of the default experiment (15 DeepMimic clips, leave-one-clip-out, orthographic
 markers with 5 mm noise), each scored before sequence inference (``independent``: every
@@ -11,6 +11,11 @@ and across datasets (trained on DeepMimic, tested on CMU 01_01 and 131_01-03, ea
 figure rescaled to the training bone lengths). Printed per row:
 depth-aligned MPJPE, MPJPE and PA-MPJPE (mm), the fraction of bone-frames with the true
 depth sign, and the run's seconds (one process each, results.json read back).
+
+``--enumeration``: only the sign step's enumeration of every frame's ``2^B`` sign fields
+(``depth_signs._frame_minima``, the two halves met in the middle) against its definition, a
+loop over frames scoring every field, on the same random problems of 17 bones (the
+DeepMimic figure's) and 18 (the most it enumerates): seconds and the ratio.
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 METRICS = "metrics=[mpjpe_depth_aligned,mpjpe,pa_mpjpe]"
 
@@ -48,11 +55,50 @@ def run(args: list[str], folder: Path) -> tuple[dict, float]:
     return json.loads((folder / "results.json").read_text()), seconds
 
 
+def every_field_per_frame(linear: np.ndarray, coupling: np.ndarray) -> np.ndarray:
+    """The definition: on each frame, every field's energy, the least chosen."""
+    from bayesmotion.inference.depth_signs import _sign_fields
+
+    n_bones = linear.shape[1]
+    fields = _sign_fields(np.arange(2 ** n_bones), n_bones)
+    out = np.empty_like(linear)
+    for t in range(len(linear)):
+        energy = fields @ linear[t] + 0.5 * np.sum((fields @ coupling[t]) * fields, axis=1)
+        out[t] = fields[int(energy.argmin())]
+    return out
+
+
+def enumeration() -> None:
+    from bayesmotion.inference.depth_signs import _frame_minima
+
+    rng = np.random.default_rng(0)
+    print("| bones | frames | per-frame loop (s) | met in the middle (s) | ratio | same fields |")
+    print("| ---: | ---: | ---: | ---: | ---: | --- |")
+    for n_bones, n_frames in ((17, 200), (18, 200)):
+        linear = rng.normal(size=(n_frames, n_bones))
+        coupling = rng.normal(size=(n_frames, n_bones, n_bones))
+        coupling = coupling + np.swapaxes(coupling, 1, 2)
+        coupling[:, np.arange(n_bones), np.arange(n_bones)] = 0.0
+        tick = time.perf_counter()
+        expected = every_field_per_frame(linear, coupling)
+        loop = time.perf_counter() - tick
+        tick = time.perf_counter()
+        found = _frame_minima(linear, coupling)
+        shipped = time.perf_counter() - tick
+        print(f"| {n_bones} | {n_frames} | {loop:.2f} | {shipped:.3f} | {loop / shipped:.0f} | "
+              f"{np.array_equal(found, expected)} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path,
                         default=Path(__file__).resolve().parents[1] / ".." / "shared" / "data")
-    data = parser.parse_args().data.resolve()
+    parser.add_argument("--enumeration", action="store_true")
+    arguments = parser.parse_args()
+    if arguments.enumeration:
+        enumeration()
+        return
+    data = arguments.data.resolve()
     print("| solve | sequence inference | depth-aligned MPJPE | MPJPE | PA-MPJPE | "
           "true signs | seconds |")
     print("| --- | --- | ---: | ---: | ---: | ---: | ---: |")

@@ -114,15 +114,15 @@ def test_descent_ends_in_a_minimum_no_single_flip_improves():
                                             rel=1e-9, abs=1e-9)
 
 
-@pytest.mark.parametrize("blocks", [(2 ** 13, 256), (8, 3)], ids=["shipped", "tiny"])
-def test_each_frames_enumeration_is_its_exact_minimum(monkeypatch, blocks):
-    """Every field's energy on every frame, one at a time, against the blocked products
-    (blocks of 8 fields and 3 frames cross both kinds of boundary); a coupling that is not
-    symmetric counts both its halves."""
-    monkeypatch.setattr(depth_signs, "FIELD_BLOCK", blocks[0])
-    monkeypatch.setattr(depth_signs, "FRAME_BLOCK", blocks[1])
+@pytest.mark.parametrize("n_bones, block", [(6, 2 ** 21), (7, 3 * 2 ** 7), (1, 2)],
+                         ids=["shipped", "blocks_of_3_frames_odd_bones", "one_bone"])
+def test_each_frames_enumeration_is_its_exact_minimum(monkeypatch, n_bones, block):
+    """Every field's energy on every frame, one at a time, against the two halves' sums
+    (blocks of 3 frames cross a boundary; an odd count splits unevenly; one bone leaves
+    the first half empty); a coupling that is not symmetric counts both its halves."""
+    monkeypatch.setattr(depth_signs, "FRAME_BLOCK_VALUES", block)
     rng = np.random.default_rng(11)
-    n_frames, n_bones = 7, 6
+    n_frames = 7
     linear = rng.normal(size=(n_frames, n_bones))
     coupling = rng.normal(size=(n_frames, n_bones, n_bones))
     coupling[:, np.arange(n_bones), np.arange(n_bones)] = 0.0

@@ -40,12 +40,11 @@ from bayesmotion.segments.cutting import rotation_about_vertical
 
 #: Each frame's signs are enumerated exactly (2^B fields) up to this many bones, and while
 #: the sequence's frames times 2^B stay within MAX_ENUMERATED_FIELDS (a long clip then
-#: starts from the estimate's signs alone: the enumeration's time grows as T 2^B B^2).
+#: starts from the estimate's signs alone: the enumeration's time grows as T 2^B B).
 MAX_ENUMERATED_BONES = 18
 MAX_ENUMERATED_FIELDS = 2 ** 26
-#: The enumeration's blocks: fields by frames of energies at a time (16 MiB).
-FIELD_BLOCK = 2 ** 13
-FRAME_BLOCK = 256
+#: The enumeration's frames are taken so many energies (float64) at a time (16 MiB).
+FRAME_BLOCK_VALUES = 2 ** 21
 #: A bone whose depth part is below this fraction of its length has no sign worth counting.
 SIGNIFICANT_DEPTH = 0.1
 #: A hinge's training share is held within [1/2, this] before its log-odds is taken: a hinge
@@ -311,34 +310,41 @@ def _descend(signs: np.ndarray, linear: np.ndarray, coupling: np.ndarray,
     return signs, gaps
 
 
+def _sign_fields(index: np.ndarray, n_bones: int) -> np.ndarray:
+    """``(len(index), B)``: the fields of ``B`` signs numbered ``index`` in the order of
+    enumeration (bone 0 the most significant, +1 before -1: field 0 is all +1)."""
+    return 1.0 - 2.0 * ((np.asarray(index)[:, None] >> np.arange(n_bones - 1, -1, -1)) & 1)
+
+
 def _frame_minima(linear: np.ndarray, coupling: np.ndarray) -> np.ndarray:
     """Each frame's exact best signs, ignoring time: every one of the 2^B fields.
 
-    With ``s_a^2 = 1`` a field's energy is linear in its ``B`` signs and its ``B (B - 1) / 2``
-    pairwise products, so every frame's energy of every field is two matrix products,
-    taken in blocks of fields and frames (memory stays within ``FIELD_BLOCK`` fields times
-    ``FRAME_BLOCK`` frames); ties go to the first field, counting bone 0 as the most significant
-    sign and +1 before -1.
+    Meet in the middle: with the bones split in two halves ``a`` and ``b``, a field's
+    energy is ``E_a(a) + E_b(b) + a^T J_ab b`` (``J`` symmetrised), so a frame's ``2^B``
+    energies are the two halves' ``2^(B/2)`` own energies added to one product of
+    ``2^(B/2) x B/2`` by ``B/2 x 2^(B/2)`` matrices: ``2^B B`` operations instead of
+    ``2^B B^2``. Frames are taken ``FRAME_BLOCK_VALUES / 2^B`` at a time (16 MiB of
+    energies); a tie goes to the field enumerated first (all +1 is the first).
     """
     n_frames, n_bones = linear.shape
-    first, second = np.triu_indices(n_bones, k=1)
-    pair_weights = coupling[:, first, second] + coupling[:, second, first]       # (T, P)
-    best = np.full(n_frames, np.inf)
+    symmetric = 0.5 * (coupling + np.swapaxes(coupling, 1, 2))
+    half = n_bones // 2
+    head = _sign_fields(np.arange(2 ** half), half)                        # (2^h, h)
+    tail = _sign_fields(np.arange(2 ** (n_bones - half)), n_bones - half)  # (2^l, l)
+    a, b = slice(0, half), slice(half, n_bones)
     chosen = np.zeros(n_frames, dtype=np.int64)
-    powers = 1 << np.arange(n_bones - 1, -1, -1)
-    for start in range(0, 2 ** n_bones, FIELD_BLOCK):
-        index = np.arange(start, min(start + FIELD_BLOCK, 2 ** n_bones))
-        fields = 1.0 - 2.0 * ((index[:, None] & powers) > 0)                      # (F, B)
-        pairs = fields[:, first] * fields[:, second]                              # (F, P)
-        for frames in range(0, n_frames, FRAME_BLOCK):
-            rows = slice(frames, frames + FRAME_BLOCK)
-            energy = linear[rows] @ fields.T + 0.5 * (pair_weights[rows] @ pairs.T)
-            lowest = energy.argmin(axis=1)
-            value = energy[np.arange(len(lowest)), lowest]
-            better = value < best[rows]
-            best[rows] = np.where(better, value, best[rows])
-            chosen[rows] = np.where(better, index[lowest], chosen[rows])
-    return 1.0 - 2.0 * ((chosen[:, None] & powers) > 0)
+    block = max(1, FRAME_BLOCK_VALUES // 2 ** n_bones)
+    for start in range(0, n_frames, block):
+        t = slice(start, start + block)
+        own_head = (linear[t, a] @ head.T
+                    + 0.5 * np.einsum("fi,tij,fj->tf", head, symmetric[t, a, a], head))
+        own_tail = (linear[t, b] @ tail.T
+                    + 0.5 * np.einsum("fi,tij,fj->tf", tail, symmetric[t, b, b], tail))
+        cross = np.einsum("fi,tij->tfj", head, symmetric[t, a, b]) @ tail.T   # (T, 2^h, 2^l)
+        cross += own_head[:, :, None]
+        cross += own_tail[:, None, :]
+        chosen[t] = cross.reshape(len(own_head), -1).argmin(axis=1)
+    return _sign_fields(chosen, n_bones)
 
 
 def choose_signs(image_vectors: np.ndarray, view: np.ndarray, model: BoneVectorGaussian,
