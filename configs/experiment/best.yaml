@@ -4,7 +4,7 @@
 # Gauss-Newton with the bone lengths and knee hinges learnt from the training clips, then
 # every bone's depth sign chosen over the whole sequence (sequences.inference=bone_signs:
 # the bones put back at their lengths, signs from a bone-vector prior, the way knees and
-# elbows bend, time and the segments' own depths). About 16 s on 2 cores;
+# elbows bend, time and the segments' own depths). About 13 s on 2 cores;
 # benchmarks/sequences.py measures it beside the other combinations.
 defaults:
   - override /solver: gauss_newton
