@@ -119,7 +119,8 @@ class KeypointsObservation(Observation):
             self.camera = context.camera_named(self.config.camera_name)
             self.tracks = context.read_keypoints(self.config.path, self.config.person,
                                                  self.config.person_point, self.camera,
-                                                 self.config.person_frame)
+                                                 self.config.person_frame,
+                                                 key=context.config_key or "observations")
         self._reference = context.reference_markers
         self._fit_camera(context.marker_names)
 

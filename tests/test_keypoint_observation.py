@@ -453,3 +453,28 @@ def test_a_slip_in_the_detections_options_is_refused_before_any_data_loads(
     assert len(lines) == 1 and message in lines[0], done.stderr
     assert " clips, " not in done.stdout + done.stderr                 # no source has loaded
     assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]
+
+
+@pytest.mark.parametrize("choice, message", [
+    ("person=9", "config key 'observations.cam03.person': person 9 chosen, the first frame "
+                 "with people has"),
+    ("person=nearest", "config key 'observations.cam03.person_point': person=nearest needs "
+                       "the pixel"),
+    ("person_frame=5000", "config key 'observations.cam03.person_frame': "),
+])
+def test_a_further_views_person_is_refused_under_that_views_key(tmp_path, choice, message):
+    """A second view's person is its own (``observations.NAME.person``), and so is the
+    key its refusal names, not the first view's ``keypoints.person``."""
+    root = pose2sim("two_people")
+    key = "observations.cam03"
+    done = subprocess.run([
+        sys.executable, "-m", "bayesmotion", "experiment=keypoints_file",
+        f"keypoints.path={root / 'cam02'}", "keypoints.layout=BODY_25B", "keypoints.person=1",
+        f"camera.path={pose2sim('calibration.toml')}", "camera.name=cam_02",
+        f"+observation@{key}=keypoints_2d", f"{key}.path={root / 'cam03'}",
+        f"{key}.camera_name=cam_03", f"{key}.{choice}", "analysis.figures=false",
+        f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], done.stderr
+    assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]

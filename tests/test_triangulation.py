@@ -208,7 +208,7 @@ def test_the_folds_views_are_agreed_in_their_own_copies():
     before = [t.confidence.copy() for t in tracks]
     reads = []
 
-    def read(path, person, point, camera=None, frame=None):
+    def read(path, person, point, camera=None, frame=None, key="observations"):
         reads.append(path)
         return {"clip": tracks[int(path[-1])]}
 
@@ -228,7 +228,7 @@ def test_the_folds_views_are_agreed_in_their_own_copies():
 def test_one_view_or_no_gate_judges_nothing_and_a_camera_without_rays_is_warned(caplog):
     cameras, tracks = _recording(np.random.default_rng(9))
 
-    def read(path, person, point, camera=None, frame=None):
+    def read(path, person, point, camera=None, frame=None, key="observations"):
         return {"clip": tracks[1]}
 
     assert KeypointViews({"clip": tracks[0]}, cameras[0], read).agree(15.0, 0.3) is None

@@ -7,6 +7,7 @@ matrix, so the closed form stays exact for marker observations plus springs.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import ClassVar
 
 import numpy as np
@@ -16,13 +17,18 @@ from bayesmotion.segments.cutting import SegmentLayout, SegmentSet
 
 
 class CompositeObservation(Observation):
-    """The concatenation of observation models; capabilities are those all parts share."""
+    """The concatenation of observation models; capabilities are those all parts share.
+    ``keys``: each part's place in the run's config (``observation``,
+    ``observations.NAME``), handed to it as ``ObservationContext.config_key`` when bound."""
 
     name: ClassVar[str] = "composite"
 
-    def __init__(self, parts: list[Observation]) -> None:
+    def __init__(self, parts: list[Observation], keys: list[str] | None = None) -> None:
         super().__init__(None)
         self.parts = parts
+        if keys is not None and len(keys) != len(parts):
+            raise ValueError(f"{len(keys)} config keys for {len(parts)} observation models")
+        self.keys = keys
         self.capabilities = frozenset.intersection(*(frozenset(p.capabilities) for p in parts))
         self.name = "+".join(p.name for p in parts)
 
@@ -42,8 +48,9 @@ class CompositeObservation(Observation):
                                 np.hstack([b.mask for b in batches]), noise)
 
     def bind(self, context) -> None:
-        for part in self.parts:
-            part.bind(context)
+        for index, part in enumerate(self.parts):
+            part.bind(context if self.keys is None else
+                      dataclasses.replace(context, config_key=self.keys[index]))
 
     def simulate(self, segments, layout, rng) -> ObservationBatch:
         return self.join([p.simulate(segments, layout, rng) for p in self.parts],

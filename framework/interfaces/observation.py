@@ -91,10 +91,14 @@ class ObservationContext:
     marker_names: tuple[str, ...] | None = None
     #: For a model of a second view: ``camera_named(name)`` makes the experiment's camera
     #: plugin for another camera of its calibration file (``camera.path``), and
-    #: ``read_keypoints(path, person, point)`` reads, follows and resamples detections as
-    #: the experiment's own (``keypoints.*``), to the test sequence's length.
+    #: ``read_keypoints(path, person, point, camera, frame, key=...)`` reads, follows and
+    #: resamples detections as the experiment's own (``keypoints.*``), to the test
+    #: sequence's length; its errors name ``key``'s person, person_point, person_frame.
     camera_named: Any = None
     read_keypoints: Any = None
+    #: Where the model's own options sit in the run's config (``observation``,
+    #: ``observations.NAME``), for its errors to name; None where it was made otherwise.
+    config_key: str | None = None
 
 
 class Observation(Plugin):

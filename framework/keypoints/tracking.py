@@ -74,29 +74,33 @@ def checked_person(person: str, key: str = "keypoints.person") -> str:
                            f"(0, 1, ...), got '{person}'")
 
 
-def first_choice(people: np.ndarray, person: str, point: list[float] | None) -> int:
-    """The index of the chosen person among one frame's ``people (P, J, 3)``."""
+def first_choice(people: np.ndarray, person: str, point: list[float] | None,
+                 key: str = "keypoints") -> int:
+    """The index of the chosen person among one frame's ``people (P, J, 3)``; errors name
+    ``key``'s ``person`` and ``person_point``."""
     present = _present(people)
     if person == "largest":
         return max(present, key=lambda p: _size(people[p]))
     if person == "nearest":
         if point is None or len(point) != 2:
-            raise ConfigError("keypoints.person_point", "person=nearest needs the pixel "
-                                                        "(column, row) to be nearest to")
+            raise ConfigError(f"{key}.person_point", "person=nearest needs the pixel "
+                                                     "(column, row) to be nearest to")
         return min(present, key=lambda p: float(np.hypot(*(_centre(people[p])
                                                             - np.asarray(point)))))
-    index = int(checked_person(person))
+    index = int(checked_person(person, f"{key}.person"))
     if index >= len(present):
-        raise ConfigError("keypoints.person", f"person {index} chosen, the first frame with "
-                                              f"people has {len(present)}")
+        raise ConfigError(f"{key}.person", f"person {index} chosen, the first frame with "
+                                           f"people has {len(present)}")
     return present[index]
 
 
 def follow_person(detections: Detections, name: str, person: str = "largest",
                   point: list[float] | None = None, fps: float | None = None,
-                  frame: int | None = None) -> KeypointTrack:
+                  frame: int | None = None, key: str = "keypoints") -> KeypointTrack:
     """The track of one person through ``detections``, chosen on ``frame`` (None: the first
-    frame with anyone) and followed forwards and backwards from there."""
+    frame with anyone) and followed forwards and backwards from there. ``key``: where the
+    options sit in the run's config (``keypoints``, or a further view's
+    ``observations.NAME``), which its errors name."""
     points = detections.points
     n_frames, _, n_keypoints, _ = points.shape
     pixels = np.full((n_frames, n_keypoints, 2), np.nan)
@@ -105,14 +109,14 @@ def follow_person(detections: Detections, name: str, person: str = "largest",
     if frame is None:
         start = next((t for t in range(n_frames) if _present(points[t])), None)
         if start is None:
-            raise ConfigError("keypoints.path", f"{detections.source}: no frame holds a "
-                                                f"person")
+            raise ConfigError(f"{key}.path", f"{detections.source}: no frame holds a "
+                                             f"person")
     else:
         start = int(frame)
         if not 0 <= start < n_frames or not _present(points[start]):
-            raise ConfigError("keypoints.person_frame", f"{detections.source}: frame {start} "
-                                                        f"of {n_frames} holds no person")
-    first = points[start, first_choice(points[start], str(person), point)].copy()
+            raise ConfigError(f"{key}.person_frame", f"{detections.source}: frame {start} "
+                                                     f"of {n_frames} holds no person")
+    first = points[start, first_choice(points[start], str(person), point, key)].copy()
     for order in (range(start, n_frames), range(start - 1, -1, -1)):
         last = first.copy()
         for t in order:

@@ -404,8 +404,9 @@ def reduced_observations(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugi
     reduced = {}
     for name in names:
         left_out = f"observations.{name}"
-        parts = [models[key] for key in keys if key != left_out]
-        part = parts[0] if len(parts) == 1 else CompositeObservation(parts)
+        kept = [key for key in keys if key != left_out]
+        part = (models[kept[0]] if len(kept) == 1 else
+                CompositeObservation([models[key] for key in kept], kept))
         reduced[f"without_{name}"] = (part, columns_without(left_out))
     return reduced
 

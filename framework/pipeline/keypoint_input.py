@@ -26,10 +26,12 @@ log = logging.getLogger(__name__)
 
 def read_track(options: Any, fps: float, path: str, person: str,
                point: list[float] | None, camera: Any = None,
-               n_frames: int | None = None, frame: int | None = None) -> KeypointTrack:
+               n_frames: int | None = None, frame: int | None = None,
+               key: str = "keypoints") -> KeypointTrack:
     """The detections at ``path`` (in the ``keypoints`` config's format and layout), one
     person followed, resampled to the experiment's ``fps`` (the nearest detected frame in
-    time); ``n_frames`` cuts or pads (frames without detections) to a given length."""
+    time); ``n_frames`` cuts or pads (frames without detections) to a given length.
+    ``key``: where the path and person options sit in the config, for the errors."""
     image_size = options.image_size
     if image_size is None and camera is not None:
         image_size = camera.image_size()
@@ -37,7 +39,7 @@ def read_track(options: Any, fps: float, path: str, person: str,
                                  max_frames=int(options.max_frames),
                                  image_size=None if image_size is None else tuple(image_size))
     name = Path(str(path)).stem or "keypoints"
-    track = follow_person(detections, name, str(person), point, frame=frame)
+    track = follow_person(detections, name, str(person), point, frame=frame, key=key)
     rate = options.fps or track.fps
     if rate is None:
         log.warning("keypoints %s: no frame rate given (keypoints.fps); taken as the "
@@ -61,14 +63,15 @@ def read_track(options: Any, fps: float, path: str, person: str,
 
 def view_tracks(options: Any, fps: float, lengths: dict[str, int], path: str, person: str,
                 point: list[float] | None, camera: Any = None,
-                frame: int | None = None) -> dict[str, KeypointTrack]:
+                frame: int | None = None, key: str = "observations") -> dict[str, KeypointTrack]:
     """A second view's track of every test sequence (the one user's recording), as long as
-    the first view's."""
+    the first view's; ``key``: the view's options in the config (``observations.NAME``)."""
     if len(lengths) != 1:
         raise ConfigError("observations", "a second view's detections (path) belong to "
                                           "the one recording of keypoints.path")
     (sequence, n_frames), = lengths.items()
-    return {sequence: read_track(options, fps, path, person, point, camera, n_frames, frame)}
+    return {sequence: read_track(options, fps, path, person, point, camera, n_frames, frame,
+                                 key)}
 
 
 def camera_named(selected: Any, name: str) -> Any:

@@ -36,6 +36,7 @@ from bayesmotion.pipeline.selection import (
     check_exporters,
     check_run_options,
     listed_plugins,
+    observation_keys,
     observation_parts,
     select_plugins,
 )
@@ -107,7 +108,8 @@ def fold_models(cfg: ExperimentConfig, plugins: dict, registry: PluginRegistry
     """The run's plugins made once: the observation models (one, or their sum), the
     solver and the renderers."""
     parts = observation_parts(plugins)
-    observation = parts[0] if len(parts) == 1 else CompositeObservation(parts)
+    observation = (parts[0] if len(parts) == 1 else
+                   CompositeObservation(parts, observation_keys(plugins)))
     return FoldModels(
         prior=plugins["prior"], solver=plugins["solver"].make(), camera=parts[0],
         observation=observation,

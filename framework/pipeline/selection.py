@@ -103,11 +103,15 @@ def _named_plugins(group: dict | None, field: str, kind: str, registry: PluginRe
     return out
 
 
+def observation_keys(plugins: dict[str, SelectedPlugin]) -> list[str]:
+    """The config keys of the experiment's observation models: ``observation`` first,
+    then each ``observations.NAME``."""
+    return ["observation"] + [key for key in plugins if key.startswith("observations.")]
+
+
 def observation_parts(plugins: dict[str, SelectedPlugin]) -> list[Observation]:
-    """The experiment's observation models: ``observation`` first, then ``observations``."""
-    return [plugins["observation"].make()] + [
-        selected.make() for key, selected in plugins.items()
-        if key.startswith("observations.")]
+    """The experiment's observation models, in the order of :func:`observation_keys`."""
+    return [plugins[key].make() for key in observation_keys(plugins)]
 
 
 def _plugin_name(node: Any) -> str | None:
