@@ -120,7 +120,7 @@ class KeypointsObservation(Observation):
             self.tracks = context.read_keypoints(self.config.path, self.config.person,
                                                  self.config.person_point, self.camera,
                                                  self.config.person_frame,
-                                                 key=context.config_key or "observations")
+                                                 key=context.config_key or "observation")
         self._reference = context.reference_markers
         self._fit_camera(context.marker_names)
 

@@ -208,13 +208,15 @@ def test_the_folds_views_are_agreed_in_their_own_copies():
     before = [t.confidence.copy() for t in tracks]
     reads = []
 
-    def read(path, person, point, camera=None, frame=None, key="observations"):
+    def read(path, person, point, camera=None, frame=None, *, key):
         reads.append(path)
         return {"clip": tracks[int(path[-1])]}
 
     views = KeypointViews({"clip": tracks[0]}, cameras[0], read)
-    further = [views.read(f"cam{v}", "0", None, cameras[v]) for v in (1, 2, 3)]
-    assert views.read("cam1", "0", None, cameras[1]) is further[0]   # bound twice: one read
+    further = [views.read(f"cam{v}", "0", None, cameras[v], key=f"observations.cam{v}")
+               for v in (1, 2, 3)]
+    again = views.read("cam1", "0", None, cameras[1], key="observations.cam1")
+    assert again is further[0]                                     # bound twice: one read
     assert reads == ["cam1", "cam2", "cam3"]
     report = views.agree(15.0, 0.3)
     assert report["views"] == ["cam0", "cam1", "cam2", "cam3"]
@@ -228,12 +230,12 @@ def test_the_folds_views_are_agreed_in_their_own_copies():
 def test_one_view_or_no_gate_judges_nothing_and_a_camera_without_rays_is_warned(caplog):
     cameras, tracks = _recording(np.random.default_rng(9))
 
-    def read(path, person, point, camera=None, frame=None, key="observations"):
+    def read(path, person, point, camera=None, frame=None, *, key):
         return {"clip": tracks[1]}
 
     assert KeypointViews({"clip": tracks[0]}, cameras[0], read).agree(15.0, 0.3) is None
     views = KeypointViews({"clip": tracks[0]}, cameras[0], read)
-    views.read("cam1", "0", None, cameras[1])
+    views.read("cam1", "0", None, cameras[1], key="observations.cam1")
     assert views.agree(None, 0.3) is None
 
     class NoRays:                 # rays() as the base Camera has it, undeclared
@@ -244,7 +246,7 @@ def test_one_view_or_no_gate_judges_nothing_and_a_camera_without_rays_is_warned(
             raise AssertionError("an undeclared rays() is never called")
 
     views = KeypointViews({"clip": tracks[0]}, cameras[0], read)
-    views.read("cam1", "0", None, NoRays())
+    views.read("cam1", "0", None, NoRays(), key="observations.cam1")
     with caplog.at_level(logging.WARNING):
         assert views.agree(15.0, 0.3) is None
     assert "no_rays" in caplog.text and "does not declare 'rays'" in caplog.text

@@ -64,14 +64,14 @@ def _present(people: np.ndarray) -> list[int]:
     return [p for p in range(len(people)) if np.isfinite(people[p, :, 0]).any()]
 
 
-def checked_person(person: str, key: str = "keypoints.person") -> str:
+def checked_person(person: str, key: str = "keypoints") -> str:
     """``person`` if it is a choice of person at all (``largest``, ``nearest`` or an index
-    into a frame's people), refused naming ``key`` otherwise: checked before any file is
-    read, as well as when the person is chosen."""
+    into a frame's people), refused naming ``key``'s ``person`` otherwise: checked before
+    any file is read, as well as when the person is chosen."""
     if person in ("largest", "nearest") or person.isdigit():
         return person
-    raise ConfigError(key, f"must be largest, nearest or a person's index on that frame "
-                           f"(0, 1, ...), got '{person}'")
+    raise ConfigError(f"{key}.person", f"must be largest, nearest or a person's index on "
+                                       f"that frame (0, 1, ...), got '{person}'")
 
 
 def first_choice(people: np.ndarray, person: str, point: list[float] | None,
@@ -87,7 +87,7 @@ def first_choice(people: np.ndarray, person: str, point: list[float] | None,
                                                      "(column, row) to be nearest to")
         return min(present, key=lambda p: float(np.hypot(*(_centre(people[p])
                                                             - np.asarray(point)))))
-    index = int(checked_person(person, f"{key}.person"))
+    index = int(checked_person(person, key))
     if index >= len(present):
         raise ConfigError(f"{key}.person", f"person {index} chosen, the first frame with "
                                            f"people has {len(present)}")

@@ -42,6 +42,7 @@ from bayesmotion.pipeline.inputs import Inputs, cut, without_nan
 from bayesmotion.pipeline.keypoint_input import camera_named, reference_markers, view_tracks
 from bayesmotion.pipeline.keypoint_views import KeypointViews
 from bayesmotion.pipeline.posterior_analysis import analyse_posterior
+from bayesmotion.pipeline.selection import observation_keys
 from bayesmotion.pipeline.sequence_inference import INDEPENDENT_ESTIMATOR, infer_signs
 from bayesmotion.pipeline.state import PRIMARY_ESTIMATOR, FoldResult, SelectedPlugin
 from bayesmotion.pipeline.video_input import real_context, synthetic_context
@@ -385,13 +386,13 @@ def reduced_observations(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugi
     names = list(cfg.compare_without or [])
     if not names:
         return {}
-    labels = [key.split(".", 1)[1] for key in plugins if key.startswith("observations.")]
+    keys = observation_keys(plugins)
+    labels = [key.split(".", 1)[1] for key in keys[1:]]
     unknown = [name for name in names if name not in labels]
     if unknown:
         raise ConfigError("compare_without", f"unknown observation name(s) {unknown}; the "
                                              f"experiment's extra observations are "
                                              f"{labels or 'none'} (under `observations`)")
-    keys = ["observation"] + [f"observations.{label}" for label in labels]
     models = {key: plugins[key].make() for key in keys}
 
     def columns_without(left_out: str):

@@ -63,7 +63,7 @@ def read_track(options: Any, fps: float, path: str, person: str,
 
 def view_tracks(options: Any, fps: float, lengths: dict[str, int], path: str, person: str,
                 point: list[float] | None, camera: Any = None,
-                frame: int | None = None, key: str = "observations") -> dict[str, KeypointTrack]:
+                frame: int | None = None, *, key: str) -> dict[str, KeypointTrack]:
     """A second view's track of every test sequence (the one user's recording), as long as
     the first view's; ``key``: the view's options in the config (``observations.NAME``)."""
     if len(lengths) != 1:
@@ -71,7 +71,7 @@ def view_tracks(options: Any, fps: float, lengths: dict[str, int], path: str, pe
                                           "the one recording of keypoints.path")
     (sequence, n_frames), = lengths.items()
     return {sequence: read_track(options, fps, path, person, point, camera, n_frames, frame,
-                                 key)}
+                                 key=key)}
 
 
 def camera_named(selected: Any, name: str) -> Any:

@@ -31,7 +31,7 @@ def _own(tracks: dict[str, KeypointTrack]) -> dict[str, KeypointTrack]:
 
 class KeypointViews:
     """The fold's keypoint tracks by view: ``tracks`` (the experiment's, seen by
-    ``camera``), and those ``read`` (``read(path, person, point, camera, frame, key)``, as
+    ``camera``), and those ``read`` (``read(path, person, point, camera, frame, key=)``, as
     :func:`bayesmotion.pipeline.keypoint_input.view_tracks`) hands further views."""
 
     def __init__(self, tracks: dict[str, KeypointTrack], camera: Any,
@@ -44,8 +44,7 @@ class KeypointViews:
             self._views[("keypoints.path",)] = (label, camera, self.tracks)
 
     def read(self, path: str, person: str, point: list[float] | None, camera: Any = None,
-             frame: int | None = None, key: str = "observations"
-             ) -> dict[str, KeypointTrack]:
+             frame: int | None = None, *, key: str) -> dict[str, KeypointTrack]:
         """A further view's tracks; the same ones again when an observation is bound
         twice (a ``compare_without`` solve), agreement included. ``key``: the view's
         options in the config, which a refusal of its person names."""
@@ -54,7 +53,8 @@ class KeypointViews:
                 seen_by)
         if view not in self._views:
             self._views[view] = (str(path), camera,
-                                 _own(self._read(path, person, point, camera, frame, key)))
+                                 _own(self._read(path, person, point, camera, frame,
+                                                 key=key)))
         return self._views[view][2]
 
     def each(self) -> list[tuple[str, Any, dict[str, KeypointTrack]]]:
