@@ -25,6 +25,7 @@ import dataclasses
 import logging
 from dataclasses import dataclass
 from enum import Enum
+from pathlib import Path
 from typing import Any, ClassVar, Optional
 
 import numpy as np
@@ -44,6 +45,7 @@ from bayesmotion import (
 )
 from bayesmotion.keypoints.layouts import skeleton_limbs
 from bayesmotion.keypoints.marker_map import KEYPOINT_MARKERS, keypoint_weights
+from bayesmotion.keypoints.tracking import check_person_options
 
 log = logging.getLogger(__name__)
 
@@ -101,6 +103,15 @@ class KeypointsObservation(Observation):
         self._maps: dict[tuple, tuple[np.ndarray, tuple[str, ...]]] = {}
 
     # -- what the experiment gives: the camera, the detections, typical figures ----------
+    def check_options(self, key: str) -> None:
+        """A further view's own detections (``path``) and person, judged before the training
+        data loads; the experiment's own view is judged under ``keypoints.*``."""
+        if not self.config.path:
+            return
+        check_person_options(self.config.person, self.config.person_point, key)
+        if not Path(self.config.path).exists():
+            raise ConfigError(f"{key}.path", f"{self.config.path}: no such file or folder")
+
     def bind(self, context) -> None:
         if context.camera_model is None:
             raise ConfigError("camera", f"observation '{self.name}' projects through a "

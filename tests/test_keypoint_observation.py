@@ -434,6 +434,8 @@ def test_a_preset_names_the_values_it_needs(tmp_path):
                             "person's index on that frame (0, 1, ...), got '-1'"),
     ("keypoints.layout=BODY_99", "config key 'keypoints.layout': unknown layout 'BODY_99'"),
     ("keypoints.format=xyz", "config key 'keypoints.format': unknown format 'xyz'"),
+    ("keypoints.person=nearest", "config key 'keypoints.person_point': person=nearest needs "
+                                 "the pixel"),
 ])
 def test_a_slip_in_the_detections_options_is_refused_before_any_data_loads(
         tmp_path, override, message):
@@ -477,4 +479,33 @@ def test_a_further_views_person_is_refused_under_that_views_key(tmp_path, choice
     assert done.returncode == 2, done.stderr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], done.stderr
+    assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]
+
+
+@pytest.mark.parametrize("choice, message", [
+    ("person=tallest", "config key 'observations.cam03.person': must be largest, nearest or "
+                       "a person's index"),
+    ("person=nearest", "config key 'observations.cam03.person_point': person=nearest needs "
+                       "the pixel"),
+    ("path={missing}", "config key 'observations.cam03.path': {missing}: no such file or "
+                       "folder"),
+])
+def test_a_further_views_slip_is_refused_before_any_data_loads(tmp_path, choice, message):
+    """What a further view's own options say alone (its person, its file) is judged before
+    the training clips are read (``Observation.check_options``), as the experiment's
+    ``keypoints.*`` are: one line under the view's key, no source's log line, the record
+    alone."""
+    root = pose2sim("two_people")
+    key, missing = "observations.cam03", tmp_path / "missing"
+    done = subprocess.run([
+        sys.executable, "-m", "bayesmotion", "experiment=keypoints_file",
+        f"keypoints.path={root / 'cam02'}", "keypoints.layout=BODY_25B", "keypoints.person=1",
+        f"camera.path={pose2sim('calibration.toml')}", "camera.name=cam_02",
+        f"+observation@{key}=keypoints_2d", f"{key}.path={root / 'cam03'}",
+        f"{key}.camera_name=cam_03", f"{key}.{choice.format(missing=missing)}",
+        f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and message.format(missing=missing) in lines[0], done.stderr
+    assert " clips, " not in done.stdout + done.stderr                 # no source has loaded
     assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]

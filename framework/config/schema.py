@@ -86,6 +86,10 @@ class AnalysisConfig:
     n_figure_segments: int = number(3, ge=1, le=100)
     # The 3-D figures are seen from this many degrees off the camera's azimuth.
     view_offset_deg: float = number(60.0, ge=-360, le=360)
+    # Draw the run's analysis figures (the prior's spectrum, modes and draws, the
+    # reconstructions, the errors, the posterior's variance reduction). A test sequence's
+    # own pictures (the video's strips, a keypoint fit's detections and reprojection) are
+    # written with its track: outputs.sequences.
     figures: bool = True
 
 

@@ -47,6 +47,10 @@ class CompositeObservation(Observation):
         return ObservationBatch(np.hstack([b.values for b in batches]),
                                 np.hstack([b.mask for b in batches]), noise)
 
+    def check_options(self, key: str) -> None:
+        for index, part in enumerate(self.parts):
+            part.check_options(key if self.keys is None else self.keys[index])
+
     def bind(self, context) -> None:
         for index, part in enumerate(self.parts):
             part.bind(context if self.keys is None else

@@ -114,6 +114,14 @@ class Observation(Plugin):
 
     kind: ClassVar[str] = "observation"
 
+    def check_options(self, key: str) -> None:
+        """Refuse, before any data is loaded, what this model's own options cannot be: a
+        file of its own that is not there, a choice that is no choice. ``key`` is where the
+        options sit in the run's config (``observation``, ``observations.NAME``), for the
+        one :class:`~bayesmotion.errors.ConfigError` or
+        :class:`~bayesmotion.errors.DataError` to name. What needs the data (how many
+        people a frame holds) waits for :meth:`bind`. No-op by default."""
+
     def bind(self, context: ObservationContext) -> None:
         """Take what the experiment provides (renderer, camera, video frames) before a fold
         is observed; models that need none of it ignore it (the default)."""

@@ -74,6 +74,23 @@ def checked_person(person: str, key: str = "keypoints") -> str:
                                        f"that frame (0, 1, ...), got '{person}'")
 
 
+def check_person_options(person: str, point: list[float] | None,
+                         key: str = "keypoints") -> None:
+    """The choice of person as far as the options alone can judge it, before any file is
+    read: ``person`` a choice at all, and ``nearest`` given its pixel; errors name
+    ``key``'s ``person`` and ``person_point``. Whether the frame has that many people is
+    judged when the person is chosen."""
+    checked_person(person, key)
+    if person == "nearest":
+        _check_point(point, key)
+
+
+def _check_point(point: list[float] | None, key: str) -> None:
+    if point is None or len(point) != 2:
+        raise ConfigError(f"{key}.person_point", "person=nearest needs the pixel "
+                                                 "(column, row) to be nearest to")
+
+
 def first_choice(people: np.ndarray, person: str, point: list[float] | None,
                  key: str = "keypoints") -> int:
     """The index of the chosen person among one frame's ``people (P, J, 3)``; errors name
@@ -82,9 +99,7 @@ def first_choice(people: np.ndarray, person: str, point: list[float] | None,
     if person == "largest":
         return max(present, key=lambda p: _size(people[p]))
     if person == "nearest":
-        if point is None or len(point) != 2:
-            raise ConfigError(f"{key}.person_point", "person=nearest needs the pixel "
-                                                     "(column, row) to be nearest to")
+        _check_point(point, key)
         return min(present, key=lambda p: float(np.hypot(*(_centre(people[p])
                                                             - np.asarray(point)))))
     index = int(checked_person(person, key))

@@ -78,6 +78,7 @@ def _run_folds(cfg: ExperimentConfig, registry: PluginRegistry, started: float,
     check_exporters(exporters, bool(cfg.outputs.figure_fit))
     check_run_options(cfg, plugins, registry)
     models = fold_models(cfg, plugins, registry)
+    models.observation.check_options("observation")
     models.solver.check(models.observation)
     check_sequence_inference(cfg.sequences, models.observation, models.camera_model,
                              models.solver)

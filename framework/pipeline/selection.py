@@ -23,7 +23,7 @@ from bayesmotion.errors import ConfigError, PluginError
 from bayesmotion.interfaces import CONFIG_GROUPS, Observation, Plugin, PluginConfig
 from bayesmotion.keypoints.formats import check_detections_path
 from bayesmotion.keypoints.layouts import layout_named
-from bayesmotion.keypoints.tracking import checked_person
+from bayesmotion.keypoints.tracking import check_person_options
 from bayesmotion.pipeline.state import SelectedPlugin
 from bayesmotion.plugin_manager import PluginRegistry
 
@@ -198,7 +198,7 @@ def _check_keypoint_files(cfg: ExperimentConfig) -> None:
     without reading the files: before the training data is loaded, so that a typing
     slip is refused at once."""
     options = cfg.keypoints
-    checked_person(str(options.person))
+    check_person_options(str(options.person), options.person_point)
     if options.layout is not None:
         layout_named(options.layout)
     if options.path:
