@@ -13,7 +13,7 @@ depth-aligned MPJPE, MPJPE and PA-MPJPE (mm), the fraction of bone-frames with t
 depth sign, and the run's seconds (one process each, results.json read back).
 
 ``--enumeration``: only the sign step's enumeration of every frame's ``2^B`` sign fields
-(``depth_signs._frame_minima``, the two halves met in the middle) against its definition, a
+(``depth_signs.frame_minima``, the two halves met in the middle) against its definition, a
 loop over frames scoring every field, on the same random problems of 17 bones (the
 DeepMimic figure's) and 18 (the most it enumerates): seconds and the ratio.
 """
@@ -57,10 +57,10 @@ def run(args: list[str], folder: Path) -> tuple[dict, float]:
 
 def every_field_per_frame(linear: np.ndarray, coupling: np.ndarray) -> np.ndarray:
     """The definition: on each frame, every field's energy, the least chosen."""
-    from bayesmotion.inference.depth_signs import _sign_fields
+    from bayesmotion.inference.depth_signs import sign_fields
 
     n_bones = linear.shape[1]
-    fields = _sign_fields(np.arange(2 ** n_bones), n_bones)
+    fields = sign_fields(np.arange(2 ** n_bones), n_bones)
     out = np.empty_like(linear)
     for t in range(len(linear)):
         energy = fields @ linear[t] + 0.5 * np.sum((fields @ coupling[t]) * fields, axis=1)
@@ -69,7 +69,7 @@ def every_field_per_frame(linear: np.ndarray, coupling: np.ndarray) -> np.ndarra
 
 
 def enumeration() -> None:
-    from bayesmotion.inference.depth_signs import _frame_minima
+    from bayesmotion.inference.depth_signs import frame_minima
 
     rng = np.random.default_rng(0)
     print("| bones | frames | per-frame loop (s) | met in the middle (s) | ratio | same fields |")
@@ -83,7 +83,7 @@ def enumeration() -> None:
         expected = every_field_per_frame(linear, coupling)
         loop = time.perf_counter() - tick
         tick = time.perf_counter()
-        found = _frame_minima(linear, coupling)
+        found = frame_minima(linear, coupling)
         shipped = time.perf_counter() - tick
         print(f"| {n_bones} | {n_frames} | {loop:.2f} | {shipped:.3f} | {loop / shipped:.0f} | "
               f"{np.array_equal(found, expected)} |")

@@ -16,11 +16,11 @@ from bayesmotion.inference.depth_signs import (
     _chain,
     _descend,
     _field_energy,
-    _frame_minima,
     _frame_terms,
     _Hinges,
     choose_signs,
     depth_lengths,
+    frame_minima,
     rebuild,
     sign_agreement,
 )
@@ -127,12 +127,12 @@ def test_each_frames_enumeration_is_its_exact_minimum(monkeypatch, n_bones, bloc
     coupling = rng.normal(size=(n_frames, n_bones, n_bones))
     coupling[:, np.arange(n_bones), np.arange(n_bones)] = 0.0
     fields = np.array(list(itertools.product([1.0, -1.0], repeat=n_bones)))
-    chosen = _frame_minima(linear, coupling)
+    chosen = frame_minima(linear, coupling)
     for t in range(n_frames):
         energies = [f @ linear[t] + 0.5 * f @ coupling[t] @ f for f in fields]
         np.testing.assert_array_equal(chosen[t], fields[int(np.argmin(energies))])
     # Ties go to the first field: with no energy at all, every frame keeps all +1.
-    np.testing.assert_array_equal(_frame_minima(0 * linear, 0 * coupling), 1.0)
+    np.testing.assert_array_equal(frame_minima(0 * linear, 0 * coupling), 1.0)
 
 
 def test_a_confident_estimate_decides_and_the_prior_alone_does_better_than_chance(

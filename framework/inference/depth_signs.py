@@ -310,13 +310,13 @@ def _descend(signs: np.ndarray, linear: np.ndarray, coupling: np.ndarray,
     return signs, gaps
 
 
-def _sign_fields(index: np.ndarray, n_bones: int) -> np.ndarray:
+def sign_fields(index: np.ndarray, n_bones: int) -> np.ndarray:
     """``(len(index), B)``: the fields of ``B`` signs numbered ``index`` in the order of
     enumeration (bone 0 the most significant, +1 before -1: field 0 is all +1)."""
     return 1.0 - 2.0 * ((np.asarray(index)[:, None] >> np.arange(n_bones - 1, -1, -1)) & 1)
 
 
-def _frame_minima(linear: np.ndarray, coupling: np.ndarray) -> np.ndarray:
+def frame_minima(linear: np.ndarray, coupling: np.ndarray) -> np.ndarray:
     """Each frame's exact best signs, ignoring time: every one of the 2^B fields.
 
     Meet in the middle: with the bones split in two halves ``a`` and ``b``, a field's
@@ -329,8 +329,8 @@ def _frame_minima(linear: np.ndarray, coupling: np.ndarray) -> np.ndarray:
     n_frames, n_bones = linear.shape
     symmetric = 0.5 * (coupling + np.swapaxes(coupling, 1, 2))
     half = n_bones // 2
-    head = _sign_fields(np.arange(2 ** half), half)                        # (2^h, h)
-    tail = _sign_fields(np.arange(2 ** (n_bones - half)), n_bones - half)  # (2^l, l)
+    head = sign_fields(np.arange(2 ** half), half)                        # (2^h, h)
+    tail = sign_fields(np.arange(2 ** (n_bones - half)), n_bones - half)  # (2^l, l)
     a, b = slice(0, half), slice(half, n_bones)
     chosen = np.zeros(n_frames, dtype=np.int64)
     block = max(1, FRAME_BLOCK_VALUES // 2 ** n_bones)
@@ -344,7 +344,7 @@ def _frame_minima(linear: np.ndarray, coupling: np.ndarray) -> np.ndarray:
         cross += own_head[:, :, None]
         cross += own_tail[:, None, :]
         chosen[t] = cross.reshape(len(own_head), -1).argmin(axis=1)
-    return _sign_fields(chosen, n_bones)
+    return sign_fields(chosen, n_bones)
 
 
 def choose_signs(image_vectors: np.ndarray, view: np.ndarray, model: BoneVectorGaussian,
@@ -366,7 +366,7 @@ def choose_signs(image_vectors: np.ndarray, view: np.ndarray, model: BoneVectorG
         starts["plus"] = np.ones_like(depth)
     if (model.n_bones <= MAX_ENUMERATED_BONES
             and len(depth) * 2 ** model.n_bones <= MAX_ENUMERATED_FIELDS):
-        starts["frames"] = _frame_minima(linear, coupling)
+        starts["frames"] = frame_minima(linear, coupling)
     hinges = _Hinges(model.hinges, image_vectors, view) if model.hinges else None
     results = {name: _descend(start, linear, coupling, depth, model.step_std, max_sweeps,
                               hinges)
