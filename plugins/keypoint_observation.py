@@ -127,11 +127,12 @@ class KeypointsObservation(Observation):
             if context.camera_named is None:
                 raise ConfigError("camera", "a second view needs the experiment's camera "
                                             "read from a calibration file (camera.path)")
-            self.camera = context.camera_named(self.config.camera_name)
+            key = context.config_key or "observation"
+            self.camera = context.camera_named(self.config.camera_name,
+                                               key=f"{key}.camera_name")
             self.tracks = context.read_keypoints(self.config.path, self.config.person,
                                                  self.config.person_point, self.camera,
-                                                 self.config.person_frame,
-                                                 key=context.config_key or "observation")
+                                                 self.config.person_frame, key=key)
         self._reference = context.reference_markers
         self._fit_camera(context.marker_names)
 

@@ -463,10 +463,13 @@ def test_a_slip_in_the_detections_options_is_refused_before_any_data_loads(
     ("person=nearest", "config key 'observations.cam03.person_point': person=nearest needs "
                        "the pixel"),
     ("person_frame=5000", "config key 'observations.cam03.person_frame': "),
+    ("camera_name=cam_99", "config key 'observations.cam03.camera_name': no camera 'cam_99' "
+                           "in "),
 ])
-def test_a_further_views_person_is_refused_under_that_views_key(tmp_path, choice, message):
-    """A second view's person is its own (``observations.NAME.person``), and so is the
-    key its refusal names, not the first view's ``keypoints.person``."""
+def test_a_further_views_refusal_names_that_views_key(tmp_path, choice, message):
+    """A second view's person and camera are its own (``observations.NAME.person``,
+    ``.camera_name``), and so is the key its refusal names, not the first view's
+    ``keypoints.person`` or ``camera.name``."""
     root = pose2sim("two_people")
     key = "observations.cam03"
     done = subprocess.run([

@@ -89,8 +89,9 @@ class ObservationContext:
     #: parameters is fitted against (typical figures), and their marker names.
     reference_markers: np.ndarray | None = None
     marker_names: tuple[str, ...] | None = None
-    #: For a model of a second view: ``camera_named(name)`` makes the experiment's camera
-    #: plugin for another camera of its calibration file (``camera.path``), and
+    #: For a model of a second view: ``camera_named(name, key=...)`` makes the experiment's
+    #: camera plugin for another camera of its calibration file (``camera.path``; a name
+    #: it does not hold is refused under ``key``), and
     #: ``read_keypoints(path, person, point, camera, frame, key=...)`` reads, follows and
     #: resamples detections as the experiment's own (``keypoints.*``), to the test
     #: sequence's length; its errors name ``key``'s person, person_point, person_frame.

@@ -74,15 +74,21 @@ def view_tracks(options: Any, fps: float, lengths: dict[str, int], path: str, pe
                                  key=key)}
 
 
-def camera_named(selected: Any, name: str) -> Any:
+def camera_named(selected: Any, name: str | None, key: str = "camera.name") -> Any:
     """The experiment's camera plugin (``camera``), made for the camera ``name`` of its
-    calibration file."""
+    calibration file; a name the file does not hold is refused under ``key`` (a further
+    view's ``observations.NAME.camera_name``)."""
     config = selected.config
     if not (dataclasses.is_dataclass(config) and hasattr(config, "name")
             and getattr(config, "path", None)):
         raise ConfigError("camera.path", f"camera '{selected.cls.name}' is not read from a "
                                          f"calibration file, so it has no other cameras")
-    return selected.cls(dataclasses.replace(config, name=name))
+    try:
+        return selected.cls(dataclasses.replace(config, name=name))
+    except ConfigError as error:
+        if error.key != "camera.name":
+            raise
+        raise ConfigError(key, error.reason) from None
 
 
 def keypoint_clip(options: Any, fps: float, marker_names: tuple[str, ...],
