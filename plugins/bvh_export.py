@@ -174,7 +174,8 @@ def write_bvh(path: Path | str, figure: FittedFigure, *, scale: float = 0.01) ->
     unit (0.01: the file is in centimetres). Returns the path."""
     text = bvh_text(figure, scale)
     out = write_text(path, text)
-    logger.info("wrote %s: %d joints, %d frames at %g fps", out, figure.model.n_joints,
+    # The name alone: a run writes into a staging folder that is renamed when it is done.
+    logger.info("wrote %s: %d joints, %d frames at %g fps", out.name, figure.model.n_joints,
                 figure.n_frames, figure.fps)
     return out
 

@@ -247,6 +247,9 @@ def test_real_detections_are_lifted_in_the_calibrations_world(tmp_path):
     folder = tmp_path / "run" / "sequences"
     assert sorted(p.name for p in folder.iterdir()) == [
         "cam02.bvh", "cam02.c3d", "cam02.npz", "cam02.trc"]
+    # The log names the files as they are, not the staging folder they were written in.
+    log_text = (tmp_path / "run" / "run.log").read_text()
+    assert "wrote cam02.bvh: 23 joints" in log_text and "staging" not in log_text
     track = np.load(folder / "cam02.npz")
     assert track["markers"].shape == (34, 17, 3) and float(track["fps"]) == 20.0
     assert tuple(track["names"]) == COMMON_MARKERS

@@ -45,6 +45,11 @@ def test_synthetic_video_reports_both_estimates_and_leaves_fig7_and_the_video(cl
         assert (result.run_dir / "sequences" / f"walk.{extension}").is_file()
     walk = results["sequences"]["walk"]
     assert walk["frames"] == 26 and walk["figure_fit_rms_mm"] < 50
+    # The log names what was written as it is in the run, never the staging folder that
+    # is renamed into place at the end.
+    log_text = (result.run_dir / "run.log").read_text()
+    assert "wrote figures/walk_side_by_side.mp4: 25 frames at 20 fps" in log_text
+    assert "written to figures/" in log_text and "staging" not in log_text
 
 
 @pytest.mark.slow

@@ -360,7 +360,7 @@ def write_video(path: Path | str, frames: np.ndarray, fps: float) -> Path:
         _write_mp4(path, frames, float(fps))
     else:
         _write_gif(path, frames, float(fps))
-    log.info("wrote %d frames to %s", len(frames), path)
+    log.debug("wrote %d frames to %s", len(frames), path)
     return path
 
 
@@ -378,5 +378,5 @@ def write_frames(folder: Path | str, frames: np.ndarray, prefix: str = "frame_")
             raise DataError(folder, f"frame {i} could not be encoded as PNG")
         paths.append(atomic_write(folder / f"{prefix}{i:0{digits}d}.png",
                                   lambda stream, data=encoded: stream.write(data.tobytes())))
-    log.info("wrote %d frames to %s", len(frames), folder)
+    log.debug("wrote %d frames to %s", len(frames), folder)
     return paths

@@ -110,5 +110,6 @@ def write_figures(state: RunState, results: dict, folder: Path) -> list[Path]:
         unit = f" ({first['unit']})" if first["unit"] else ""
         paths.append(plots.plot_mpjpe(per_sequence, folder / "mpjpe_per_sequence.png",
                                       label=f"{first['label']}{unit}"))
-    log.info("figures of test sequence %s written to %s", sequence, folder)
+    # The folder's name: a run writes into a staging folder, renamed when it is done.
+    log.info("figures of test sequence %s written to %s/", sequence, folder.name)
     return paths

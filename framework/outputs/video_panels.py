@@ -149,4 +149,7 @@ def write_side_by_side(path: Path, views: tuple[np.ndarray, np.ndarray, np.ndarr
     # MPEG-4 needs even sizes: pad a row or column of black where the video's is odd.
     height, width = frames.shape[1:3]
     frames = np.pad(frames, ((0, 0), (0, height % 2), (0, width % 2), (0, 0)))
-    return write_video(path, frames, fps)
+    written = write_video(path, frames, fps)
+    # Named within the run (a run writes into a staging folder, renamed when it is done).
+    log.info("wrote %s/%s: %d frames at %g fps", path.parent.name, path.name, len(frames), fps)
+    return written
