@@ -195,6 +195,7 @@ class PluginRegistry:
 
 
 def new_manager() -> pluggy.PluginManager:
+    """A pluggy manager that knows bayesmotion's hook specifications and no plugin yet."""
     manager = pluggy.PluginManager(hookspecs.PROJECT_NAME)
     manager.add_hookspecs(hookspecs)
     return manager

@@ -47,6 +47,9 @@ def _c3d_labels(names: tuple[str, ...]) -> list[str]:
 
 def write_c3d(path: Path, markers: np.ndarray, names: tuple[str, ...], fps: float
               ) -> Path:
+    """Write ``markers (T, M, 3)`` (metres) as a C3D file in millimetres at ``path``
+    through ezc3d (atomically), labelled ``names``, at ``fps``; a missing marker is a point
+    with residual -1, as C3D marks it. Returns the path."""
     try:
         import ezc3d
     except ImportError:

@@ -26,6 +26,8 @@ def _cell(value: float) -> str:
 
 def write_csv(path: Path, markers: np.ndarray, names: tuple[str, ...], fps: float
               ) -> Path:
+    """Write ``markers (T, M, 3)`` as CSV at ``path`` atomically: one row per frame with its
+    time, three columns per marker (``NAME_x``...), empty where a marker is missing."""
     text = io.StringIO()
     writer = csv.writer(text, lineterminator="\n")
     writer.writerow(["frame", "time_s"] + [f"{n}_{axis}" for n in names for axis in "xyz"])

@@ -220,6 +220,7 @@ def _csv_cell(value: Cell) -> str:
 
 
 def csv_text(table: SweepTable) -> str:
+    """The sweep table as CSV text, one row per job, empty cells where a job has no value."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(table.columns)

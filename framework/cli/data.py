@@ -57,6 +57,8 @@ def source_for(path: Path, registry: PluginRegistry) -> Source:
 
 def read_clip(path: Path, fps: float | None, marker_set: str | None,
               registry: PluginRegistry) -> Clip:
+    """The motion file ``path`` read by the source plugin that takes its extension, at ``fps``
+    (None: the file's own rate), mapped to ``marker_set`` if one is named."""
     regular_file(path, "motion file")
     clip = source_for(path, registry).load_file(path, fps)
     if marker_set:
@@ -94,6 +96,7 @@ def write_clip(clip: Clip, path: Path, registry: PluginRegistry | None = None) -
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``bayesmotion-data`` command line: ``info`` and ``convert``."""
     parser = console.OneLineParser(prog="bayesmotion-data",
                                    description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)

@@ -68,6 +68,7 @@ def _print_plugins(registry: PluginRegistry, stream=None) -> None:
 
 
 def plugins_command(argv: list[str]) -> int:
+    """``bayesmotion plugins``: list what was discovered; returns the exit status."""
     parser = console.OneLineParser(
         prog="bayesmotion plugins",
         description="List the discovered plugins, their distribution and capabilities, and "
@@ -100,6 +101,7 @@ def _print_matrix(registry: PluginRegistry, stream=None) -> None:
 
 
 def collect_command(argv: list[str]) -> int:
+    """``bayesmotion collect``: tabulate a sweep's jobs; returns the exit status."""
     from bayesmotion.cli.collect import collect, markdown_table, write_csv
 
     parser = console.OneLineParser(

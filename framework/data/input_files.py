@@ -102,6 +102,8 @@ def read_bytes(path: Path | str, what: str = "file", max_bytes: int = MAX_TEXT_B
 
 def read_text(path: Path | str, what: str = "file", max_bytes: int = MAX_TEXT_BYTES,
               encoding: str = "utf-8") -> str:
+    """The file's text, refused beyond ``max_bytes`` and, when it does not decode, with the
+    line of the first bad byte."""
     data = read_bytes(path, what, max_bytes)
     try:
         return data.decode(encoding)

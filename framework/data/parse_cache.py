@@ -30,6 +30,7 @@ ENV_VAR = "BAYESMOTION_CACHE_DIR"
 
 
 def cache_dir() -> Path:
+    """Where parsed files are cached: ``$BAYESMOTION_CACHE_DIR``, else the XDG cache folder."""
     if os.environ.get(ENV_VAR):
         return Path(os.environ[ENV_VAR]).expanduser()
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
@@ -37,6 +38,8 @@ def cache_dir() -> Path:
 
 
 def file_digest(path: Path | str) -> str:
+    """The SHA-256 of the file's bytes, read in 1 MiB blocks: what a cached parse is keyed
+    on, so an edited file is parsed again whatever its time stamp says."""
     digest = hashlib.sha256()
     with open(path, "rb") as stream:
         for block in iter(lambda: stream.read(1 << 20), b""):
@@ -45,6 +48,8 @@ def file_digest(path: Path | str) -> str:
 
 
 def cache_key(path: Path | str, loader: str, options: dict[str, Any]) -> str:
+    """The key of one parse: the file's digest, the loader and its options, and the cache
+    format's version."""
     blob = json.dumps({"file": file_digest(path), "loader": loader, "options": options,
                        "version": CACHE_VERSION}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:32]

@@ -34,6 +34,8 @@ def _as_covariance(prior_cov: np.ndarray) -> np.ndarray:
 
 
 def choose_form(n_coeffs: int, n_observed: int, form: str = "auto") -> str:
+    """``information`` (a K x K solve) when there are no more coefficients than observed
+    values, else ``covariance`` (an R x R solve): the smaller system; ``form`` forces one."""
     if form not in FORMS:
         raise ValueError(f"unknown form '{form}', expected one of {FORMS}")
     if form != "auto":

@@ -155,6 +155,9 @@ def _nth(lines: list[int], index: int) -> int | None:
 
 def read_openpose(path: Path, max_frames: int) -> tuple[list[list[np.ndarray]], np.ndarray,
                                                          None]:
+    """The ``openpose`` format (the module's docstring): per frame its people's ``(J, 3)``
+    x, y, confidence arrays, the frames' numbers from the file names, and no rate
+    (OpenPose's files carry none). At most ``max_frames`` files are read."""
     if path.is_dir():
         files = [f for f in path.iterdir() if f.suffix.lower() == ".json"]
         if not files:
@@ -207,6 +210,8 @@ def _sort_key(image_id: Any) -> tuple:
 
 
 def read_coco(path: Path, max_frames: int) -> tuple[list[list[np.ndarray]], np.ndarray, None]:
+    """The ``coco`` format: per image id (sorted, numbers before names) its people's
+    ``(J, 3)`` arrays, the frames' numbers, and no rate."""
     text = input_files.read_text(path, "COCO keypoints file", input_files.MAX_JSON_BYTES)
     data = input_files.parse_json(text, path)
     entries = data.get("annotations") if isinstance(data, dict) else data
@@ -275,6 +280,10 @@ def _landmarks(value: Any, path: Path, where: str, line: int | None) -> np.ndarr
 
 def read_mediapipe(path: Path, max_frames: int, image_size: tuple[int, int] | None
                    ) -> tuple[list[list[np.ndarray]], np.ndarray, float | None]:
+    """The ``mediapipe`` format: per frame its people's 33 landmarks as ``(33, 3)`` pixels
+    and confidence (normalised coordinates times the image size: the file's
+    ``width`` and ``height``, else ``image_size``), the frames' numbers, and the
+    file's rate if it gives one."""
     text = input_files.read_text(path, "MediaPipe landmarks file", input_files.MAX_JSON_BYTES)
     data = input_files.parse_json(text, path)
     fps = None
@@ -337,6 +346,9 @@ def _is_index(cell: str) -> bool:
 
 def read_csv(path: Path, max_frames: int, layout: KeypointLayout | None
              ) -> tuple[list[list[np.ndarray]], np.ndarray, None, KeypointLayout]:
+    """The ``csv`` format: per frame its people's ``(J, 3)`` arrays, the frames' numbers,
+    no rate, and the layout (``layout``, else the one its keypoint names or count
+    imply)."""
     text = input_files.read_text(path, "keypoints CSV file")
     rows = list(csv.reader(io.StringIO(text, newline="")))
     if not rows:

@@ -86,6 +86,7 @@ def atomic_write(path: Path | str, write: Callable[[IO[bytes]], None]) -> Path:
 
 
 def write_text(path: Path | str, text: str) -> Path:
+    """Write ``text`` as UTF-8 at ``path`` atomically (a reader sees the old file or the new)."""
     return atomic_write(path, lambda stream: stream.write(text.encode("utf-8")))
 
 
@@ -100,11 +101,14 @@ def _json_default(value: Any) -> Any:
 
 
 def write_json(path: Path | str, data: Any) -> Path:
+    """Write ``data`` as indented JSON atomically; NaN and infinity are refused, since JSON
+    has no such numbers (numpy values are converted)."""
     text = json.dumps(data, indent=2, default=_json_default, allow_nan=False)
     return write_text(path, text + "\n")
 
 
 def write_npz(path: Path | str, arrays: dict[str, np.ndarray]) -> Path:
+    """Write ``arrays`` as a compressed ``.npz`` atomically."""
     buffer = io.BytesIO()
     np.savez_compressed(buffer, **arrays)
     return atomic_write(path, lambda stream: stream.write(buffer.getvalue()))

@@ -350,6 +350,8 @@ def is_locked(path: Path | str) -> bool:
 
 
 def failure_status(exc: BaseException) -> str:
+    """The status a failure record gives ``exc``: ``interrupted`` (Ctrl-C), ``terminated``
+    (SIGTERM) or ``failed``."""
     if isinstance(exc, KeyboardInterrupt):
         return "interrupted"
     if isinstance(exc, Terminated):

@@ -413,6 +413,7 @@ def reduced_observations(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugi
 
 
 def batch_columns(batch: ObservationBatch, columns: np.ndarray) -> ObservationBatch:
+    """The observations of ``batch`` restricted to ``columns`` (one part of several summed)."""
     return ObservationBatch(batch.values[:, columns], batch.mask[:, columns],
                             None if batch.noise_std is None else batch.noise_std[:, columns])
 

@@ -23,6 +23,8 @@ log = logging.getLogger("bayesmotion.pipeline.job_process")
 
 
 def main(argv: list[str] | None = None) -> int:
+    """One sweep job in its own process: the config from stdin, computed into the staging
+    folder ``argv[0]``; a failure leaves its record there. Returns the exit status."""
     from bayesmotion.pipeline.sweeps import JOB_FAILURE, apply_launcher_threads
 
     args = sys.argv[1:] if argv is None else argv

@@ -35,6 +35,7 @@ def is_loopback(host: str) -> bool:
 
 
 def new_token() -> str:
+    """A fresh unguessable token (24 random bytes, URL-safe) for a studio session's address."""
     return secrets.token_urlsafe(24)
 
 

@@ -39,6 +39,7 @@ def frame_png(frames: np.ndarray, index: int) -> bytes:
 
 
 def address(host: str, port: int, token: str | None) -> str:
+    """The studio's URL on ``host:port`` (an IPv6 host in brackets), with the token if any."""
     shown = f"[{host}]" if ":" in host else host
     return f"http://{shown}:{port}/" + (f"?token={token}" if token else "")
 
