@@ -34,6 +34,7 @@ from bayesmotion import (
     calibrated_camera,
     camera_axes,
     hookimpl,
+    level_world,
     number,
 )
 from bayesmotion.imaging.weak_perspective import fit_weak_perspective
@@ -126,6 +127,11 @@ class WeakPerspectiveConfig(PluginConfig):
     # The scale; null estimates it from the detections against the training figures'
     # limb lengths (no limb's image is longer than the limb times the scale).
     pixels_per_metre: Optional[float] = number(None, gt=0, le=1e6)
+    # Which direction of the calibration's world is up (the prior stands figures along
+    # +z): [0, 0, 1] for a world like Pose2Sim's; another turns the world so that it is z,
+    # and the run's outputs are in that turned world (docs/user-guide.md, "2-D keypoints").
+    up: list[float] = number(default_factory=lambda: [0.0, 0.0, 1.0], ge=-1e6, le=1e6,
+                             max_items=3)
 
 
 class WeakPerspectiveCamera(AffineCamera):
@@ -143,7 +149,9 @@ class WeakPerspectiveCamera(AffineCamera):
         super().__init__(config)
         self._calibration: Calibration | None = None
         if self.config.path:
-            self._calibration = calibrated_camera(self.config.path, self.config.name)
+            found = calibrated_camera(self.config.path, self.config.name)
+            self._calibration = level_world(found, self.config.up,
+                                            f"camera {found.name} of {self.config.path}")
 
     def _rows(self) -> np.ndarray:
         if self._calibration is not None:
@@ -201,6 +209,11 @@ class PinholeConfig(PluginConfig):
                                       le=1e5, max_items=3)
     size: list[int] = number(default_factory=lambda: [1920, 1080], ge=1, le=1_000_000,
                              max_items=2)
+    # Which direction of the calibration's world is up (the prior stands figures along
+    # +z): [0, 0, 1] for a world like Pose2Sim's; another turns the world so that it is z,
+    # and the run's outputs are in that turned world (docs/user-guide.md, "2-D keypoints").
+    up: list[float] = number(default_factory=lambda: [0.0, 0.0, 1.0], ge=-1e6, le=1e6,
+                             max_items=3)
 
 
 class PinholeCamera(Camera):
@@ -212,8 +225,12 @@ class PinholeCamera(Camera):
 
     def __init__(self, config=None) -> None:
         super().__init__(config)
-        self.calibration = (calibrated_camera(self.config.path, self.config.name)
-                            if self.config.path else self._from_config())
+        if self.config.path:
+            found = calibrated_camera(self.config.path, self.config.name)
+            label = f"camera {found.name} of {self.config.path}"
+        else:
+            found, label = self._from_config(), "the camera of camera.rotation"
+        self.calibration = level_world(found, self.config.up, label)
 
     def _from_config(self) -> Calibration:
         import cv2

@@ -275,3 +275,67 @@ def test_damaged_calibration_files_read_or_raise_one_error(calibration_originals
             assert np.isfinite(camera.matrix).all() and np.isfinite(camera.translation).all()
 
     check()
+
+
+@pytest.mark.parametrize("up", [[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [0.3, -2.0, -0.5],
+                                [0.0, 0.0, -4.0], [1e-7, 0.0, -1.0]])
+def test_the_world_is_turned_so_that_up_is_z_and_the_camera_sees_the_same(up):
+    """``camera.up``: the smallest rotation taking ``up`` to +z, a proper rotation (the
+    identity for z itself, half a turn for -z); a point turned with it projects where it
+    did in the calibration's own world, so only the frame the run works in changes."""
+    from bayesmotion.imaging.world_up import turned_to_z_up, up_rotation
+
+    rotation = up_rotation(up)
+    np.testing.assert_allclose(rotation @ rotation.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(rotation) == pytest.approx(1.0, abs=1e-12)
+    np.testing.assert_allclose(rotation @ (np.array(up) / np.linalg.norm(up)), [0, 0, 1],
+                               atol=1e-12)
+    if up == [0.0, 0.0, 1.0]:
+        assert np.array_equal(rotation, np.eye(3))
+    # Among the rotations taking up to z the smallest: its angle is the one between them.
+    angle = np.degrees(np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1, 1)))
+    between = np.degrees(np.arccos(np.clip(up[2] / np.linalg.norm(up), -1, 1)))
+    assert angle == pytest.approx(between, abs=1e-6)
+    original = calibrated_camera(pose2sim_calibration(), "cam_02")
+    turned = turned_to_z_up(original, up)
+    points = _points(np.random.default_rng(5))
+    seen = PinholeCamera(PinholeConfig(plugin="pinhole", path=str(pose2sim_calibration()),
+                                       name="cam_02", up=list(up)))
+    np.testing.assert_allclose(seen.project(points @ rotation.T),
+                               _pinhole().project(points), atol=1e-8)
+    np.testing.assert_allclose(turned.rotation, seen.calibration.rotation)
+
+
+@pytest.mark.parametrize("up, message", [
+    ([0.0, 0.0, 0.0], "must be a direction, not zero"),
+    ([0.0, 1.0], "must be three numbers"),
+    ([0.0, float("nan"), 1.0], "must be three numbers"),
+])
+def test_an_up_that_is_no_direction_is_refused(up, message):
+    from bayesmotion.imaging.world_up import up_rotation
+
+    with pytest.raises(ConfigError, match=f"camera.up.*{message}"):
+        up_rotation(up)
+
+
+def test_a_camera_whose_world_is_not_z_up_is_told_which_way_is_up(caplog):
+    """The default camera is level (0 degrees from the world's z); one whose world is its
+    own frame (OpenCV's stereo calibration) looks along z (90 degrees), and is warned with
+    its image up in its world, which as camera.up makes it level."""
+    from bayesmotion.imaging.world_up import image_up_angle_deg
+
+    level = PinholeCamera(PinholeConfig(plugin="pinhole"))
+    assert image_up_angle_deg(level.calibration) == pytest.approx(0.0, abs=1e-6)
+    own_frame = dict(focal_px=[1500.0, 1500.0], rotation=[0.0, 0.0, 0.0],
+                     translation=[0.0, 0.0, 0.0])
+    with caplog.at_level("WARNING", logger="bayesmotion.imaging.world_up"):
+        camera = PinholeCamera(PinholeConfig(plugin="pinhole", **own_frame))
+    assert image_up_angle_deg(camera.calibration) == pytest.approx(90.0)
+    (record,) = caplog.records
+    assert "90 degrees from the image's up" in record.message
+    assert "camera.up=[0,-1,0] is this camera's image up" in record.message
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="bayesmotion.imaging.world_up"):
+        turned = PinholeCamera(PinholeConfig(plugin="pinhole", **own_frame, up=[0, -1, 0]))
+    assert not caplog.records
+    assert image_up_angle_deg(turned.calibration) == pytest.approx(0.0, abs=1e-6)

@@ -515,3 +515,77 @@ def test_a_further_views_slip_is_refused_before_any_data_loads(tmp_path, choice,
     assert len(lines) == 1 and message.format(missing=missing) in lines[0], done.stderr
     assert " clips, " not in done.stdout + done.stderr                 # no source has loaded
     assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]
+
+
+def test_a_calibration_whose_world_is_a_cameras_own_frame_is_lifted_once_up_is_said(
+        tmp_path):
+    """OpenCV's stereo calibration and anipose without a board put the world in a
+    camera's own frame, where z is the line of sight, not up. Such a world is told about
+    (the prior stands figures along z: PA-MPJPE 263 mm against 134 in Pose2Sim's z-up
+    world, measured), and with ``camera.up`` (here Pose2Sim's vertical as camera 2 sees
+    it) the lift is the z-up world's, up to the prior's turns about z: 130 mm measured,
+    the same 12 px from the detections; the track stands along z."""
+    import tomllib
+
+    from bayesmotion.imaging.calibration import read_calibration
+    from bayesmotion.keypoints.marker_map import keypoint_positions
+    from bayesmotion.plugins.pose_metrics import similarity_align
+    from bayesmotion.plugins.trc import parse_trc
+
+    source = pose2sim("calibration.toml")
+    table = tomllib.loads(source.read_text())["cam_02"]
+    own = tmp_path / "own_frame.toml"
+    own.write_text(f'[cam_02]\nname = "cam_02"\nsize = {table["size"]}\n'
+                   f'matrix = {table["matrix"]}\ndistortions = {table["distortions"]}\n'
+                   f'rotation = [0.0, 0.0, 0.0]\ntranslation = [0.0, 0.0, 0.0]\n')
+    up = read_calibration(source)["cam_02"].rotation[:, 2]      # world z in camera 2
+    common = ["experiment=keypoints_file", f"keypoints.path={pose2sim('two_people/cam02')}",
+              "keypoints.layout=BODY_25B", "keypoints.person=1", "keypoints.fps=60",
+              f"camera.path={own}", "camera.name=cam_02", "outputs.formats=[npz]",
+              "analysis.figures=false"]
+    warned = subprocess.run([sys.executable, "-m", "bayesmotion", *common,
+                             f"hydra.run.dir={tmp_path / 'unsaid'}"], capture_output=True,
+                            text=True, timeout=600)
+    assert warned.returncode == 0, warned.stderr[-2000:]
+    said_there = warned.stdout + warned.stderr
+    assert ("90 degrees from the image's up" in said_there
+            and "camera.up=[0,-1,0] is this camera's image up" in said_there), said_there
+    said = tmp_path / "said"
+    done = subprocess.run([sys.executable, "-m", "bayesmotion", *common,
+                           f"camera.up=[{','.join(f'{v:.6f}' for v in up)}]",
+                           f"hydra.run.dir={said}"], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "degrees from the image's up" not in done.stdout + done.stderr
+    results = json.loads((said / "results.json").read_text())
+    assert results["sequences"]["cam02"]["reprojection"]["median_px"] < 15.0
+    track = np.load(said / "sequences" / "cam02.npz")
+    names = list(track["names"])
+    head, ankle = (track["markers"][:, names.index(n), 2] for n in ("head_top", "left_ankle"))
+    assert (head - ankle > 0.5).all()                        # standing along z
+    trc = pose2sim("two_people/triangulated_P2.trc")
+    reference, ref_names, _, _ = parse_trc(trc.read_text(), trc)
+    from bayesmotion.keypoints.pose2sim import layout_name
+
+    ref_names = [layout_name(n) for n in ref_names]
+    estimate, joints = keypoint_positions(track["markers"], tuple(names), tuple(ref_names))
+    truth = calibration_world(reference)[::3][:len(estimate)][:, [ref_names.index(j)
+                                                                  for j in joints]]
+    aligned = similarity_align(estimate, truth)
+    pa_mm = float(np.linalg.norm(aligned - truth, axis=-1).mean() * 1000.0)
+    assert pa_mm < 145.0, pa_mm
+
+
+@pytest.mark.parametrize("up, message", [
+    ("[0,0,0]", "config key 'camera.up': must be a direction, not zero"),
+    ("[0,1]", "config key 'camera.up': must be three numbers, the world's up direction"),
+])
+def test_an_up_that_is_no_direction_is_one_line_before_any_data_loads(tmp_path, up, message):
+    done = subprocess.run([sys.executable, "-m", "bayesmotion", "experiment=keypoints",
+                           f"camera.up={up}", f"hydra.run.dir={tmp_path / 'run'}"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], done.stderr
+    assert " clips, " not in done.stdout + done.stderr                 # no source has loaded
+    assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]

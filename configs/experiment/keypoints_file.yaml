@@ -7,7 +7,9 @@
 # one person's keypoints are followed through the frames and seen through the calibrated
 # pinhole camera (OpenCV's lens model); Gauss-Newton minimises the confidence-weighted
 # reprojection error plus the prior's energy. Writes the track in the calibration's world
-# frame (metres) as sequences/NAME.npz, .trc, .bvh and .c3d, with the fitted figure.
+# frame (metres) as sequences/NAME.npz, .trc, .bvh and .c3d, with the fitted figure. The
+# world must have z up, or say which way is: camera.up=[x,y,z] (a camera's own frame, as
+# OpenCV's stereo calibration gives: camera.up=[0,-1,0] for a level camera).
 defaults:
   - override /observation: keypoints_2d
   - override /camera: pinhole
