@@ -73,7 +73,8 @@ _PUBLIC = {
     "projection_matrix": "bayesmotion.imaging.camera",
     "Calibration": "bayesmotion.imaging.calibration",
     "calibrated_camera": "bayesmotion.imaging.calibration",
-    "level_world": "bayesmotion.imaging.world_up",
+    "level_world": "bayesmotion.imaging.world_frame",
+    "in_metres": "bayesmotion.imaging.world_frame",
     # -- an interactive estimate: springs change, the touched segments re-solve
     "Session": "bayesmotion.pipeline.session",
     "SessionUpdate": "bayesmotion.pipeline.session",

@@ -34,6 +34,7 @@ from bayesmotion import (
     calibrated_camera,
     camera_axes,
     hookimpl,
+    in_metres,
     level_world,
     number,
 )
@@ -209,6 +210,9 @@ class PinholeConfig(PluginConfig):
                                       le=1e5, max_items=3)
     size: list[int] = number(default_factory=lambda: [1920, 1080], ge=1, le=1_000_000,
                              max_items=2)
+    # Metres per unit of the calibration's lengths (its translation, or camera.translation):
+    # 0.001 for a calibration in millimetres.
+    unit_m: float = number(1.0, gt=0, le=1000)
     # Which direction of the calibration's world is up (the prior stands figures along
     # +z): [0, 0, 1] for a world like Pose2Sim's; another turns the world so that it is z,
     # and the run's outputs are in that turned world (docs/user-guide.md, "2-D keypoints").
@@ -230,7 +234,8 @@ class PinholeCamera(Camera):
             label = f"camera {found.name} of {self.config.path}"
         else:
             found, label = self._from_config(), "the camera of camera.rotation"
-        self.calibration = level_world(found, self.config.up, label)
+        self.calibration = level_world(in_metres(found, self.config.unit_m, label),
+                                       self.config.up, label)
 
     def _from_config(self) -> Calibration:
         import cv2

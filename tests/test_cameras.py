@@ -283,7 +283,7 @@ def test_the_world_is_turned_so_that_up_is_z_and_the_camera_sees_the_same(up):
     """``camera.up``: the smallest rotation taking ``up`` to +z, a proper rotation (the
     identity for z itself, half a turn for -z); a point turned with it projects where it
     did in the calibration's own world, so only the frame the run works in changes."""
-    from bayesmotion.imaging.world_up import turned_to_z_up, up_rotation
+    from bayesmotion.imaging.world_frame import turned_to_z_up, up_rotation
 
     rotation = up_rotation(up)
     np.testing.assert_allclose(rotation @ rotation.T, np.eye(3), atol=1e-12)
@@ -312,7 +312,7 @@ def test_the_world_is_turned_so_that_up_is_z_and_the_camera_sees_the_same(up):
     ([0.0, float("nan"), 1.0], "must be three numbers"),
 ])
 def test_an_up_that_is_no_direction_is_refused(up, message):
-    from bayesmotion.imaging.world_up import up_rotation
+    from bayesmotion.imaging.world_frame import up_rotation
 
     with pytest.raises(ConfigError, match=f"camera.up.*{message}"):
         up_rotation(up)
@@ -322,20 +322,47 @@ def test_a_camera_whose_world_is_not_z_up_is_told_which_way_is_up(caplog):
     """The default camera is level (0 degrees from the world's z); one whose world is its
     own frame (OpenCV's stereo calibration) looks along z (90 degrees), and is warned with
     its image up in its world, which as camera.up makes it level."""
-    from bayesmotion.imaging.world_up import image_up_angle_deg
+    from bayesmotion.imaging.world_frame import image_up_angle_deg
 
     level = PinholeCamera(PinholeConfig(plugin="pinhole"))
     assert image_up_angle_deg(level.calibration) == pytest.approx(0.0, abs=1e-6)
     own_frame = dict(focal_px=[1500.0, 1500.0], rotation=[0.0, 0.0, 0.0],
                      translation=[0.0, 0.0, 0.0])
-    with caplog.at_level("WARNING", logger="bayesmotion.imaging.world_up"):
+    with caplog.at_level("WARNING", logger="bayesmotion.imaging.world_frame"):
         camera = PinholeCamera(PinholeConfig(plugin="pinhole", **own_frame))
     assert image_up_angle_deg(camera.calibration) == pytest.approx(90.0)
     (record,) = caplog.records
     assert "90 degrees from the image's up" in record.message
     assert "camera.up=[0,-1,0] is this camera's image up" in record.message
     caplog.clear()
-    with caplog.at_level("WARNING", logger="bayesmotion.imaging.world_up"):
+    with caplog.at_level("WARNING", logger="bayesmotion.imaging.world_frame"):
         turned = PinholeCamera(PinholeConfig(plugin="pinhole", **own_frame, up=[0, -1, 0]))
     assert not caplog.records
     assert image_up_angle_deg(turned.calibration) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_calibration_in_millimetres_is_told_about_and_read_with_its_unit(tmp_path, caplog):
+    """anipose measures in its board's unit, often millimetres: such a camera lies
+    kilometres from its world's origin and is warned about; ``camera.unit_m=0.001`` makes
+    it the camera in metres, projecting the same points (in metres) to the same pixels."""
+    import tomllib
+
+    table = tomllib.loads(pose2sim_calibration().read_text())["cam_02"]
+    millimetres = tmp_path / "mm.toml"
+    millimetres.write_text(
+        f'[cam_02]\nname = "cam_02"\nsize = {table["size"]}\nmatrix = {table["matrix"]}\n'
+        f'distortions = {table["distortions"]}\nrotation = {table["rotation"]}\n'
+        f'translation = {[1000.0 * v for v in table["translation"]]}\n')
+    with caplog.at_level("WARNING", logger="bayesmotion.imaging.world_frame"):
+        PinholeCamera(PinholeConfig(plugin="pinhole", path=str(millimetres), name="cam_02"))
+    (record,) = caplog.records
+    far = 1000.0 * np.linalg.norm(_pinhole().calibration.centre)          # 3166 m
+    assert f"is {far:.0f} m from its world's origin" in record.message
+    assert "camera.unit_m=0.001" in record.message
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="bayesmotion.imaging.world_frame"):
+        metres = PinholeCamera(PinholeConfig(plugin="pinhole", path=str(millimetres),
+                                             name="cam_02", unit_m=0.001))
+    assert not caplog.records
+    points = _points(np.random.default_rng(6))
+    np.testing.assert_allclose(metres.project(points), _pinhole().project(points), atol=1e-6)

@@ -9,7 +9,8 @@
 # reprojection error plus the prior's energy. Writes the track in the calibration's world
 # frame (metres) as sequences/NAME.npz, .trc, .bvh and .c3d, with the fitted figure. The
 # world must have z up, or say which way is: camera.up=[x,y,z] (a camera's own frame, as
-# OpenCV's stereo calibration gives: camera.up=[0,-1,0] for a level camera).
+# OpenCV's stereo calibration gives: camera.up=[0,-1,0] for a level camera), and its
+# lengths in metres, or say in what: camera.unit_m=0.001 for millimetres (anipose's often).
 defaults:
   - override /observation: keypoints_2d
   - override /camera: pinhole

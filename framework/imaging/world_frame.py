@@ -1,4 +1,4 @@
-"""Which way is up in a calibration's world.
+"""A calibration's world as the prior needs it: z up, lengths in metres.
 
 The prior stands its figures along +z (the project's vertical) and learns them turned only
 about it, and the floor of the ``floor`` and ``contact`` constraints is the training feet's
@@ -14,6 +14,11 @@ used in that world turned so that ``up`` is +z (``x_turned = Q x_world``, ``Q`` 
 smallest rotation taking ``up`` to z: ``R`` becomes ``R Q^T``), and what the run writes is
 in that turned world. A camera whose image up is far from the world's z is told about, with
 the direction that is its image up in its world, ready to be given as ``camera.up``.
+
+Lengths too: the figure is in metres, and a calibration in millimetres (anipose measures its
+board in the unit of its square size, often mm) puts the camera a thousand times too far.
+``camera.unit_m`` scales the translation; a camera further than :data:`FAR_M` from its
+world's origin is told about.
 """
 
 from __future__ import annotations
@@ -33,6 +38,29 @@ log = logging.getLogger(__name__)
 #: level camera is at 0 degrees, one looking 45 degrees down at 45, a world that is the
 #: camera's own frame at 90.
 UP_WARNING_DEG = 60.0
+
+
+#: A camera further than this (metres) from its world's origin is warned about: a recording
+#: room is metres across, a calibration in millimetres puts its cameras kilometres away.
+FAR_M = 100.0
+
+
+def in_metres(calibration: Calibration, unit_m: float, label: str,
+              key: str = "camera.unit_m") -> Calibration:
+    """``calibration`` with its translation in metres (``unit_m`` metres per unit of the
+    file's lengths), with a warning naming ``key`` when the camera is then further than
+    :data:`FAR_M` from the world's origin (``label`` names the camera)."""
+    unit = float(unit_m)
+    if not (np.isfinite(unit) and unit > 0):
+        raise ConfigError(key, f"must be a positive number of metres, got {unit_m}")
+    scaled = (calibration if unit == 1.0 else
+              dataclasses.replace(calibration, translation=calibration.translation * unit))
+    distance = float(np.linalg.norm(scaled.centre))
+    if distance > FAR_M:
+        log.warning("%s is %.0f m from its world's origin; the figure is in metres, so if "
+                    "the calibration's lengths are in millimetres (anipose's board sizes "
+                    "often are), say so: %s=0.001", label, distance, key)
+    return scaled
 
 
 def up_rotation(up: Sequence[float], key: str = "camera.up") -> np.ndarray:
