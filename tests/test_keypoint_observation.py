@@ -589,3 +589,38 @@ def test_an_up_that_is_no_direction_is_one_line_before_any_data_loads(tmp_path, 
     assert len(lines) == 1 and message in lines[0], done.stderr
     assert " clips, " not in done.stdout + done.stderr                 # no source has loaded
     assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]
+
+
+def test_detections_made_on_a_video_of_another_size_are_told_about(tmp_path, caplog):
+    """Pixels from a copy of the video twice the calibration's size put the figure at the
+    wrong place and scale without any error: the run says that most detections lie outside
+    the calibrated image. None of the eight real tracks of the demo is warned about."""
+    from bayesmotion.keypoints.formats import read_detections
+    from bayesmotion.keypoints.synthetic import write_openpose
+    from bayesmotion.keypoints.tracking import follow_person
+    from bayesmotion.pipeline.keypoint_input import check_image_extent
+
+    tracks = {}
+    with caplog.at_level("WARNING", logger="bayesmotion.pipeline.keypoint_input"):
+        for camera in ("01", "02", "03", "04"):
+            detections = read_detections(pose2sim(f"two_people/cam{camera}"), "openpose",
+                                         "BODY_25B", image_size=(1088, 1920))
+            for person in ("0", "1"):
+                tracks[camera, person] = follow_person(detections, "c", person)
+                check_image_extent(tracks[camera, person].pixels, (1088, 1920), "real")
+    assert not caplog.records
+    track = tracks["02", "1"]                                           # P2, camera 2
+    doubled = np.concatenate([np.nan_to_num(2.0 * track.pixels),
+                              track.confidence[..., None]], axis=-1)
+    folder = write_openpose(tmp_path / "doubled", "cam02", doubled)
+    done = subprocess.run([
+        sys.executable, "-m", "bayesmotion", "experiment=keypoints_file",
+        f"keypoints.path={folder}", "keypoints.layout=BODY_25B", "keypoints.fps=60",
+        f"camera.path={pose2sim('calibration.toml')}", "camera.name=cam_02",
+        "outputs.formats=[npz]", f"hydra.run.dir={tmp_path / 'run'}"],
+        capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    said = done.stdout + done.stderr
+    assert re.search(r"\d+% of the detections lie outside the camera's 1088 x 1920 image "
+                     r"\(they reach \d+ x \d+ px\): were they detected on a video of another "
+                     r"size", said), said[-3000:]

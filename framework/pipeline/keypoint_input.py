@@ -40,6 +40,8 @@ def read_track(options: Any, fps: float, path: str, person: str,
                                  image_size=None if image_size is None else tuple(image_size))
     name = Path(str(path)).stem or "keypoints"
     track = follow_person(detections, name, str(person), point, frame=frame, key=key)
+    if camera is not None and camera.image_size() is not None:
+        check_image_extent(track.pixels, tuple(camera.image_size()), str(path))
     rate = options.fps or track.fps
     if rate is None:
         log.warning("keypoints %s: no frame rate given (keypoints.fps); taken as the "
@@ -59,6 +61,32 @@ def read_track(options: Any, fps: float, path: str, person: str,
              count, fps, track.layout.name)
     return KeypointTrack(track.name, track.layout, pixels, confidence, chosen, float(fps),
                          track.source)
+
+
+#: Detections further outside the image than this share of its size count as outside.
+EXTENT_MARGIN = 0.1
+#: Warned about when more than this share of the detections lie outside the image.
+OUTSIDE_SHARE = 0.05
+
+
+def check_image_extent(pixels: np.ndarray, size: tuple[int, int], path: str) -> None:
+    """Warn when many of the followed detections ``pixels (T, J, 2)`` lie outside the
+    calibrated image ``size`` (width, height): what detections made on a larger copy of the
+    video, or on one turned a quarter, look like; the camera would see the figure at the
+    wrong place and scale without any error. (A smaller copy cannot be told from a person
+    standing in a corner.)"""
+    found = pixels[np.isfinite(pixels).all(axis=-1)]
+    if len(found) == 0:
+        return
+    bounds = np.array(size, dtype=np.float64)
+    outside = ((found < -EXTENT_MARGIN * bounds)
+               | (found > (1 + EXTENT_MARGIN) * bounds)).any(axis=1)
+    if outside.mean() > OUTSIDE_SHARE:
+        extent = found.max(axis=0)
+        log.warning("keypoints %s: %.0f%% of the detections lie outside the camera's %d x %d "
+                    "image (they reach %.0f x %.0f px): were they detected on a video of "
+                    "another size or turned? The pixels must be the calibration's", path,
+                    100 * outside.mean(), size[0], size[1], extent[0], extent[1])
 
 
 def view_tracks(options: Any, fps: float, lengths: dict[str, int], path: str, person: str,
