@@ -112,6 +112,57 @@ def test_each_person_is_followed_as_the_detectors_order_changes(tmp_path, fmt):
         assert track.chosen.tolist() == [_order(t).index(person) for t in range(FRAMES)]
 
 
+@pytest.mark.parametrize("fmt", ["openpose", "coco", "csv"])
+def test_frames_without_detections_keep_their_place_in_time(tmp_path, fmt, caplog):
+    """COCO results and CSV rows list only the images with someone in them, and a tool may
+    write no file for an empty frame: the frames the numbers skip are empty frames, so
+    that the motion keeps its timing (frames 2 and 3 left out here: six frames back)."""
+    kept = [0, 1, 4, 5]
+    if fmt == "openpose":
+        folder = write_openpose(tmp_path / "clip")
+        for t in (2, 3):
+            (folder / f"clip_{t:012d}_keypoints.json").unlink()
+        path = folder
+    elif fmt == "coco":
+        path = tmp_path / "results.json"
+        entries = [e for e in json.loads(write_coco(path).read_text())
+                   if e["image_id"] - 100 in kept]
+        path.write_text(json.dumps(entries))
+    else:
+        path = write_csv(tmp_path / "keypoints.csv")
+        lines = path.read_text().splitlines()
+        path.write_text("\n".join([lines[0]] + [line for line in lines[1:]
+                                                 if int(line.split(",")[0]) in kept]) + "\n")
+    with caplog.at_level("INFO", logger="bayesmotion.keypoints.formats"):
+        detections = read_detections(path, fmt, "BODY_25B")
+    assert detections.n_frames == FRAMES
+    np.testing.assert_array_equal(detections.frame_numbers - detections.frame_numbers[0],
+                                  np.arange(FRAMES))
+    assert any("2 frame(s) between" in r.message and "have no detections" in r.message
+               for r in caplog.records)
+    track = follow_person(detections, "clip", "0")
+    pixels, confidence = _expected(0)
+    np.testing.assert_allclose(track.pixels[kept], pixels[kept], atol=1e-9)
+    assert np.isnan(track.pixels[[2, 3]]).all() and (track.confidence[[2, 3]] == 0).all()
+    assert (track.chosen[[2, 3]] == -1).all()
+
+
+def test_image_ids_far_apart_are_read_in_their_order(tmp_path, caplog):
+    """Ids that are no frame numbers (COCO's own image ids) would make a recording of
+    mostly empty frames: beyond ten times as many frames, they are read in their order,
+    with a warning."""
+    path = tmp_path / "results.json"
+    entries = json.loads(write_coco(path).read_text())
+    for entry in entries:
+        entry["image_id"] = 397133 + 1000 * (entry["image_id"] - 100)
+    path.write_text(json.dumps(entries))
+    with caplog.at_level("WARNING", logger="bayesmotion.keypoints.formats"):
+        detections = read_detections(path, "coco", "BODY_25B")
+    assert detections.n_frames == FRAMES
+    (record,) = caplog.records
+    assert "read as consecutive frames, in their order" in record.message
+
+
 def test_mediapipe_landmarks_become_pixels(tmp_path):
     detections = read_detections(write_mediapipe(tmp_path / "pose.json"), "mediapipe")
     assert detections.layout.name == "MEDIAPIPE_33" and detections.fps == 30

@@ -23,7 +23,8 @@ Four formats, each documented in docs/file-formats.md:
     ``frame,keypoint,x,y,confidence`` and optionally ``person``, one row per keypoint: the
     keypoint by its layout name (``left_knee``) or index, x and y in pixels.
 
-Every reader returns :class:`Detections`; every refusal is one
+Frames the numbers skip are kept as empty frames (:func:`fill_gaps`). Every reader returns
+:class:`Detections`; every refusal is one
 :class:`~bayesmotion.errors.DataError` naming the file and the line (JSON: the line of
 the value, CSV: the row) or the frame's file.
 """
@@ -451,6 +452,39 @@ def check_detections_path(path: Path | str, fmt: str) -> Path:
     return path
 
 
+#: Frames missing between numbered ones are filled in only while the recording grows by at
+#: most this factor: numbers further apart are ids, not frame numbers.
+MAX_GAP_GROWTH = 10
+
+
+def fill_gaps(frames: list[list[np.ndarray]], numbers: np.ndarray, path: Path,
+              max_frames: int) -> tuple[list[list[np.ndarray]], np.ndarray]:
+    """The frames with an empty frame for every number missing between two present ones,
+    so that time runs as the numbers say: COCO results and CSV rows list only the images
+    with detections, and a tool may skip a frame's file. Numbers that are not increasing,
+    or that would grow the recording more than :data:`MAX_GAP_GROWTH`-fold or past
+    ``max_frames``, are ids rather than frame numbers: the frames stay in their order."""
+    numbers = np.asarray(numbers, dtype=np.int64)
+    if len(numbers) < 2:
+        return frames, numbers
+    steps = np.diff(numbers)
+    if (steps == 1).all():
+        return frames, numbers
+    span = int(numbers[-1] - numbers[0]) + 1
+    if (steps <= 0).any() or span > min(max_frames, MAX_GAP_GROWTH * len(frames)):
+        log.warning("%s: the frame numbers run from %d to %d over %d frames; read as "
+                    "consecutive frames, in their order (not frame numbers?)", path,
+                    numbers[0], numbers[-1], len(frames))
+        return frames, numbers
+    filled: list[list[np.ndarray]] = [[] for _ in range(span)]
+    for number, people in zip(numbers, frames):
+        filled[int(number - numbers[0])] = people
+    log.info("%s: %d frame(s) between %d and %d have no detections: kept as empty frames, "
+             "so that time runs as the numbers say", path, span - len(frames), numbers[0],
+             numbers[-1])
+    return filled, np.arange(numbers[0], numbers[-1] + 1, dtype=np.int64)
+
+
 def read_detections(path: Path | str, fmt: str, layout: str | None = None, *,
                     max_frames: int = 100_000,
                     image_size: tuple[int, int] | None = None) -> Detections:
@@ -461,6 +495,7 @@ def read_detections(path: Path | str, fmt: str, layout: str | None = None, *,
         chosen = None if layout is None else layout_named(layout)
         frames, numbers, fps, found = read_csv(input_files.regular_file(path), max_frames,
                                                chosen)
+        frames, numbers = fill_gaps(frames, numbers, path, max_frames)
         points = _stack(frames, path)
         return Detections(points, numbers, fps, str(path), found)
     if fmt == "openpose":
@@ -470,6 +505,7 @@ def read_detections(path: Path | str, fmt: str, layout: str | None = None, *,
     else:
         frames, numbers, fps = read_mediapipe(input_files.regular_file(path), max_frames,
                                               image_size)
+    frames, numbers = fill_gaps(frames, numbers, path, max_frames)
     points = _stack(frames, path)
     if not any(frames):
         raise DataError(path, "no frame holds a detected person")
