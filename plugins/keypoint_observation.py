@@ -109,6 +109,11 @@ class KeypointsObservation(Observation):
         if not self.config.path:
             return
         check_person_options(self.config.person, self.config.person_point, key)
+        if self.config.person == "all":
+            raise ConfigError(f"{key}.person", "a further view follows one person: the views "
+                                               "of one person are fused, so choose which "
+                                               "(keypoints.person=all lifts every person "
+                                               "from one view)")
         if not Path(self.config.path).exists():
             raise ConfigError(f"{key}.path", f"{self.config.path}: no such file or folder")
 

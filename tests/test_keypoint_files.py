@@ -191,7 +191,9 @@ def test_the_largest_person_is_the_default_choice(tmp_path):
 
 
 @pytest.mark.parametrize("person, message", [
-    ("-1", "must be largest, nearest or a person's index on that frame (0, 1, ...), got '-1'"),
+    ("-1", "must be largest, nearest, all or a person's index on that frame (0, 1, ...), "
+           "got '-1'"),
+    ("all", "all lifts every person of the experiment's own detections"),
     ("tallest", "got 'tallest'"),
     ("2", "person 2 chosen, the first frame with people has 2"),
 ])

@@ -433,8 +433,8 @@ def test_a_preset_names_the_values_it_needs(tmp_path):
 
 @pytest.mark.parametrize("override, message", [
     ("keypoints.path={missing}", "missing: no such file or folder"),
-    ("keypoints.person=-1", "config key 'keypoints.person': must be largest, nearest or a "
-                            "person's index on that frame (0, 1, ...), got '-1'"),
+    ("keypoints.person=-1", "config key 'keypoints.person': must be largest, nearest, all or "
+                            "a person's index on that frame (0, 1, ...), got '-1'"),
     ("keypoints.layout=BODY_99", "config key 'keypoints.layout': unknown layout 'BODY_99'"),
     ("keypoints.format=xyz", "config key 'keypoints.format': unknown format 'xyz'"),
     ("keypoints.person=nearest", "config key 'keypoints.person_point': person=nearest needs "
@@ -489,8 +489,10 @@ def test_a_further_views_refusal_names_that_views_key(tmp_path, choice, message)
 
 
 @pytest.mark.parametrize("choice, message", [
-    ("person=tallest", "config key 'observations.cam03.person': must be largest, nearest or "
-                       "a person's index"),
+    ("person=tallest", "config key 'observations.cam03.person': must be largest, nearest, "
+                       "all or a person's index"),
+    ("person=all", "config key 'observations.cam03.person': a further view follows one "
+                   "person"),
     ("person=nearest", "config key 'observations.cam03.person_point': person=nearest needs "
                        "the pixel"),
     ("path={missing}", "config key 'observations.cam03.path': {missing}: no such file or "
@@ -624,3 +626,26 @@ def test_detections_made_on_a_video_of_another_size_are_told_about(tmp_path, cap
     assert re.search(r"\d+% of the detections lie outside the camera's 1088 x 1920 image "
                      r"\(they reach \d+ x \d+ px\): were they detected on a video of another "
                      r"size", said), said[-3000:]
+
+
+def test_every_person_is_lifted_as_if_alone(tmp_path):
+    """``keypoints.person=all``: each person on the first frame is a test sequence of its
+    own (``NAME_personI``, I their index there), followed, lifted and written as one
+    chosen alone would be: camera 2 of the demo holds three (the two people and a narrow,
+    faint third detection), and the second's track is the ``person=1`` run's."""
+    common = ["experiment=keypoints_file", f"keypoints.path={pose2sim('two_people/cam02')}",
+              "keypoints.layout=BODY_25B", "keypoints.fps=60",
+              f"camera.path={pose2sim('calibration.toml')}", "camera.name=cam_02",
+              "outputs.formats=[npz]", "outputs.figure_fit=false"]
+    every = _run(tmp_path / "all", *common, "keypoints.person=all")
+    names = ["cam02_person0", "cam02_person1", "cam02_person2"]
+    assert sorted(every["sequences"]) == names
+    folder = Path(every["_dir"]) / "sequences"
+    assert sorted(p.name for p in folder.iterdir()) == [f"{n}.npz" for n in names]
+    alone = _run(tmp_path / "one", *common, "keypoints.person=1")
+    np.testing.assert_allclose(np.load(folder / "cam02_person1.npz")["markers"],
+                               np.load(Path(alone["_dir"]) / "sequences" / "cam02.npz")
+                               ["markers"], atol=1e-4)                 # 0.1 mm; 3e-6 found
+    assert (every["sequences"]["cam02_person1"]["reprojection"]["median_px"]
+            == pytest.approx(alone["sequences"]["cam02"]["reprojection"]["median_px"],
+                             abs=0.01))

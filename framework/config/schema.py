@@ -162,7 +162,8 @@ class KeypointsConfig:
     # from the count where that is unambiguous (18, 17, 33).
     layout: Optional[str] = None
     # Which detected person to lift: largest (the largest on person_frame), nearest (the
-    # one nearest person_point there), or an index into that frame's people; then followed
+    # one nearest person_point there), an index into that frame's people, or all (every
+    # person there, each its own test sequence NAME_personI); then followed
     # frame to frame, forwards and backwards, by the nearest detection.
     person: str = "largest"
     person_point: Optional[list[float]] = number(None, ge=-1e6, le=1e6, max_items=2)

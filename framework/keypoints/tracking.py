@@ -68,10 +68,10 @@ def checked_person(person: str, key: str = "keypoints") -> str:
     """``person`` if it is a choice of person at all (``largest``, ``nearest`` or an index
     into a frame's people), refused naming ``key``'s ``person`` otherwise: checked before
     any file is read, as well as when the person is chosen."""
-    if person in ("largest", "nearest") or person.isdigit():
+    if person in ("largest", "nearest", "all") or person.isdigit():
         return person
-    raise ConfigError(f"{key}.person", f"must be largest, nearest or a person's index on "
-                                       f"that frame (0, 1, ...), got '{person}'")
+    raise ConfigError(f"{key}.person", f"must be largest, nearest, all or a person's index "
+                                       f"on that frame (0, 1, ...), got '{person}'")
 
 
 def check_person_options(person: str, point: list[float] | None,
@@ -102,7 +102,10 @@ def first_choice(people: np.ndarray, person: str, point: list[float] | None,
         _check_point(point, key)
         return min(present, key=lambda p: float(np.hypot(*(_centre(people[p])
                                                             - np.asarray(point)))))
-    index = int(checked_person(person, key))
+    if checked_person(person, key) == "all":
+        raise ConfigError(f"{key}.person", "all lifts every person of the experiment's own "
+                                           "detections (keypoints.person); here choose one")
+    index = int(person)
     if index >= len(present):
         raise ConfigError(f"{key}.person", f"person {index} chosen, the first frame with "
                                            f"people has {len(present)}")

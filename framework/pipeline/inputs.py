@@ -20,7 +20,7 @@ from bayesmotion.data.clip import Clip
 from bayesmotion.data.input_files import load_npz
 from bayesmotion.errors import ConfigError, DataError
 from bayesmotion.interfaces import ObservationBatch, Source
-from bayesmotion.pipeline.keypoint_input import keypoint_clip, synthetic_tracks
+from bayesmotion.pipeline.keypoint_input import keypoint_clips, synthetic_tracks
 from bayesmotion.pipeline.state import SelectedPlugin
 from bayesmotion.pipeline.video_input import video_clip
 from bayesmotion.plugin_manager import PluginRegistry
@@ -111,13 +111,16 @@ def load_inputs(cfg: ExperimentConfig, plugins: dict[str, SelectedPlugin],
             raise ConfigError("keypoints.path", "the detections are the test sequence: "
                                                 "leave out test_source and video.path")
         reference = next(iter(train_pool.values()))
-        clip, track = keypoint_clip(cfg.keypoints, float(cfg.fps), reference.marker_names,
-                                    reference.sticks, camera)
-        if clip.name in train_pool:
-            raise ConfigError("keypoints.path", f"the detections are called '{clip.name}', "
-                                                f"as a training clip; rename the file")
-        test_pool, tracks = {clip.name: clip}, {clip.name: track}
-        folds = [Fold(tuple(train_pool), (clip.name,))]
+        people = keypoint_clips(cfg.keypoints, float(cfg.fps), reference.marker_names,
+                                reference.sticks, camera)
+        for clip, _ in people:
+            if clip.name in train_pool:
+                raise ConfigError("keypoints.path", f"the detections are called "
+                                                    f"'{clip.name}', as a training clip; "
+                                                    f"rename the file")
+        test_pool = {clip.name: clip for clip, _ in people}
+        tracks = {clip.name: track for clip, track in people}
+        folds = [Fold(tuple(train_pool), tuple(test_pool))]
     return Inputs(train_pool, test_pool, folds, video_frames, bool(cfg.markers.normalize_bones),
                   tracks)
 

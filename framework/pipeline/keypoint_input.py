@@ -1,10 +1,11 @@
 """A user's 2-D keypoint detections as the run's test sequence (``keypoints.path``).
 
 The detections are read in their format (:mod:`bayesmotion.keypoints.formats`), one person
-is chosen and followed through every frame (:mod:`bayesmotion.keypoints.tracking`), and the
-track is resampled to the experiment's rate (the nearest detected frame in time, as a
-video's frames are): it becomes a test sequence without truth, whose markers are all
-unknown, and the track reaches the observation through its context.
+(or, ``keypoints.person=all``, each) is chosen and followed through every frame
+(:mod:`bayesmotion.keypoints.tracking`), and the track is resampled to the experiment's
+rate (the nearest detected frame in time, as a video's frames are): it becomes a test
+sequence without truth, whose markers are all unknown, and the track reaches the
+observation through its context.
 """
 
 from __future__ import annotations
@@ -32,14 +33,43 @@ def read_track(options: Any, fps: float, path: str, person: str,
     person followed, resampled to the experiment's ``fps`` (the nearest detected frame in
     time); ``n_frames`` cuts or pads (frames without detections) to a given length.
     ``key``: where the path and person options sit in the config, for the errors."""
+    detections = _read(options, path, camera)
+    name = Path(str(path)).stem or "keypoints"
+    track = follow_person(detections, name, str(person), point, frame=frame, key=key)
+    return _resampled(track, options, fps, path, camera, n_frames)
+
+
+def read_every_track(options: Any, fps: float, path: str, camera: Any = None,
+                     frame: int | None = None, key: str = "keypoints"
+                     ) -> list[KeypointTrack]:
+    """``keypoints.person=all``: every person on the frame the people are chosen on
+    (``frame``, else the first with anyone), each followed as one person is and named
+    ``NAME_personI`` (I their index on that frame), resampled as :func:`read_track`'s."""
+    detections = _read(options, path, camera)
+    name = Path(str(path)).stem or "keypoints"
+    points = detections.points
+    start = frame if frame is not None else next(
+        (t for t in range(len(points)) if np.isfinite(points[t, :, :, 0]).any()), 0)
+    count = (int(np.isfinite(points[start, :, :, 0]).any(axis=1).sum())
+             if 0 <= start < len(points) else 0)
+    tracks = [follow_person(detections, f"{name}_person{index}", str(index), None,
+                            frame=frame, key=key) for index in range(max(count, 1))]
+    return [_resampled(track, options, fps, path, camera, None) for track in tracks]
+
+
+def _read(options: Any, path: str, camera: Any):
     image_size = options.image_size
     if image_size is None and camera is not None:
         image_size = camera.image_size()
-    detections = read_detections(path, str(options.format), options.layout,
-                                 max_frames=int(options.max_frames),
-                                 image_size=None if image_size is None else tuple(image_size))
-    name = Path(str(path)).stem or "keypoints"
-    track = follow_person(detections, name, str(person), point, frame=frame, key=key)
+    return read_detections(path, str(options.format), options.layout,
+                           max_frames=int(options.max_frames),
+                           image_size=None if image_size is None else tuple(image_size))
+
+
+def _resampled(track: KeypointTrack, options: Any, fps: float, path: str, camera: Any,
+               n_frames: int | None) -> KeypointTrack:
+    """``track`` at the experiment's ``fps`` (the nearest detected frame in time), checked
+    against the camera's image; ``n_frames`` cuts or pads to a given length."""
     if camera is not None and camera.image_size() is not None:
         check_image_extent(track.pixels, tuple(camera.image_size()), str(path))
     rate = options.fps or track.fps
@@ -56,8 +86,8 @@ def read_track(options: Any, fps: float, path: str, person: str,
     chosen = np.where(beyond, -1, track.chosen[picks])
     pixels[beyond], confidence[beyond] = np.nan, 0.0
     found = int((track.chosen >= 0).sum())
-    log.info("keypoints %s: %d frames at %g fps (person found on %d), %d at the "
-             "experiment's %g fps; layout %s", path, track.n_frames, rate, found,
+    log.info("keypoints %s: %d frames at %g fps (%s found on %d), %d at the "
+             "experiment's %g fps; layout %s", path, track.n_frames, rate, track.name, found,
              count, fps, track.layout.name)
     return KeypointTrack(track.name, track.layout, pixels, confidence, chosen, float(fps),
                          track.source)
@@ -119,18 +149,24 @@ def camera_named(selected: Any, name: str | None, key: str = "camera.name") -> A
         raise ConfigError(key, error.reason) from None
 
 
-def keypoint_clip(options: Any, fps: float, marker_names: tuple[str, ...],
-                  sticks: tuple[tuple[int, int], ...], camera: Any = None
-                  ) -> tuple[Clip, KeypointTrack]:
-    """The detections at ``options.path`` (the ``keypoints`` config) as a clip without
-    truth and the chosen person's track, both at the experiment's ``fps``."""
-    resampled = read_track(options, fps, str(options.path), str(options.person),
-                           options.person_point, camera, frame=options.person_frame)
-    name, count = resampled.name, resampled.n_frames
-    markers = np.full((count, len(marker_names), 3), np.nan)
-    clip = Clip(name, markers, float(fps), tuple(marker_names), tuple(sticks),
-                str(options.path), {"detections": str(options.path)})
-    return clip, resampled
+def keypoint_clips(options: Any, fps: float, marker_names: tuple[str, ...],
+                   sticks: tuple[tuple[int, int], ...], camera: Any = None
+                   ) -> list[tuple[Clip, KeypointTrack]]:
+    """The detections at ``options.path`` (the ``keypoints`` config) as clips without truth
+    and the chosen person's track (every person's, ``person=all``), at the experiment's
+    ``fps``: one test sequence per person."""
+    if str(options.person) == "all":
+        tracks = read_every_track(options, fps, str(options.path), camera,
+                                  frame=options.person_frame)
+    else:
+        tracks = [read_track(options, fps, str(options.path), str(options.person),
+                             options.person_point, camera, frame=options.person_frame)]
+    out = []
+    for track in tracks:
+        markers = np.full((track.n_frames, len(marker_names), 3), np.nan)
+        out.append((Clip(track.name, markers, float(fps), tuple(marker_names), tuple(sticks),
+                         str(options.path), {"detections": str(options.path)}), track))
+    return out
 
 
 def synthetic_tracks(test_pool: dict[str, Clip], options: Any, camera: Any,
