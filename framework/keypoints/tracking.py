@@ -65,9 +65,9 @@ def _present(people: np.ndarray) -> list[int]:
 
 
 def checked_person(person: str, key: str = "keypoints") -> str:
-    """``person`` if it is a choice of person at all (``largest``, ``nearest`` or an index
-    into a frame's people), refused naming ``key``'s ``person`` otherwise: checked before
-    any file is read, as well as when the person is chosen."""
+    """``person`` if it is a choice of person at all (``largest``, ``nearest``, ``all`` or
+    an index into a frame's people), refused naming ``key``'s ``person`` otherwise: checked
+    before any file is read, as well as when the person is chosen."""
     if person in ("largest", "nearest", "all") or person.isdigit():
         return person
     raise ConfigError(f"{key}.person", f"must be largest, nearest, all or a person's index "
