@@ -626,6 +626,12 @@ def test_detections_made_on_a_video_of_another_size_are_told_about(tmp_path, cap
     assert re.search(r"\d+% of the detections lie outside the camera's 1088 x 1920 image "
                      r"\(they reach \d+ x \d+ px\): were they detected on a video of another "
                      r"size", said), said[-3000:]
+    # OpenPose's --keypoint_scale 3 writes coordinates normalised to [0, 1].
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="bayesmotion.pipeline.keypoint_input"):
+        check_image_extent(track.pixels / np.array([1088.0, 1920.0]), (1088, 1920), "scaled")
+    (record,) = caplog.records
+    assert "every coordinate lies within [-1, 1], as normalised ones do" in record.message
 
 
 def test_every_person_is_lifted_as_if_alone(tmp_path):

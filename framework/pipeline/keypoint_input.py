@@ -102,11 +102,19 @@ OUTSIDE_SHARE = 0.05
 def check_image_extent(pixels: np.ndarray, size: tuple[int, int], path: str) -> None:
     """Warn when many of the followed detections ``pixels (T, J, 2)`` lie outside the
     calibrated image ``size`` (width, height): what detections made on a larger copy of the
-    video, or on one turned a quarter, look like; the camera would see the figure at the
-    wrong place and scale without any error. (A smaller copy cannot be told from a person
-    standing in a corner.)"""
+    video, or on one turned a quarter, look like; or when they are coordinates normalised
+    to the image rather than pixels. The camera would see the figure at the wrong place and
+    scale without any error. (A smaller copy cannot be told from a person standing in a
+    corner.)"""
     found = pixels[np.isfinite(pixels).all(axis=-1)]
     if len(found) == 0:
+        return
+    if np.abs(found).max() <= 1.0:
+        # No person spans two pixels: these are coordinates normalised to the image.
+        log.warning("keypoints %s: every coordinate lies within [-1, 1], as normalised ones "
+                    "do (OpenPose's --keypoint_scale 3 or 4 writes them so); the pixels of "
+                    "the camera's %d x %d image are needed (OpenPose's default, "
+                    "--keypoint_scale 0)", path, size[0], size[1])
         return
     bounds = np.array(size, dtype=np.float64)
     outside = ((found < -EXTENT_MARGIN * bounds)
