@@ -115,3 +115,35 @@ def test_data_convert_bvh_to_c3d_and_back(tmp_path):
     done = data_cli("info", str(out))
     assert done.returncode == 0, done.stderr
     assert "frames:    276 at 30 fps" in done.stdout and "units:     mm" in done.stdout
+
+
+def test_data_info_describes_a_calibration_as_a_run_takes_it(tmp_path):
+    """Each camera's image, focal length, distance from the world's origin and image-up
+    angle; a world in a camera's own frame gets its camera.up, one in millimetres its
+    camera.unit_m, Pose2Sim's (z up, metres) neither; a damaged one is one line."""
+    import tomllib
+
+    calibration = SHARED_DATA / "pose2sim" / "calibration.toml"
+    done = data_cli("info", str(calibration))
+    assert done.returncode == 0, done.stderr
+    assert "cameras:   4" in done.stdout
+    assert ("cam_02: 1088 x 1920 px, focal 1674 px, 3.17 m from the world's origin, its "
+            "image up 18 degrees from the world's z") in done.stdout
+    assert "camera.up" not in done.stdout and "camera.unit_m" not in done.stdout
+    table = tomllib.loads(calibration.read_text())["cam_02"]
+    for name, rotation, translation, advice in (
+            ("own.toml", [0.0, 0.0, 0.0], [0.0, 0.0, 0.0],
+             "the world does not look z-up: camera.up=[0,-1,0] is this camera's image up"),
+            ("mm.toml", table["rotation"], [1000.0 * v for v in table["translation"]],
+             "lengths that far look like millimetres: camera.unit_m=0.001")):
+        path = tmp_path / name
+        path.write_text(f'[cam_02]\nname = "cam_02"\nsize = {table["size"]}\n'
+                        f'matrix = {table["matrix"]}\ndistortions = {table["distortions"]}\n'
+                        f'rotation = {rotation}\ntranslation = {translation}\n')
+        done = data_cli("info", str(path))
+        assert done.returncode == 0 and advice in done.stdout, done.stdout + done.stderr
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[cam_02]\nmatrix = [1, 2\n")
+    done = data_cli("info", str(broken))
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert "broken.toml" in done.stderr

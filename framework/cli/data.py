@@ -3,6 +3,9 @@
     bayesmotion-data info FILE
     bayesmotion-data convert IN OUT [--fps FPS] [--markers SET]
 
+``info`` also describes a calibration file (``camera.path``: .toml, .yml, .yaml, .xml): each
+camera, and whether its world looks z-up and in metres, as a run will want it.
+
 The input format is chosen by extension among the installed source plugins that read
 single files (``bayesmotion plugins`` lists them: .bvh, .amc, .c3d, DeepMimic .txt, ...);
 the output format by OUT's extension: ``.npz`` (one ``markers (T, M, 3)`` array in metres,
@@ -88,6 +91,40 @@ def describe(clip: Clip, registry: PluginRegistry) -> str:
     return "\n".join(lines)
 
 
+#: What ``info`` reads as a calibration (the formats of ``camera.path``), not a motion file.
+CALIBRATION_SUFFIXES = (".toml", ".yml", ".yaml", ".xml")
+
+
+def describe_calibration(path: Path) -> str:
+    """Each camera of a calibration file as a run will take it: its image, focal length,
+    distance from its world's origin and how far its image up is from the world's z, with
+    the ``camera.up`` or ``camera.unit_m`` to give where the world does not look z-up or
+    in metres (:mod:`bayesmotion.imaging.world_frame`)."""
+    from bayesmotion.imaging.calibration import read_calibration
+    from bayesmotion.imaging.world_frame import (
+        FAR_M,
+        UP_WARNING_DEG,
+        image_up_angle_deg,
+        image_up_in_world,
+    )
+
+    cameras = list({id(c): c for c in read_calibration(path).values()}.values())
+    lines = [f"file:      {path}", f"cameras:   {len(cameras)}"]
+    for camera in cameras:
+        size = "unknown size" if camera.size is None else f"{camera.size[0]} x {camera.size[1]} px"
+        distance, angle = float(np.linalg.norm(camera.centre)), image_up_angle_deg(camera)
+        lines.append(f"{camera.name}: {size}, focal {camera.matrix[0, 0]:.0f} px, "
+                     f"{distance:.2f} m from the world's origin, its image up "
+                     f"{angle:.0f} degrees from the world's z")
+        if angle > UP_WARNING_DEG:
+            up = ",".join(f"{round(float(v), 3) + 0.0:g}" for v in image_up_in_world(camera))
+            lines.append(f"  the world does not look z-up: camera.up=[{up}] is this "
+                         f"camera's image up in it")
+        if distance > FAR_M:
+            lines.append("  lengths that far look like millimetres: camera.unit_m=0.001")
+    return "\n".join(lines)
+
+
 def write_clip(clip: Clip, path: Path, registry: PluginRegistry | None = None) -> Path:
     """Write ``clip`` with the installed exporter of ``path``'s extension."""
     from bayesmotion.outputs.track_export import write_markers
@@ -100,7 +137,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = console.OneLineParser(prog="bayesmotion-data",
                                    description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
-    info = commands.add_parser("info", help="frames, rate, points, duration and units of a file")
+    info = commands.add_parser("info", help="frames, rate, points, duration and units of a "
+                                            "motion file; the cameras of a calibration file")
     info.add_argument("file", type=Path)
     convert = commands.add_parser("convert", help="a motion file to marker positions "
                                                   "(.npz, .csv or .c3d)")
@@ -125,7 +163,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with terminate_on_sigterm():
             registry = discover()
-            if args.command == "info":
+            if args.command == "info" and args.file.suffix.lower() in CALIBRATION_SUFFIXES:
+                text = describe_calibration(args.file)
+                print(printable(text, keep_newlines=True))
+            elif args.command == "info":
                 text = describe(read_clip(args.file, None, None, registry), registry)
                 print(printable(text, keep_newlines=True))
             else:
