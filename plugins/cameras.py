@@ -53,6 +53,23 @@ def azimuth_rotation(azimuth_deg: float) -> np.ndarray:
     return np.stack([right, -up, depth])
 
 
+def world_up_option() -> Any:
+    """The ``up`` option of a camera read from a calibration: which direction of its world
+    is up (the prior stands figures along +z). [0, 0, 1] for a world like Pose2Sim's;
+    another turns the world so that it is z, and the run's outputs are in that turned world
+    (:mod:`bayesmotion.imaging.world_frame`; docs/user-guide.md, "2-D keypoints")."""
+    return number(default_factory=lambda: [0.0, 0.0, 1.0], ge=-1e6, le=1e6, max_items=3)
+
+
+def level_calibration(path: str, name: str | None, up: list[float],
+                      unit_m: float = 1.0) -> Calibration:
+    """The camera ``name`` of the calibration file ``path`` in metres (``unit_m``) and in
+    its world turned so that ``up`` is z, warned about where either looks wrong."""
+    found = calibrated_camera(path, name)
+    label = f"camera {found.name} of {path}"
+    return level_world(in_metres(found, unit_m, label), up, label)
+
+
 @dataclass
 class OrthographicCameraConfig(PluginConfig):
     # Looking along +y at 0 degrees, along -x at 90 (as the orthographic observation).
@@ -128,11 +145,8 @@ class WeakPerspectiveConfig(PluginConfig):
     # The scale; null estimates it from the detections against the training figures'
     # limb lengths (no limb's image is longer than the limb times the scale).
     pixels_per_metre: Optional[float] = number(None, gt=0, le=1e6)
-    # Which direction of the calibration's world is up (the prior stands figures along
-    # +z): [0, 0, 1] for a world like Pose2Sim's; another turns the world so that it is z,
-    # and the run's outputs are in that turned world (docs/user-guide.md, "2-D keypoints").
-    up: list[float] = number(default_factory=lambda: [0.0, 0.0, 1.0], ge=-1e6, le=1e6,
-                             max_items=3)
+    # Which direction of the calibration's world is up (world_up_option).
+    up: list[float] = world_up_option()
 
 
 class WeakPerspectiveCamera(AffineCamera):
@@ -150,9 +164,8 @@ class WeakPerspectiveCamera(AffineCamera):
         super().__init__(config)
         self._calibration: Calibration | None = None
         if self.config.path:
-            found = calibrated_camera(self.config.path, self.config.name)
-            self._calibration = level_world(found, self.config.up,
-                                            f"camera {found.name} of {self.config.path}")
+            self._calibration = level_calibration(self.config.path, self.config.name,
+                                                  self.config.up)
 
     def _rows(self) -> np.ndarray:
         if self._calibration is not None:
@@ -213,11 +226,8 @@ class PinholeConfig(PluginConfig):
     # Metres per unit of the calibration's lengths (its translation, or camera.translation):
     # 0.001 for a calibration in millimetres.
     unit_m: float = number(1.0, gt=0, le=1000)
-    # Which direction of the calibration's world is up (the prior stands figures along
-    # +z): [0, 0, 1] for a world like Pose2Sim's; another turns the world so that it is z,
-    # and the run's outputs are in that turned world (docs/user-guide.md, "2-D keypoints").
-    up: list[float] = number(default_factory=lambda: [0.0, 0.0, 1.0], ge=-1e6, le=1e6,
-                             max_items=3)
+    # Which direction of the calibration's world is up (world_up_option).
+    up: list[float] = world_up_option()
 
 
 class PinholeCamera(Camera):
@@ -230,12 +240,12 @@ class PinholeCamera(Camera):
     def __init__(self, config=None) -> None:
         super().__init__(config)
         if self.config.path:
-            found = calibrated_camera(self.config.path, self.config.name)
-            label = f"camera {found.name} of {self.config.path}"
+            self.calibration = level_calibration(self.config.path, self.config.name,
+                                                 self.config.up, self.config.unit_m)
         else:
-            found, label = self._from_config(), "the camera of camera.rotation"
-        self.calibration = level_world(in_metres(found, self.config.unit_m, label),
-                                       self.config.up, label)
+            label = "the camera of camera.rotation"
+            self.calibration = level_world(in_metres(self._from_config(), self.config.unit_m,
+                                                     label), self.config.up, label)
 
     def _from_config(self) -> Calibration:
         import cv2

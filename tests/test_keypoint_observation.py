@@ -34,7 +34,7 @@ from bayesmotion.plugins.marker_sets import COMMON_MARKERS, COMMON_STICKS
 from bayesmotion.plugins.pca_gaussian import PcaGaussianConfig, PcaGaussianPrior
 from bayesmotion.segments.cutting import SegmentLayout
 
-from conftest import SHARED_DATA, require
+from conftest import SHARED_DATA, require, run_cli
 
 LAYOUT = SegmentLayout(4, COMMON_MARKERS)
 
@@ -431,6 +431,31 @@ def test_a_preset_names_the_values_it_needs(tmp_path):
     assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]
 
 
+def _refused_in_one_line(args: list[str], run_dir: Path, message: str, *,
+                         before_loading: bool) -> None:
+    """The run exits 2 with one line holding ``message``, and its folder holds the
+    failure's record alone; ``before_loading``: refused before any source was read (no
+    source's log line)."""
+    done = run_cli(args, run_dir)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], done.stderr
+    if before_loading:
+        assert " clips, " not in done.stdout + done.stderr             # no source has loaded
+    assert [p.name for p in run_dir.iterdir()] == ["failure.json"]
+
+
+def _with_a_further_view(option: str) -> list[str]:
+    """Pose2Sim's camera 2 (P2) fused with camera 3 as ``observations.cam03``, whose
+    ``option`` (``person=9``) is the one under test."""
+    root, key = pose2sim("two_people"), "observations.cam03"
+    return ["experiment=keypoints_file", f"keypoints.path={root / 'cam02'}",
+            "keypoints.layout=BODY_25B", "keypoints.person=1",
+            f"camera.path={pose2sim('calibration.toml')}", "camera.name=cam_02",
+            f"+observation@{key}=keypoints_2d", f"{key}.path={root / 'cam03'}",
+            f"{key}.camera_name=cam_03", f"{key}.{option}"]
+
+
 @pytest.mark.parametrize("override, message", [
     ("keypoints.path={missing}", "missing: no such file or folder"),
     ("keypoints.person=-1", "config key 'keypoints.person': must be largest, nearest, all or "
@@ -446,25 +471,16 @@ def test_a_slip_in_the_detections_options_is_refused_before_any_data_loads(
     source's line, and the folder the failure's record alone."""
     folder = SHARED_DATA / "pose2sim"
     require(folder.is_dir(), f"the Pose2Sim test data is not here: {folder}")
-    done = subprocess.run([sys.executable, "-m", "bayesmotion", "experiment=keypoints_file",
-                           f"keypoints.path={folder / 'two_people' / 'cam02'}",
-                           "keypoints.layout=BODY_25B",
-                           f"camera.path={folder / 'calibration.toml'}", "camera.name=cam_02",
-                           override.format(missing=tmp_path / "missing"),
-                           f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True,
-                          text=True, timeout=300)
-    assert done.returncode == 2, done.stderr
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], done.stderr
-    assert " clips, " not in done.stdout + done.stderr                 # no source has loaded
-    assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]
+    _refused_in_one_line([
+        "experiment=keypoints_file", f"keypoints.path={folder / 'two_people' / 'cam02'}",
+        "keypoints.layout=BODY_25B", f"camera.path={folder / 'calibration.toml'}",
+        "camera.name=cam_02", override.format(missing=tmp_path / "missing")],
+        tmp_path / "run", message, before_loading=True)
 
 
 @pytest.mark.parametrize("choice, message", [
     ("person=9", "config key 'observations.cam03.person': person 9 chosen, the first frame "
                  "with people has"),
-    ("person=nearest", "config key 'observations.cam03.person_point': person=nearest needs "
-                       "the pixel"),
     ("person_frame=5000", "config key 'observations.cam03.person_frame': "),
     ("camera_name=cam_99", "config key 'observations.cam03.camera_name': no camera 'cam_99' "
                            "in "),
@@ -472,20 +488,10 @@ def test_a_slip_in_the_detections_options_is_refused_before_any_data_loads(
 def test_a_further_views_refusal_names_that_views_key(tmp_path, choice, message):
     """A second view's person and camera are its own (``observations.NAME.person``,
     ``.camera_name``), and so is the key its refusal names, not the first view's
-    ``keypoints.person`` or ``camera.name``."""
-    root = pose2sim("two_people")
-    key = "observations.cam03"
-    done = subprocess.run([
-        sys.executable, "-m", "bayesmotion", "experiment=keypoints_file",
-        f"keypoints.path={root / 'cam02'}", "keypoints.layout=BODY_25B", "keypoints.person=1",
-        f"camera.path={pose2sim('calibration.toml')}", "camera.name=cam_02",
-        f"+observation@{key}=keypoints_2d", f"{key}.path={root / 'cam03'}",
-        f"{key}.camera_name=cam_03", f"{key}.{choice}", "analysis.figures=false",
-        f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True, text=True, timeout=300)
-    assert done.returncode == 2, done.stderr
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], done.stderr
-    assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]
+    ``keypoints.person`` or ``camera.name``: what needs the files, judged when the view is
+    read (``person=nearest`` without its pixel is judged at once: the test below)."""
+    _refused_in_one_line([*_with_a_further_view(choice), "analysis.figures=false"],
+                         tmp_path / "run", message, before_loading=False)
 
 
 @pytest.mark.parametrize("choice, message", [
@@ -503,20 +509,10 @@ def test_a_further_views_slip_is_refused_before_any_data_loads(tmp_path, choice,
     the training clips are read (``Observation.check_options``), as the experiment's
     ``keypoints.*`` are: one line under the view's key, no source's log line, the record
     alone."""
-    root = pose2sim("two_people")
-    key, missing = "observations.cam03", tmp_path / "missing"
-    done = subprocess.run([
-        sys.executable, "-m", "bayesmotion", "experiment=keypoints_file",
-        f"keypoints.path={root / 'cam02'}", "keypoints.layout=BODY_25B", "keypoints.person=1",
-        f"camera.path={pose2sim('calibration.toml')}", "camera.name=cam_02",
-        f"+observation@{key}=keypoints_2d", f"{key}.path={root / 'cam03'}",
-        f"{key}.camera_name=cam_03", f"{key}.{choice.format(missing=missing)}",
-        f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True, text=True, timeout=300)
-    assert done.returncode == 2, done.stderr
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and message.format(missing=missing) in lines[0], done.stderr
-    assert " clips, " not in done.stdout + done.stderr                 # no source has loaded
-    assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]
+    missing = tmp_path / "missing"
+    _refused_in_one_line(_with_a_further_view(choice.format(missing=missing)),
+                         tmp_path / "run", message.format(missing=missing),
+                         before_loading=True)
 
 
 def test_a_calibration_whose_world_is_a_cameras_own_frame_is_lifted_once_up_is_said(
@@ -583,14 +579,8 @@ def test_a_calibration_whose_world_is_a_cameras_own_frame_is_lifted_once_up_is_s
     ("[0,1]", "config key 'camera.up': must be three numbers, the world's up direction"),
 ])
 def test_an_up_that_is_no_direction_is_one_line_before_any_data_loads(tmp_path, up, message):
-    done = subprocess.run([sys.executable, "-m", "bayesmotion", "experiment=keypoints",
-                           f"camera.up={up}", f"hydra.run.dir={tmp_path / 'run'}"],
-                          capture_output=True, text=True, timeout=300)
-    assert done.returncode == 2, done.stderr
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], done.stderr
-    assert " clips, " not in done.stdout + done.stderr                 # no source has loaded
-    assert [p.name for p in (tmp_path / "run").iterdir()] == ["failure.json"]
+    _refused_in_one_line(["experiment=keypoints", f"camera.up={up}"], tmp_path / "run",
+                         message, before_loading=True)
 
 
 def test_detections_made_on_a_video_of_another_size_are_told_about(tmp_path, caplog):

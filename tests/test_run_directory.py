@@ -388,3 +388,35 @@ def test_the_folder_resolver_gives_one_folder_per_config(tmp_path):
     assert cfg.dir == cfg.dir == str(tmp_path / "r")       # read twice, claimed once
     other = OmegaConf.create({"dir": "${bayesmotion.new_dir:" + str(tmp_path / "r") + "}"})
     assert other.dir == str(tmp_path / "r-2")
+
+
+def test_the_log_names_a_runs_files_where_they_will_be(tmp_path, capsys):
+    """Every writer of a run is handed the staging folder; a log line naming a file there
+    names it in the run directory instead (where it is once the run is done), in run.log
+    and on the console alike."""
+    import logging
+
+    from bayesmotion.pipeline.logs import EscapingFormatter, run_log
+
+    run_dir = tmp_path / "run"
+    staging = run_dir / ".bayesmotion-staging-1-abc"
+    staging.mkdir(parents=True)
+    console = logging.StreamHandler()
+    console.setFormatter(EscapingFormatter("%(message)s"))
+    root = logging.getLogger()
+    root.addHandler(console)
+    level = root.level
+    root.setLevel(logging.INFO)
+    try:
+        with run_log(staging) as path:
+            logging.getLogger("some.plugin").info("wrote %s: 3 frames",
+                                                  staging / "sequences" / "walk.bvh")
+        logging.getLogger("some.plugin").info("after the run: %s", staging)
+    finally:
+        root.removeHandler(console)
+        root.setLevel(level)
+    expected = f"wrote {run_dir / 'sequences' / 'walk.bvh'}: 3 frames"
+    assert expected in path.read_text() and "staging" not in path.read_text()
+    printed = capsys.readouterr().err
+    assert expected in printed
+    assert f"after the run: {staging}" in printed       # only the run's own block

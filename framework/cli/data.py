@@ -28,6 +28,7 @@ from bayesmotion.cli.console import printable
 from bayesmotion.data.clip import Clip
 from bayesmotion.data.input_files import regular_file
 from bayesmotion.errors import ConfigError, DataError
+from bayesmotion.imaging.calibration import CALIBRATION_SUFFIXES
 from bayesmotion.interfaces import Source
 from bayesmotion.outputs.run_directory import terminate_on_sigterm
 from bayesmotion.pipeline.logs import EscapingFormatter
@@ -91,36 +92,31 @@ def describe(clip: Clip, registry: PluginRegistry) -> str:
     return "\n".join(lines)
 
 
-#: What ``info`` reads as a calibration (the formats of ``camera.path``), not a motion file.
-CALIBRATION_SUFFIXES = (".toml", ".yml", ".yaml", ".xml")
-
-
 def describe_calibration(path: Path) -> str:
     """Each camera of a calibration file as a run will take it: its image, focal length,
     distance from its world's origin and how far its image up is from the world's z, with
     the ``camera.up`` or ``camera.unit_m`` to give where the world does not look z-up or
     in metres (:mod:`bayesmotion.imaging.world_frame`)."""
-    from bayesmotion.imaging.calibration import read_calibration
+    from bayesmotion.imaging.calibration import distinct_cameras, read_calibration
     from bayesmotion.imaging.world_frame import (
-        FAR_M,
-        UP_WARNING_DEG,
         image_up_angle_deg,
-        image_up_in_world,
+        looks_like_millimetres,
+        looks_z_up,
+        suggested_up,
     )
 
-    cameras = list({id(c): c for c in read_calibration(path).values()}.values())
+    cameras = distinct_cameras(read_calibration(path))
     lines = [f"file:      {path}", f"cameras:   {len(cameras)}"]
     for camera in cameras:
-        size = "unknown size" if camera.size is None else f"{camera.size[0]} x {camera.size[1]} px"
-        distance, angle = float(np.linalg.norm(camera.centre)), image_up_angle_deg(camera)
+        size = ("unknown size" if camera.size is None
+                else f"{camera.size[0]} x {camera.size[1]} px")
         lines.append(f"{camera.name}: {size}, focal {camera.matrix[0, 0]:.0f} px, "
-                     f"{distance:.2f} m from the world's origin, its image up "
-                     f"{angle:.0f} degrees from the world's z")
-        if angle > UP_WARNING_DEG:
-            up = ",".join(f"{round(float(v), 3) + 0.0:g}" for v in image_up_in_world(camera))
-            lines.append(f"  the world does not look z-up: camera.up=[{up}] is this "
-                         f"camera's image up in it")
-        if distance > FAR_M:
+                     f"{np.linalg.norm(camera.centre):.2f} m from the world's origin, its "
+                     f"image up {image_up_angle_deg(camera):.0f} degrees from the world's z")
+        if not looks_z_up(camera):
+            lines.append(f"  the world does not look z-up: camera.up={suggested_up(camera)} "
+                         f"is this camera's image up in it")
+        if looks_like_millimetres(camera):
             lines.append("  lengths that far look like millimetres: camera.unit_m=0.001")
     return "\n".join(lines)
 

@@ -32,6 +32,8 @@ import numpy as np
 from bayesmotion.data import input_files
 from bayesmotion.errors import ConfigError, DataError
 
+#: The suffixes of calibration files: TOML, and OpenCV's FileStorage.
+CALIBRATION_SUFFIXES = (".toml", ".yml", ".yaml", ".xml")
 #: A calibration file is a few kilobytes; anything past this is not one.
 MAX_CALIBRATION_BYTES = 16 << 20
 #: Intrinsics and translations beyond these are no camera (metres, pixels).
@@ -229,11 +231,17 @@ def read_calibration(path: Path | str) -> dict[str, Calibration]:
     return cameras
 
 
+def distinct_cameras(cameras: dict[str, Calibration]) -> list[Calibration]:
+    """The cameras of :func:`read_calibration`'s answer once each (a camera is found under
+    its table's name and its own ``name`` both)."""
+    return list({id(c): c for c in cameras.values()}.values())
+
+
 def calibrated_camera(path: Path | str, name: str | None) -> Calibration:
     """The camera ``name`` of a calibration file (``camera.name``); None takes the only
     one, and is refused when there are several."""
     cameras = read_calibration(path)
-    unique = list({id(c): c for c in cameras.values()}.values())
+    unique = distinct_cameras(cameras)
     if name is None:
         if len(unique) > 1:
             raise ConfigError("camera.name", f"{path} holds {len(unique)} cameras "

@@ -55,12 +55,29 @@ def in_metres(calibration: Calibration, unit_m: float, label: str,
         raise ConfigError(key, f"must be a positive number of metres, got {unit_m}")
     scaled = (calibration if unit == 1.0 else
               dataclasses.replace(calibration, translation=calibration.translation * unit))
-    distance = float(np.linalg.norm(scaled.centre))
-    if distance > FAR_M:
+    if looks_like_millimetres(scaled):
         log.warning("%s is %.0f m from its world's origin; the figure is in metres, so if "
                     "the calibration's lengths are in millimetres (anipose's board sizes "
-                    "often are), say so: %s=0.001", label, distance, key)
+                    "often are), say so: %s=0.001", label,
+                    float(np.linalg.norm(scaled.centre)), key)
     return scaled
+
+
+def looks_like_millimetres(calibration: Calibration) -> bool:
+    """Whether the camera lies further than :data:`FAR_M` from its world's origin."""
+    return bool(np.linalg.norm(calibration.centre) > FAR_M)
+
+
+def looks_z_up(calibration: Calibration) -> bool:
+    """Whether the camera's image up is within :data:`UP_WARNING_DEG` of the world's z."""
+    return image_up_angle_deg(calibration) <= UP_WARNING_DEG
+
+
+def suggested_up(calibration: Calibration) -> str:
+    """The camera's image up in its world as a ``camera.up`` value, ``[x,y,z]`` rounded to
+    three places (and + 0.0, so that no -0 is printed)."""
+    return "[" + ",".join(f"{round(float(v), 3) + 0.0:g}"
+                          for v in image_up_in_world(calibration)) + "]"
 
 
 def up_rotation(up: Sequence[float], key: str = "camera.up") -> np.ndarray:
@@ -114,15 +131,12 @@ def level_world(calibration: Calibration, up: Sequence[float], label: str,
     with a warning naming ``key`` when the camera's image up is then further than
     :data:`UP_WARNING_DEG` from +z (``label`` names the camera in it)."""
     turned = turned_to_z_up(calibration, up, key)
-    angle = image_up_angle_deg(turned)
-    if angle > UP_WARNING_DEG:
-        # Rounded, and + 0.0 so that no -0 is printed.
-        suggestion = ",".join(f"{round(float(v), 3) + 0.0:g}"
-                              for v in image_up_in_world(calibration))
+    if not looks_z_up(turned):
         given = ",".join(f"{float(v):g}" for v in up)
         log.warning("%s: the world's up (%s=[%s]) is %.0f degrees from the image's up, and "
                     "the prior stands figures along it; if this calibration's world is not "
                     "z-up (OpenCV's stereo calibration and anipose without a board take a "
-                    "camera's own frame), say which way is up: %s=[%s] is this camera's "
-                    "image up in its world", label, key, given, angle, key, suggestion)
+                    "camera's own frame), say which way is up: %s=%s is this camera's "
+                    "image up in its world", label, key, given, image_up_angle_deg(turned),
+                    key, suggested_up(calibration))
     return turned

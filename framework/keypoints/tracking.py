@@ -112,6 +112,29 @@ def first_choice(people: np.ndarray, person: str, point: list[float] | None,
     return present[index]
 
 
+def choosing_frame(detections: Detections, frame: int | None, key: str = "keypoints"
+                   ) -> int:
+    """The frame a person is chosen on: ``frame`` (``person_frame``), refused unless it
+    holds someone, else the first frame with anyone."""
+    points = detections.points
+    if frame is None:
+        start = next((t for t in range(len(points)) if _present(points[t])), None)
+        if start is None:
+            raise ConfigError(f"{key}.path", f"{detections.source}: no frame holds a "
+                                             f"person")
+        return start
+    start = int(frame)
+    if not 0 <= start < len(points) or not _present(points[start]):
+        raise ConfigError(f"{key}.person_frame", f"{detections.source}: frame {start} "
+                                                 f"of {len(points)} holds no person")
+    return start
+
+
+def people_on(detections: Detections, frame: int) -> int:
+    """How many people frame ``frame`` holds (each with a keypoint found)."""
+    return len(_present(detections.points[frame]))
+
+
 def follow_person(detections: Detections, name: str, person: str = "largest",
                   point: list[float] | None = None, fps: float | None = None,
                   frame: int | None = None, key: str = "keypoints") -> KeypointTrack:
@@ -124,16 +147,7 @@ def follow_person(detections: Detections, name: str, person: str = "largest",
     pixels = np.full((n_frames, n_keypoints, 2), np.nan)
     confidence = np.zeros((n_frames, n_keypoints))
     chosen = np.full(n_frames, -1, dtype=np.int64)
-    if frame is None:
-        start = next((t for t in range(n_frames) if _present(points[t])), None)
-        if start is None:
-            raise ConfigError(f"{key}.path", f"{detections.source}: no frame holds a "
-                                             f"person")
-    else:
-        start = int(frame)
-        if not 0 <= start < n_frames or not _present(points[start]):
-            raise ConfigError(f"{key}.person_frame", f"{detections.source}: frame {start} "
-                                                     f"of {n_frames} holds no person")
+    start = choosing_frame(detections, frame, key)
     first = points[start, first_choice(points[start], str(person), point, key)].copy()
     for order in (range(start, n_frames), range(start - 1, -1, -1)):
         last = first.copy()

@@ -17,7 +17,13 @@ from pathlib import Path
 from bayesmotion.cli import console
 from bayesmotion.outputs.atomic import write_json
 from bayesmotion.outputs.run_directory import failure_record, terminate_on_sigterm
-from bayesmotion.pipeline.logs import RUN_LOG, EscapingFormatter, configure_console, log_tail
+from bayesmotion.pipeline.logs import (
+    RUN_LOG,
+    EscapingFormatter,
+    configure_console,
+    log_tail,
+    staging_names,
+)
 
 log = logging.getLogger("bayesmotion.pipeline.job_process")
 
@@ -35,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     handler = logging.FileHandler(staging / RUN_LOG, encoding="utf-8")   # appends
     handler.setFormatter(EscapingFormatter())
     logging.getLogger().addHandler(handler)
-    with log_tail() as tail, terminate_on_sigterm():
+    with log_tail() as tail, terminate_on_sigterm(), staging_names(staging):
         try:
             from bayesmotion.pipeline.runner import write_run
             from bayesmotion.plugin_manager import discover

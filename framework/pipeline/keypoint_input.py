@@ -20,7 +20,12 @@ import numpy as np
 from bayesmotion.data.clip import Clip
 from bayesmotion.errors import ConfigError
 from bayesmotion.keypoints.formats import read_detections
-from bayesmotion.keypoints.tracking import KeypointTrack, follow_person
+from bayesmotion.keypoints.tracking import (
+    KeypointTrack,
+    choosing_frame,
+    follow_person,
+    people_on,
+)
 
 log = logging.getLogger(__name__)
 
@@ -47,13 +52,9 @@ def read_every_track(options: Any, fps: float, path: str, camera: Any = None,
     ``NAME_personI`` (I their index on that frame), resampled as :func:`read_track`'s."""
     detections = _read(options, path, camera)
     name = Path(str(path)).stem or "keypoints"
-    points = detections.points
-    start = frame if frame is not None else next(
-        (t for t in range(len(points)) if np.isfinite(points[t, :, :, 0]).any()), 0)
-    count = (int(np.isfinite(points[start, :, :, 0]).any(axis=1).sum())
-             if 0 <= start < len(points) else 0)
+    count = people_on(detections, choosing_frame(detections, frame, key))
     tracks = [follow_person(detections, f"{name}_person{index}", str(index), None,
-                            frame=frame, key=key) for index in range(max(count, 1))]
+                            frame=frame, key=key) for index in range(count)]
     return [_resampled(track, options, fps, path, camera, None) for track in tracks]
 
 

@@ -55,6 +55,38 @@ class TailHandler(logging.Handler):
         return list(self.records)
 
 
+class StagingNames(logging.Filter):
+    """Names a run's files where they will be: a message naming the staging folder (what
+    every writer of the run is handed) names the run directory instead, which the staging
+    folder becomes when the run is done. Without it the log would point into a folder
+    that no longer exists."""
+
+    def __init__(self, staging: Path) -> None:
+        super().__init__()
+        self.staging, self.final = str(staging), str(Path(staging).parent)
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        message = record.getMessage()
+        if self.staging in message:
+            record.msg, record.args = message.replace(self.staging, self.final), None
+        return True
+
+
+@contextlib.contextmanager
+def staging_names(staging: Path) -> Iterator[StagingNames]:
+    """:class:`StagingNames` on every handler of the root logger (the console's, the run
+    log's) for the duration of the block."""
+    names = StagingNames(staging)
+    handlers = list(logging.getLogger().handlers)
+    for handler in handlers:
+        handler.addFilter(names)
+    try:
+        yield names
+    finally:
+        for handler in handlers:
+            handler.removeFilter(names)
+
+
 @contextlib.contextmanager
 def _on_root(handler: logging.Handler) -> Iterator[logging.Handler]:
     """``handler`` on the root logger for the duration of the block, then closed."""
@@ -74,12 +106,14 @@ def log_tail(size: int = 40) -> contextlib.AbstractContextManager[TailHandler]:
 
 @contextlib.contextmanager
 def run_log(folder: Path) -> Iterator[Path]:
-    """Log to ``folder/run.log`` (INFO and up) for the duration of the block."""
+    """Log to ``folder/run.log`` (INFO and up) for the duration of the block; ``folder``
+    is a run's staging folder, and every message names the run directory instead
+    (:class:`StagingNames`)."""
     path = Path(folder) / RUN_LOG
     handler = logging.FileHandler(path, encoding="utf-8")
     handler.setLevel(logging.INFO)
     handler.setFormatter(EscapingFormatter())
-    with _on_root(handler):
+    with _on_root(handler), staging_names(folder):
         yield path
 
 
