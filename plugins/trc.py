@@ -94,6 +94,18 @@ def parse_trc(text: str, path: Path) -> tuple[np.ndarray, tuple[str, ...], float
         if len(rows) >= n_frames:
             raise DataError(path, f"more frames than NumFrames ({n_frames})", line=number)
         coordinates = cells[2:2 + 3 * n_markers]
+        if len(coordinates) < 3 * n_markers:
+            # Writers may leave the last markers' empty cells out, whole markers at a time;
+            # a marker short of a coordinate, or a last row without its line's end, is a
+            # file cut off (its last number may be cut too).
+            if len(coordinates) % 3:
+                raise DataError(path, f"{len(coordinates)} coordinates: a marker without "
+                                      f"all three of x, y, z (the file cut off?)",
+                                line=number)
+            if number == len(lines) and not text.endswith(("\n", "\r")):
+                raise DataError(path, f"the last frame has {len(coordinates)} of its "
+                                      f"{3 * n_markers} coordinates and no line end: the "
+                                      f"file is cut off", line=number)
         coordinates += [""] * (3 * n_markers - len(coordinates))
         row = [math.nan if not c.strip()
                else input_files.finite_number(c, "a coordinate", path, number)

@@ -115,6 +115,13 @@ def test_unknown_camera_names_the_ones_there(tmp_path):
     (("size = [ 1280.0, 720.0]", "size = [ 1280.5, 720.0]"), "whole pixels"),
     (("translation = [ 0.5, -0.2, 3.0]\n", ""), "has no translation"),
     (("name = \"left\"", "name = \"left"), "line 2"),
+    (("rotation = [ 0.1, -0.2, 0.3]", "rotation = [ [0.1, -0.2], 0.3]"), "not an array"),
+    (("[ 1000.0, 0.0, 640.0]", "[ 1000.0, 200.0, 640.0]"), "a skew of 200"),
+    (("[metadata]", "[cam_2]\n" + TOML.split("\n", 1)[1].split("[metadata]")[0]
+      + "[metadata]"), "tables [cam_1] and [cam_2] both name the camera 'left'"),
+    (("[metadata]", "[cam_2]\nname = \"cam_1\"\n"
+      + TOML.split("\n", 2)[2].split("[metadata]")[0] + "[metadata]"),
+     "table [cam_2] names its camera 'cam_1', which is the name of table [cam_1]"),
 ])
 def test_bad_calibration_files_are_refused_naming_the_file(tmp_path, change, message):
     path = tmp_path / "calib.toml"

@@ -211,3 +211,28 @@ def test_coefficients_recompute_outside_the_project(cli):
             estimates["estimate"][rows],
             prior["mean"][fold] + estimates["coeffs"][rows] @ prior["basis"][fold].T,
             atol=1e-9)
+
+
+def test_the_last_line_shows_a_fraction_as_the_report_does(capsys, tmp_path):
+    from bayesmotion.cli.main import _announce
+
+    results = {"metrics": {"bayes": {"within_1sd": 0.0153}},
+               "metric_definitions": [{"key": "within_1sd", "unit": "",
+                                       "label": "within 1 posterior std"}],
+               "track_metrics": {"within_1sd": 0.1224}}
+    assert _announce(results, tmp_path) == 0.0153
+    line = capsys.readouterr().out
+    assert "within 1 posterior std 0.015 (0.122 per frame of the exported tracks)" in line
+
+
+def test_a_file_where_the_run_folder_would_be_names_the_key(tmp_path):
+    from conftest import run_cli
+
+    blocker = tmp_path / "taken"
+    blocker.write_text("mine")
+    done = run_cli(["experiment=quick"], blocker)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert done.stderr.strip() == (f"bayesmotion: error: config key 'hydra.run.dir': {blocker}: "
+                                   f"a file stands where the folder would be made; choose "
+                                   f"another hydra.run.dir")
+    assert blocker.read_text() == "mine"

@@ -196,6 +196,7 @@ def test_the_largest_person_is_the_default_choice(tmp_path):
     ("all", "all lifts every person of the experiment's own detections"),
     ("tallest", "got 'tallest'"),
     ("2", "person 2 chosen, the first frame with people has 2"),
+    ("\u00b2", "got '\u00b2'"),              # a digit to str.isdigit, not to int()
 ])
 def test_a_person_who_is_not_there_is_refused_naming_the_key(tmp_path, person, message):
     detections = read_detections(write_openpose(tmp_path / "op", PEOPLE), "openpose",
@@ -242,7 +243,7 @@ BAD_FILES = {
     "openpose": [('{"people": [{"pose_keypoints_2d": [1, 2]}]}', "are not x, y, confidence"),
                  ('{"people": [{"pose_keypoints_2d": [1, 2, "a"]}]}', "not a finite number"),
                  ('{"persons": []}', 'no "people" list'),
-                 ('{"people": [{"pose_keypoints_2d": [1, 2, -3]}]}', "outside [0, 1]"),
+                 ('{"people": [{"pose_keypoints_2d": [1, 2, -3]}]}', "outside [0, 100]"),
                  ('{"people": [', "line 1")],
     "coco": [('[{"image_id": 1}]', "has no keypoints"),
              ('[{"image_id": [1], "keypoints": [1, 2, 0.5]}]', "neither a number"),
@@ -272,6 +273,61 @@ def test_bad_files_are_refused_with_one_line_naming_them(tmp_path, fmt, text, me
         read_detections(target, fmt, "COCO_17" if fmt == "csv" else None)
     assert message in str(caught.value) and "\n" not in str(caught.value)
     assert str(path) in str(caught.value) or isinstance(caught.value, ConfigError)
+
+
+def test_one_openpose_file_of_another_keypoint_count_is_named(tmp_path):
+    folder = write_openpose(tmp_path / "op")
+    odd = folder / "clip_000000000003_keypoints.json"
+    data = json.loads(odd.read_text())
+    data["people"][1]["pose_keypoints_2d"] = data["people"][1]["pose_keypoints_2d"][:-3]
+    odd.write_text(json.dumps(data))
+    with pytest.raises(DataError) as refused:
+        read_detections(folder, "openpose", "BODY_25B")
+    assert str(odd) in str(refused.value) and "person 1: 24 keypoints, where person 0 of " \
+        "clip_000000000000_keypoints.json has 25" in str(refused.value)
+
+
+def test_two_files_of_one_frame_are_both_named_and_hidden_files_left_out(tmp_path):
+    folder = write_openpose(tmp_path / "op")
+    # macOS's AppleDouble companion of a copied file: a hidden file, no frame of a tool's
+    (folder / "._clip_000000000003_keypoints.json").write_bytes(b"\x00\x05\x16\x07")
+    assert read_detections(folder, "openpose", "BODY_25B").n_frames == FRAMES
+    (folder / "copy_3.json").write_text((folder / "clip_000000000003_keypoints.json")
+                                        .read_text())
+    with pytest.raises(DataError, match="clip_000000000003_keypoints.json and copy_3.json "
+                                        "both carry frame number 3"):
+        read_detections(folder, "openpose", "BODY_25B")
+
+
+def test_a_byte_order_mark_is_not_part_of_the_text(tmp_path):
+    plain = read_detections(write_csv(tmp_path / "k.csv"), "csv")
+    marked = tmp_path / "bom.csv"
+    marked.write_bytes(b"\xef\xbb\xbf" + (tmp_path / "k.csv").read_bytes())
+    np.testing.assert_array_equal(read_detections(marked, "csv").points, plain.points)
+
+
+def test_percentages_are_told_about_and_read_with_their_scale(tmp_path, caplog):
+    people = PEOPLE.copy()
+    people[..., 2] *= 100.0
+    folder = write_openpose(tmp_path / "op", people)
+    with caplog.at_level("WARNING"):
+        clipped = read_detections(folder, "openpose", "BODY_25B")
+    assert "confidences reach 99.8" in caplog.text and "keypoints.confidence_scale=100" in \
+        caplog.text
+    assert np.all(clipped.points[..., 2][clipped.points[..., 2] > 0] == 1.0)
+    caplog.clear()
+    with caplog.at_level("WARNING"):
+        scaled = read_detections(folder, "openpose", "BODY_25B", confidence_scale=100.0)
+    assert "confidences reach" not in caplog.text
+    truth = read_detections(write_openpose(tmp_path / "plain"), "openpose", "BODY_25B")
+    np.testing.assert_allclose(scaled.points[..., 2], truth.points[..., 2], atol=1e-12)
+    # a heatmap's overshoot (RTMPose's scores reach about 1.1) is clipped without a word
+    people = PEOPLE.copy()
+    people[..., 2] = np.where(people[..., 2] > 0, people[..., 2] + 0.2, 0.0)
+    caplog.clear()
+    with caplog.at_level("WARNING"):
+        read_detections(write_openpose(tmp_path / "peaks", people), "openpose", "BODY_25B")
+    assert "confidences reach" not in caplog.text
 
 
 def test_a_folder_of_unnumbered_files_is_refused(tmp_path):
@@ -358,8 +414,20 @@ def test_a_person_chosen_on_a_later_frame_is_followed_backwards_too(tmp_path):
     pixels, _ = _expected(1)
     np.testing.assert_allclose(track.pixels, pixels, atol=1e-9)
     assert (track.chosen >= 0).all()
-    with pytest.raises(ConfigError, match="keypoints.person_frame.*frame 9 of 6"):
+    with pytest.raises(ConfigError, match="keypoints.person_frame.*has no frame 9: its "
+                                          "frames are numbered 0 to 5"):
         follow_person(detections, "clip", frame=9)
+
+
+def test_the_person_frame_is_a_frame_number_as_the_files_give_it(tmp_path):
+    # COCO's image ids 100 to 105: person_frame=103 is the fourth frame, not the 104th
+    detections = read_detections(write_coco(tmp_path / "k.json"), "coco", "BODY_25B")
+    assert detections.frame_numbers.tolist() == list(range(100, 106))
+    track = follow_person(detections, "clip", "nearest", point=[900.0, 240.0], frame=103)
+    np.testing.assert_allclose(track.pixels, _expected(1)[0], atol=1e-9)
+    with pytest.raises(ConfigError, match="has no frame 3: its frames are numbered 100 to "
+                                          "105"):
+        follow_person(detections, "clip", frame=3)
 
 
 #: How a user picks each person of Pose2Sim's demo in each camera: an index on the first
@@ -396,3 +464,35 @@ def test_each_real_track_follows_its_person_through_every_frame():
             mine = np.linalg.norm(projector.project(centres[person][found]) - centre, axis=1)
             theirs = np.linalg.norm(projector.project(centres[other][found]) - centre, axis=1)
             assert (mine < theirs).all(), (person, camera)
+
+
+def test_a_further_view_is_matched_with_the_first_by_frame_number(tmp_path, caplog):
+    from bayesmotion.config.schema import KeypointsConfig
+    from bayesmotion.pipeline.keypoint_input import on_frames, read_track
+
+    folder = write_openpose(tmp_path / "op")
+    whole = read_detections(folder, "openpose", "BODY_25B")
+    numbers = whole.frame_numbers
+    assert on_frames(whole, numbers) is whole              # in step: nothing to match
+    for t in (0, 1):                                       # this camera's files start later
+        (folder / f"clip_{t:012d}_keypoints.json").unlink()
+    late = read_detections(folder, "openpose", "BODY_25B")
+    assert late.frame_numbers.tolist() == [2, 3, 4, 5]
+    with caplog.at_level("WARNING"):
+        matched = on_frames(late, numbers)
+    assert "matched with the first view's (0 to 5) by number, 4 of them in common" in \
+        caplog.text
+    assert matched.frame_numbers.tolist() == numbers.tolist()
+    assert np.isnan(matched.points[:2, ..., 0]).all() and (matched.points[:2, ..., 2] == 0).all()
+    np.testing.assert_array_equal(matched.points[2:], whole.points[2:])
+    # through the reader a further view uses: the person's pixels where they were filmed
+    options = KeypointsConfig(format="openpose", layout="BODY_25B")
+    track = read_track(options, 20.0, str(folder), "nearest", [900.0, 240.0], None, 6,
+                       frames_of=numbers)
+    assert (track.chosen[:2] == -1).all() and (track.chosen[2:] >= 0).all()
+    np.testing.assert_allclose(track.pixels[2:], _expected(1)[0][2:], atol=1e-9)
+    # ids of their own (no number shared): in their order, said
+    caplog.clear()
+    with caplog.at_level("WARNING"):
+        kept = on_frames(late, numbers + 1000)
+    assert kept is late and "sharing no number, they are matched in their order" in caplog.text

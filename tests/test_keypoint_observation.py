@@ -464,6 +464,9 @@ def _with_a_further_view(option: str) -> list[str]:
     ("keypoints.format=xyz", "config key 'keypoints.format': unknown format 'xyz'"),
     ("keypoints.person=nearest", "config key 'keypoints.person_point': person=nearest needs "
                                  "the pixel"),
+    ("keypoints.image_size=[1088]", "config key 'keypoints.image_size': the image's width and "
+                                    "height in pixels (two numbers), got [1088]"),
+    ("keypoints.confidence_scale=0", "config key 'keypoints.confidence_scale': must be in "),
 ])
 def test_a_slip_in_the_detections_options_is_refused_before_any_data_loads(
         tmp_path, override, message):

@@ -93,6 +93,13 @@ def test_data_cli_bad_input_is_one_line(tmp_path):
         assert len(done.stderr.strip().splitlines()) == 1, done.stderr
         assert "Traceback" not in done.stderr and "bayesmotion-data: error:" in done.stderr
     assert not (tmp_path / "out.npz").exists()
+    # the errors name what this command was given, not the config keys of a run
+    for args, key in (((str(CMU / "131_02.bvh"), str(tmp_path / "x.bvh")), "'OUT'"),
+                      ((str(CMU / "131_02.bvh"), str(tmp_path / "x.c3d"), "--markers",
+                        "nosuch"), "'--markers'")):
+        done = data_cli("convert", *args)
+        assert done.returncode == 2 and f"config key {key}:" in done.stderr, done.stderr
+    assert not list(tmp_path.glob("x.*"))
 
 
 def test_data_convert_an_amc_trial_to_a_person_in_metres(tmp_path):

@@ -131,6 +131,19 @@ def test_somebody_elses_folder_is_refused_untouched(tmp_path):
     assert names(logs) == ["notes.log"]
 
 
+def test_a_run_kept_inside_another_is_not_replaced_with_it(tmp_path):
+    outer = finished(tmp_path / "run")
+    inner = finished(outer / "inner", "inner")         # hydra.run.dir=run/inner
+    for failing in (False, True):
+        with pytest.raises(RunDirectoryError, match=r"holds another run \(.*inner\); a run "
+                                                    r"replaces its folder's contents"):
+            with transaction(outer, failure_record):
+                if failing:
+                    raise ValueError("never reached")
+        assert names(outer) == ["figures", "inner", "report.md", RESULTS_FILE]
+        assert json.loads((inner / RESULTS_FILE).read_text())["note"] == "inner"
+
+
 def test_an_earlier_versions_run_folder_is_taken_over(tmp_path):
     """Before runs were staged, Hydra wrote .hydra/ and cli.log beside the outputs, and a
     failed run left those alone: both are runs' folders."""

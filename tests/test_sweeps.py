@@ -179,6 +179,17 @@ def test_a_failing_job_does_not_stop_the_sweep(tmp_path, monkeypatch, capsys):
                                                    .read_text()))
     assert "| 1 | 5000 | failed: config key 'prior.n_components'" in out
     assert "2 jobs, 1 failed" in err
+    # The table may replace a table it wrote, never a run's record or somebody's file.
+    job_record = (sweep / "0" / "results.json").read_bytes()
+    (tmp_path / "notes.csv").write_text("my,own\n")
+    for target, why in ((sweep / "0" / "results.json", "the name of a run's own record"),
+                        (tmp_path / "notes.csv", "is not a table bayesmotion collect wrote")):
+        with pytest.raises(SystemExit) as refused:
+            collect_cli(monkeypatch, capsys, str(sweep), "-o", str(target))
+        assert refused.value.code == 2 and why in capsys.readouterr().err
+    assert (sweep / "0" / "results.json").read_bytes() == job_record
+    assert (tmp_path / "notes.csv").read_text() == "my,own\n"
+    assert collect_cli(monkeypatch, capsys, str(sweep), "-o", str(tmp_path / "table.csv"))[0] == 0
 
 
 def test_a_bug_in_one_job_is_recorded_with_its_traceback(tmp_path):

@@ -92,6 +92,9 @@ def test_a_pose2sim_file_is_read_with_its_units_and_axes(tmp_path):
     (lambda t: t.replace("902.0", "9e999"), 9, "not finite"),
     (lambda t: t.replace("902.0", "abc"), 9, "not a number: 'abc'"),
     (lambda t: t.replace("\t-22.0\t", "\t-22.0\t1\t2\t3\t4\t"), 9, "cells"),
+    # cut off: a marker short of a coordinate, and a last row short without its line's end
+    (lambda t: t.replace("\t1402.0\t-27.0\n", ""), 9, "a marker without all three"),
+    (lambda t: t.replace("\t14.0\t1402.0\t-27.0\n", ""), 9, "the file is cut off"),
 ])
 def test_a_damaged_file_names_its_line(tmp_path, edit, line, message):
     path = tmp_path / "bad.trc"
@@ -99,6 +102,15 @@ def test_a_damaged_file_names_its_line(tmp_path, edit, line, message):
     with pytest.raises(DataError, match=message) as error:
         source().read_file(path)
     assert str(path) in str(error.value) and f"line {line}" in str(error.value)
+
+
+def test_a_row_without_its_last_markers_cells_is_a_marker_not_seen(tmp_path):
+    # writers may leave out the empty cells of the last markers: whole markers, line ended
+    path = tmp_path / "short.trc"
+    path.write_text(POSE2SIM.replace("\t0.033\t11.0\t901.0\t-21.0\t\t\t\n",
+                                     "\t0.033\t11.0\t901.0\t-21.0\n"))
+    motion = source().read_file(path)
+    assert np.isnan(motion.positions[1, 1]).all() and np.isfinite(motion.positions[1, 0]).all()
 
 
 def test_trc_is_an_installed_source_and_exporter():

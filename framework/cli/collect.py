@@ -71,7 +71,7 @@ class SweepTable:
 
 def _job_sort_key(name: str) -> tuple:
     """Job folders sort by number (0, 1, ..., 10), not as text (0, 1, 10, 2)."""
-    return tuple((0, int(part), "") if part.isdigit() else (1, 0, part)
+    return tuple((0, int(part), "") if part.isascii() and part.isdigit() else (1, 0, part)
                  for part in re.split(r"[/\\]", name))
 
 

@@ -16,9 +16,11 @@ the file and line or frame, and exit status 2; nothing is written then.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import math
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -147,6 +149,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@contextlib.contextmanager
+def _keyed(keys: dict[str, str]) -> Iterator[None]:
+    """Errors the run's code raises under its config keys, under this command's own words
+    instead (``markers.set`` is ``--markers`` here): the user typed no config key."""
+    try:
+        yield
+    except ConfigError as error:
+        if error.key not in keys:
+            raise
+        raise ConfigError(keys[error.key], error.reason) from None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``bayesmotion-data`` console script: one line and exit status 2
     for any foreseen failure (a bad file, an unwritable output), a traceback and a report
@@ -169,8 +183,10 @@ def main(argv: list[str] | None = None) -> int:
                 if args.fps is not None and not (math.isfinite(args.fps)
                                                  and 0 < args.fps <= MAX_FPS):
                     raise ConfigError("--fps", f"must be in (0, {MAX_FPS:g}], got {args.fps}")
-                clip = read_clip(args.input, args.fps, args.markers, registry)
-                written = write_clip(clip, args.output, registry)
+                with _keyed({"markers.set": "--markers"}):
+                    clip = read_clip(args.input, args.fps, args.markers, registry)
+                with _keyed({"export.path": "OUT", "outputs.formats": "OUT"}):
+                    written = write_clip(clip, args.output, registry)
                 print(printable(f"wrote {written}: {clip.n_frames} frames of "
                                 f"{clip.n_markers} markers at {clip.fps:g} fps"))
     except BaseException as exc:  # noqa: BLE001 - one line, or a bug report

@@ -100,6 +100,28 @@ def _print_matrix(registry: PluginRegistry, stream=None) -> None:
               + "  " + printable(verdict), file=stream)
 
 
+def _not_a_summary(path: Path) -> str | None:
+    """Why ``path`` may not be (over)written with a sweep's table, if it may not: a run's
+    own record, or a file other than a table this command wrote (nothing a user or a run
+    wrote is replaced by a summary)."""
+    from bayesmotion.outputs.run_directory import FAILURE_FILE, RESULTS_FILE
+
+    if path.name in (RESULTS_FILE, FAILURE_FILE):
+        return "is the name of a run's own record; choose another file (FILE.csv)"
+    if path.is_dir():
+        return "is a folder; give a file (FILE.csv)"
+    if path.exists():
+        try:
+            with path.open(encoding="utf-8") as stream:
+                header = stream.readline()
+        except (OSError, UnicodeDecodeError):
+            header = ""
+        if not header.startswith("job,"):
+            return ("exists and is not a table bayesmotion collect wrote; it is left as it "
+                    "is: choose another file")
+    return None
+
+
 def collect_command(argv: list[str]) -> int:
     """``bayesmotion collect``: tabulate a sweep's jobs; returns the exit status."""
     from bayesmotion.cli.collect import collect, markdown_table, write_csv
@@ -114,8 +136,12 @@ def collect_command(argv: list[str]) -> int:
     parser.add_argument("--output", "-o", type=Path, metavar="FILE.csv", default=None,
                         help="where to write the CSV (default: SWEEP_DIR/summary.csv)")
     args = parser.parse_args(argv)
+    output_path = args.output or args.sweep_dir / "summary.csv"
+    problem = _not_a_summary(output_path)
+    if problem:
+        parser.error(f"--output {output_path}: {problem}")
     table = collect(args.sweep_dir)
-    output = write_csv(table, args.output or args.sweep_dir / "summary.csv")
+    output = write_csv(table, output_path)
     print(printable(markdown_table(table), keep_newlines=True))
     print(printable(f"bayesmotion collect: {len(table.rows)} jobs, {table.n_failed} failed; "
                     f"wrote {output}"), file=sys.stderr)
@@ -220,6 +246,12 @@ def _run_hydra(registry: PluginRegistry) -> int:
     except (HydraException, OmegaConfBaseException) as exc:
         raise hydra_error(exc, group_options(registry),
                           {b.name: b.reason for b in registry.broken}) from None
+    except (FileExistsError, NotADirectoryError) as exc:
+        # Hydra makes the run's (the sweep's) folder before the run can judge it.
+        key = ("hydra.sweep.dir" if any(a in ("-m", "--multirun") for a in sys.argv[1:])
+               else "hydra.run.dir")
+        raise ConfigError(key, f"{exc.filename}: a file stands where the folder would be "
+                               f"made; choose another {key}") from None
     except RecursionError:          # Hydra's override parser on lists nested thousands deep
         raise ConfigError("overrides", "nested too deeply to parse (lists or dicts inside "
                                        "one another thousands of times)") from None
@@ -234,6 +266,10 @@ def _run_hydra(registry: PluginRegistry) -> int:
 
 
 def _announce(results: dict | None, run_dir: Path) -> float | None:
+    """Print the run's last line: its headline metric, as the report shows it, and where
+    its outputs are; the metric's value (None without one)."""
+    from bayesmotion.outputs.report import shown
+
     if results is None:
         return None
     if "bayes" not in results["metrics"]:
@@ -247,9 +283,9 @@ def _announce(results: dict | None, run_dir: Path) -> float | None:
         return None
     unit = f" {first['unit']}" if first["unit"] else ""
     tracks = (results.get("track_metrics") or {}).get(first["key"])
-    per_frame = "" if tracks is None else f" ({tracks:.1f} per frame of the exported tracks)"
-    print(printable(f"bayesmotion: {first['label']} {value:.1f}{unit}{per_frame}; outputs in "
-                    f"{run_dir}"))
+    per_frame = "" if tracks is None else f" ({shown(tracks)} per frame of the exported tracks)"
+    print(printable(f"bayesmotion: {first['label']} {shown(value)}{unit}{per_frame}; outputs "
+                    f"in {run_dir}"))
     return value
 
 

@@ -167,7 +167,8 @@ class KeypointsConfig:
     # frame to frame, forwards and backwards, by the nearest detection.
     person: str = "largest"
     person_point: Optional[list[float]] = number(None, ge=-1e6, le=1e6, max_items=2)
-    # The frame (of the files) the person is chosen on; null: the first with anyone.
+    # The frame the person is chosen on, by its number in the files (a file name's, an
+    # image id, the CSV's frame); null: the first with anyone.
     person_frame: Optional[int] = number(None, ge=0, le=10_000_000)
     # The rate the detections were made at; null: the format's own, else the experiment's.
     fps: Optional[float] = number(None, gt=0, le=10_000)
@@ -175,6 +176,8 @@ class KeypointsConfig:
     # height); null: the camera's calibrated size.
     image_size: Optional[list[int]] = number(None, ge=1, le=1_000_000, max_items=2)
     max_frames: int = number(100_000, ge=1, le=10_000_000)
+    # The files' confidences are divided by this (100 for percentages) and clipped to 1.
+    confidence_scale: float = number(1.0, gt=0, le=100)
     synthetic: SyntheticKeypointsConfig = field(default_factory=SyntheticKeypointsConfig)
     consensus: ViewConsensusConfig = field(default_factory=ViewConsensusConfig)
 

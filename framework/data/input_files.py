@@ -103,10 +103,11 @@ def read_bytes(path: Path | str, what: str = "file", max_bytes: int = MAX_TEXT_B
 def read_text(path: Path | str, what: str = "file", max_bytes: int = MAX_TEXT_BYTES,
               encoding: str = "utf-8") -> str:
     """The file's text, refused beyond ``max_bytes`` and, when it does not decode, with the
-    line of the first bad byte."""
+    line of the first bad byte. A UTF-8 byte-order mark (what Windows tools such as Excel
+    put first) is not part of the text."""
     data = read_bytes(path, what, max_bytes)
     try:
-        return data.decode(encoding)
+        return data.decode("utf-8-sig" if encoding.lower() in ("utf-8", "utf8") else encoding)
     except UnicodeDecodeError as exc:
         line = data[:exc.start].count(b"\n") + 1
         raise DataError(path, f"is not {encoding} text (byte {exc.start})", line=line) from None

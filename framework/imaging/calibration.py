@@ -71,12 +71,15 @@ class Calibration:
 
 
 def _array(value: Any, shape: tuple[int, ...] | str, what: str, path: Path) -> np.ndarray:
-    """``value`` as a finite float array of ``shape`` (``"vector"``: any length 4 to 14)."""
+    """``value`` as a finite float array of ``shape`` (``"vector"``: any length 4 to 14;
+    ``"flat"``: any length, flattened)."""
     try:
         array = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise DataError(path, f"{what} is not an array of numbers") from None
-    if shape == "vector":
+    if shape == "flat":
+        array = array.ravel()
+    elif shape == "vector":
         array = array.ravel()
         if array.size not in (0, 4, 5, 8, 12, 14):
             raise DataError(path, f"{what} has {array.size} coefficients; OpenCV's lens "
@@ -122,14 +125,20 @@ def _checked(name: str, matrix: Any, distortion: Any, rotation: Any, translation
             or abs(matrix[2, 0]) > 0 or abs(matrix[2, 1]) > 0 or matrix[2, 2] != 1:
         raise DataError(path, f"{where}: matrix is not camera intrinsics (focal lengths in "
                               f"(0, {MAX_PIXELS:g}) px on the diagonal, last row 0 0 1)")
+    if abs(matrix[0, 1]) > 1e-9 * fx:
+        # OpenCV's lens model (projectPoints, undistortPoints) has no skew: it would be
+        # ignored, and every pixel off by up to skew * y / z.
+        raise DataError(path, f"{where}: matrix has a skew of {matrix[0, 1]:g} (row 1, "
+                              f"column 2); OpenCV's camera model, which projects here, has "
+                              f"none: calibrate without skew")
     if not (abs(cx) < MAX_PIXELS and abs(cy) < MAX_PIXELS):
         raise DataError(path, f"{where}: the principal point lies beyond {MAX_PIXELS:g} px")
     distortion = _array(distortion if distortion is not None else [], "vector",
                         f"{where}: distortions", path)
     if np.any(np.abs(distortion) > 1e3):
         raise DataError(path, f"{where}: a distortion coefficient beyond 1000 is no lens")
-    rotation = _rotation(_array(rotation, (np.asarray(rotation).size,), f"{where}: rotation",
-                                path), f"{where}: rotation", path)
+    rotation = _rotation(_array(rotation, "flat", f"{where}: rotation", path),
+                         f"{where}: rotation", path)
     translation = _array(translation, (3,), f"{where}: translation", path)
     if np.any(np.abs(translation) > MAX_TRANSLATION_M):
         raise DataError(path, f"{where}: translation beyond {MAX_TRANSLATION_M:g} m")
@@ -154,11 +163,21 @@ def _toml_cameras(path: Path) -> dict[str, Calibration]:
             line = int(found.group(1)) if found else None
         raise DataError(path, f"not valid TOML ({str(exc).split(' (at')[0]})",
                         line=line) from None
-    cameras = {}
+    cameras: dict[str, Calibration] = {}
+    tables_of: dict[str, str] = {}          # a camera's name: the table that gave it
+    camera_tables = {key for key, table in tables.items()
+                     if isinstance(table, dict) and "matrix" in table}
     for key, table in tables.items():
         if not isinstance(table, dict) or "matrix" not in table:
             continue
         name = str(table.get("name", key))
+        if name in tables_of:
+            raise DataError(path, f"tables [{tables_of[name]}] and [{key}] both name the "
+                                  f"camera '{name}'; each camera needs its own name")
+        if name != key and name in camera_tables:
+            raise DataError(path, f"table [{key}] names its camera '{name}', which is the "
+                                  f"name of table [{name}]; each camera needs its own name")
+        tables_of[name] = key
         missing = [k for k in ("rotation", "translation") if k not in table]
         if missing:
             raise DataError(path, f"camera '{name}' has no {', '.join(missing)}")

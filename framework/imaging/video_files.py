@@ -125,7 +125,7 @@ def read_image(path: Path | str) -> np.ndarray:
 
 def _natural_key(path: Path) -> list:
     """Sort key that orders ``frame2`` before ``frame10`` (numbers compared as numbers)."""
-    return [int(part) if part.isdigit() else part.lower()
+    return [int(part) if part.isascii() and part.isdigit() else part.lower()
             for part in re.split(r"(\d+)", path.name)]
 
 

@@ -54,6 +54,13 @@ MAX_PEOPLE = 64
 MAX_KEYPOINTS = 200
 #: Values (frames x people x keypoints) a recording may hold in memory.
 MAX_VALUES = 50_000_000
+#: The largest confidence a file may hold (a percentage's 100), before
+#: ``keypoints.confidence_scale`` divides it.
+MAX_CONFIDENCE = 100.0
+#: Scaled confidences up to this are a probability's overshoot (a heatmap's peak, RTMPose's
+#: SimCC scores reach about 1.1) and are clipped to 1 without a word; beyond it they are
+#: warned about: the weighting and the threshold then see them all as certain.
+CONFIDENCE_OVERSHOOT = 1.5
 
 
 @dataclass(frozen=True)
@@ -75,6 +82,25 @@ class Detections:
     @property
     def n_frames(self) -> int:
         return int(self.points.shape[0])
+
+
+class KeypointCount:
+    """The one keypoint count of a recording: the first person read sets it, and a person
+    with another is refused naming its file and line, where the whole recording's check
+    (:func:`_stack`) could name only the recording."""
+
+    def __init__(self) -> None:
+        self.count: int | None = None
+        self.where = ""
+
+    def checked(self, person: np.ndarray, path: Path, where: str,
+                line: int | None) -> np.ndarray:
+        if self.count is None:
+            self.count, self.where = len(person), f"{where} of {path.name}"
+        elif len(person) != self.count:
+            raise DataError(path, f"{where}: {len(person)} keypoints, where {self.where} has "
+                                  f"{self.count} (one recording, one layout)", line=line)
+        return person
 
 
 def _stack(frames: list[list[np.ndarray]], path: Path) -> np.ndarray:
@@ -122,12 +148,12 @@ def _missing_as_nan(person: np.ndarray, path: Path, where: str,
     if np.any(np.abs(person[:, :2]) > 1e7):
         raise DataError(path, f"{where}: a keypoint beyond 1e7 pixels", line=line)
     confidence = person[:, 2]
-    if np.any(confidence < 0) or np.any(confidence > 1.0 + 1e-6):
-        # Detectors' scores are probabilities; a few tools write raw heatmap peaks a
-        # little above 1, which are clipped, but negative or large ones mean a wrong file.
-        if np.any(confidence < 0) or np.any(confidence > 100):
-            raise DataError(path, f"{where}: a confidence outside [0, 1]", line=line)
-        person[:, 2] = np.minimum(confidence, 1.0)
+    # Scores above 1 are read (heatmap peaks, Detectron2's normalised scores, percentages:
+    # :func:`scaled_confidences` judges the whole recording); negative or huge ones mean
+    # a wrong file.
+    if np.any(confidence < 0) or np.any(confidence > MAX_CONFIDENCE):
+        raise DataError(path, f"{where}: a confidence outside [0, {MAX_CONFIDENCE:g}] (a "
+                              f"probability, a score or a percentage)", line=line)
     lost = (person[:, 2] <= 0) | ((person[:, 0] == 0) & (person[:, 1] == 0))
     person[lost, :2] = np.nan
     person[lost, 2] = 0.0
@@ -161,6 +187,13 @@ def read_openpose(path: Path, max_frames: int) -> tuple[list[list[np.ndarray]], 
     (OpenPose's files carry none). At most ``max_frames`` files are read."""
     if path.is_dir():
         files = [f for f in path.iterdir() if f.suffix.lower() == ".json"]
+        hidden = [f for f in files if f.name.startswith(".")]
+        if hidden:
+            # macOS writes ._NAME beside every file copied to a foreign disk; hidden files
+            # are no tool's frames.
+            log.info("%s: %d hidden file(s) left out (%s)", path, len(hidden),
+                     hidden[0].name)
+            files = [f for f in files if not f.name.startswith(".")]
         if not files:
             raise DataError(path, "holds no .json files (OpenPose writes one per frame)")
         numbered = [(_frame_number(f), f) for f in files]
@@ -169,10 +202,10 @@ def read_openpose(path: Path, max_frames: int) -> tuple[list[list[np.ndarray]], 
             raise DataError(path / unnumbered[0], "has no frame number in its name "
                                                   "(OpenPose's files end in _NNNN_keypoints)")
         numbered.sort(key=lambda item: (item[0], item[1].name))
-        numbers = [n for n, _ in numbered]
-        if len(set(numbers)) != len(numbers):
-            twice = next(n for n in numbers if numbers.count(n) > 1)
-            raise DataError(path, f"two files carry frame number {twice}")
+        for (number, first), (following, second) in zip(numbered, numbered[1:]):
+            if number == following:
+                raise DataError(path, f"{first.name} and {second.name} both carry frame "
+                                      f"number {number}")
         if len(numbered) > max_frames:
             log.warning("%s: %d frames; reading the first %d (keypoints.max_frames)", path,
                         len(numbered), max_frames)
@@ -180,6 +213,7 @@ def read_openpose(path: Path, max_frames: int) -> tuple[list[list[np.ndarray]], 
     else:
         numbered = [(_frame_number(path) or 0, path)]
     frames = []
+    counts = KeypointCount()
     for _, file in numbered:
         text = input_files.read_text(file, "OpenPose JSON file", input_files.MAX_JSON_BYTES)
         data = input_files.parse_json(text, file)
@@ -196,7 +230,8 @@ def read_openpose(path: Path, max_frames: int) -> tuple[list[list[np.ndarray]], 
             values = person["pose_keypoints_2d"]
             if isinstance(values, list) and not values:
                 continue            # OpenPose writes [] for a person with no body
-            people.append(_person(values, file, f"person {index}", line))
+            people.append(counts.checked(_person(values, file, f"person {index}", line),
+                                         file, f"person {index}", line))
         frames.append(people)
     return frames, np.array([n for n, _ in numbered], dtype=np.int64), None
 
@@ -220,6 +255,7 @@ def read_coco(path: Path, max_frames: int) -> tuple[list[list[np.ndarray]], np.n
         raise DataError(path, 'not COCO keypoint results: expected a list of detections '
                               '(or {"annotations": [...]})')
     by_image: dict[Any, list[np.ndarray]] = {}
+    counts = KeypointCount()
     lines = _key_lines(text, "keypoints")
     for index, entry in enumerate(entries):
         line = _nth(lines, index)
@@ -240,7 +276,8 @@ def read_coco(path: Path, max_frames: int) -> tuple[list[list[np.ndarray]], np.n
         if len(people) >= MAX_PEOPLE:
             raise DataError(path, f"image {image_id!r} has more than {MAX_PEOPLE} people",
                             line=line)
-        people.append(_person(entry["keypoints"], path, f"detection {index}", line))
+        people.append(counts.checked(_person(entry["keypoints"], path, f"detection {index}",
+                                             line), path, f"detection {index}", line))
     if not by_image:
         raise DataError(path, "holds no person detections (category_id 1)")
     images = sorted(by_image, key=_sort_key)
@@ -314,6 +351,7 @@ def read_mediapipe(path: Path, max_frames: int, image_size: tuple[int, int] | No
     width, height = image_size
     first_x = _key_lines(text[:text.find('"x"') + 3], "x") if '"x"' in text else []
     frames = []
+    counts = KeypointCount()
     for t, frame in enumerate(data):
         line = _nth(first_x, 0) if t == 0 else None
         where = f"frame {t}"
@@ -332,7 +370,9 @@ def read_mediapipe(path: Path, max_frames: int, image_size: tuple[int, int] | No
             person = _landmarks(values, path, f"{where}, person {p}", line)
             person[:, 0] *= width
             person[:, 1] *= height
-            people.append(_missing_as_nan(person, path, f"{where}, person {p}", line))
+            people.append(counts.checked(
+                _missing_as_nan(person, path, f"{where}, person {p}", line), path,
+                f"{where}, person {p}", line))
         frames.append(people)
     return frames, np.arange(len(frames), dtype=np.int64), fps
 
@@ -485,18 +525,40 @@ def fill_gaps(frames: list[list[np.ndarray]], numbers: np.ndarray, path: Path,
     return filled, np.arange(numbers[0], numbers[-1] + 1, dtype=np.int64)
 
 
+def scaled_confidences(points: np.ndarray, scale: float, path: Path) -> np.ndarray:
+    """``points (T, P, J, 3)`` with their confidences divided by ``scale``
+    (``keypoints.confidence_scale``: 100 for percentages) and clipped to 1; a recording
+    whose scaled confidences go past :data:`CONFIDENCE_OVERSHOOT` is warned about, since
+    ``min_confidence`` and the confidence weighting then see every keypoint as certain."""
+    points = points.copy()
+    confidence = points[..., 2] / float(scale)
+    found = confidence > 0
+    highest = float(confidence.max(initial=0.0))
+    if highest > CONFIDENCE_OVERSHOOT:
+        log.warning("keypoints %s: confidences reach %.3g (%.0f%% of the found keypoints' "
+                    "above 1); they are read as 1, so observation.min_confidence and the "
+                    "confidence weighting see them as certain. Percentages? "
+                    "keypoints.confidence_scale=100 (a score without a maximum, as "
+                    "Detectron2's: divide by its typical maximum)", path, highest,
+                    100.0 * float((confidence[found] > 1.0).mean()))
+    points[..., 2] = np.minimum(confidence, 1.0)
+    return points
+
+
 def read_detections(path: Path | str, fmt: str, layout: str | None = None, *,
                     max_frames: int = 100_000,
-                    image_size: tuple[int, int] | None = None) -> Detections:
+                    image_size: tuple[int, int] | None = None,
+                    confidence_scale: float = 1.0) -> Detections:
     """The detections of the file or folder ``path`` in format ``fmt`` (``keypoints.format``)
-    with the layout ``layout`` (``keypoints.layout``; None: from the count)."""
+    with the layout ``layout`` (``keypoints.layout``; None: from the count), confidences
+    divided by ``confidence_scale`` (:func:`scaled_confidences`)."""
     path = check_detections_path(path, fmt)
     if fmt == "csv":
         chosen = None if layout is None else layout_named(layout)
         frames, numbers, fps, found = read_csv(input_files.regular_file(path), max_frames,
                                                chosen)
         frames, numbers = fill_gaps(frames, numbers, path, max_frames)
-        points = _stack(frames, path)
+        points = scaled_confidences(_stack(frames, path), confidence_scale, path)
         return Detections(points, numbers, fps, str(path), found)
     if fmt == "openpose":
         frames, numbers, fps = read_openpose(path, max_frames)
@@ -506,7 +568,7 @@ def read_detections(path: Path | str, fmt: str, layout: str | None = None, *,
         frames, numbers, fps = read_mediapipe(input_files.regular_file(path), max_frames,
                                               image_size)
     frames, numbers = fill_gaps(frames, numbers, path, max_frames)
-    points = _stack(frames, path)
+    points = scaled_confidences(_stack(frames, path), confidence_scale, path)
     if not any(frames):
         raise DataError(path, "no frame holds a detected person")
     return Detections(points, numbers, fps, str(path), layout_named(layout, points.shape[2]))

@@ -32,7 +32,9 @@ class KeypointTrack:
 
     ``pixels (T, J, 2)`` NaN where not found; ``confidence (T, J)`` 0 there; ``chosen
     (T,)`` the index of the detection taken on each frame (-1: none); ``fps`` the
-    recording's rate (None: unknown).
+    recording's rate (None: unknown). ``recording_numbers``: the frame numbers of the
+    recording the track was read from, as its files give them (before any resampling),
+    by which a further view's frames are matched with it in time; None where unknown.
     """
 
     name: str
@@ -42,6 +44,7 @@ class KeypointTrack:
     chosen: np.ndarray
     fps: float | None
     source: str
+    recording_numbers: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -68,7 +71,7 @@ def checked_person(person: str, key: str = "keypoints") -> str:
     """``person`` if it is a choice of person at all (``largest``, ``nearest``, ``all`` or
     an index into a frame's people), refused naming ``key``'s ``person`` otherwise: checked
     before any file is read, as well as when the person is chosen."""
-    if person in ("largest", "nearest", "all") or person.isdigit():
+    if person in ("largest", "nearest", "all") or (person.isascii() and person.isdigit()):
         return person
     raise ConfigError(f"{key}.person", f"must be largest, nearest, all or a person's index "
                                        f"on that frame (0, 1, ...), got '{person}'")
@@ -114,8 +117,9 @@ def first_choice(people: np.ndarray, person: str, point: list[float] | None,
 
 def choosing_frame(detections: Detections, frame: int | None, key: str = "keypoints"
                    ) -> int:
-    """The frame a person is chosen on: ``frame`` (``person_frame``), refused unless it
-    holds someone, else the first frame with anyone."""
+    """The index of the frame a person is chosen on: the frame numbered ``frame``
+    (``person_frame``, a number as the files give it: a file name's, an image id, the CSV's
+    frame), refused unless it holds someone; else the first frame with anyone."""
     points = detections.points
     if frame is None:
         start = next((t for t in range(len(points)) if _present(points[t])), None)
@@ -123,10 +127,16 @@ def choosing_frame(detections: Detections, frame: int | None, key: str = "keypoi
             raise ConfigError(f"{key}.path", f"{detections.source}: no frame holds a "
                                              f"person")
         return start
-    start = int(frame)
-    if not 0 <= start < len(points) or not _present(points[start]):
-        raise ConfigError(f"{key}.person_frame", f"{detections.source}: frame {start} "
-                                                 f"of {len(points)} holds no person")
+    numbers = np.asarray(detections.frame_numbers)
+    found = np.flatnonzero(numbers == int(frame))
+    if not len(found):
+        raise ConfigError(f"{key}.person_frame", f"{detections.source} has no frame "
+                                                 f"{int(frame)}: its frames are numbered "
+                                                 f"{numbers.min()} to {numbers.max()}")
+    start = int(found[0])
+    if not _present(points[start]):
+        raise ConfigError(f"{key}.person_frame", f"{detections.source}: frame {int(frame)} "
+                                                 f"holds no person")
     return start
 
 
@@ -173,4 +183,5 @@ def follow_person(detections: Detections, name: str, person: str = "largest",
             confidence[t] = np.where(found, points[t, index, :, 2], 0.0)
             last[found] = points[t, index, found]
     return KeypointTrack(name, detections.layout, pixels, confidence, chosen,
-                         fps if fps is not None else detections.fps, detections.source)
+                         fps if fps is not None else detections.fps, detections.source,
+                         np.asarray(detections.frame_numbers).copy())

@@ -5,12 +5,21 @@ from __future__ import annotations
 from pathlib import PurePath
 
 
-def _mm(value: float | None) -> str:
-    """A number as the tables show it; "-" where an estimator has no such value (a metric
-    of the posterior, for an estimate without one)."""
+def shown(value: float | None) -> str:
+    """A metric's value as the tables and the run's last line show it (millimetres to a
+    tenth, a fraction below 1 to three places, so that 0.015 is not "0.0"); "-" where an
+    estimator has no such value (a metric of the posterior, for an estimate without one)."""
     if value is None:
         return "-"
     return f"{value:.1f}" if abs(value) >= 1 or value == 0 else f"{value:.3f}"
+
+
+def _percent(share: float) -> str:
+    """A share as a percentage, small ones to a tenth or as below it (0.003 is "0.3%",
+    not "0%")."""
+    if share != 0 and abs(share) < 0.001:
+        return "below 0.1%"
+    return f"{share:.0%}" if abs(share) >= 0.095 else f"{share:.1%}"
 
 
 def render(results: dict) -> str:
@@ -46,7 +55,7 @@ def render(results: dict) -> str:
             f"(from {findings['log10_volume_ratio_range'][0]:.1f} to "
             f"{findings['log10_volume_ratio_range'][1]:.1f}).",
             "- Least-reduced modes (first fold): " + "; ".join(
-                f"mode {m['mode']} keeps {m['reduction']:.0%} of its variance, "
+                f"mode {m['mode']} keeps {_percent(m['reduction'])} of its variance, "
                 f"{m['rigid_depth_share']:.0%} of it a rigid translation along the line of "
                 f"sight" for m in modes) + ".",
             f"- The direction the view leaves most uncertain (the top eigenvector of the "
@@ -62,12 +71,12 @@ def render(results: dict) -> str:
               "| estimator | " + " | ".join(headers) + " |",
               "| --- |" + " ---: |" * len(headers)]
     for name, metric in results["metrics"].items():
-        lines.append(f"| {name} | " + " | ".join(_mm(metric.get(d["key"])) for d in definitions)
+        lines.append(f"| {name} | " + " | ".join(shown(metric.get(d["key"])) for d in definitions)
                      + " |")
     tracks = results.get("track_metrics")
     if tracks and results["metrics"]:
         lines.append(f"| exported tracks, each of their {tracks['frames']} frames once | "
-                     + " | ".join(_mm(tracks.get(d["key"])) for d in definitions) + " |")
+                     + " | ".join(shown(tracks.get(d["key"])) for d in definitions) + " |")
     names = list(results["metrics"])
     if not names:
         lines += ["", "No truth (a user's video): no reconstruction error."]
@@ -77,7 +86,7 @@ def render(results: dict) -> str:
                   "| sequence | " + " | ".join(names) + " |",
                   "| --- |" + " ---: |" * len(names)]
         for sequence in results["metrics"][names[0]]["per_sequence"]:
-            row = [_mm(results["metrics"][n]["per_sequence"][sequence].get(first["key"]))
+            row = [shown(results["metrics"][n]["per_sequence"][sequence].get(first["key"]))
                    for n in names]
             lines.append(f"| {sequence} | " + " | ".join(row) + " |")
     lines += _sequence_inference(results.get("sequence_inference") or {})
@@ -131,9 +140,9 @@ def _sequence_inference(inference: dict) -> list[str]:
                  "`blend_restart`: every segment solved again from its piece of the blended "
                  "track (`independent` above: the segments as first solved)."]
         for index, fold in enumerate(inference.get("blend_restart", [])):
-            apart = " -> ".join(_mm(d) for d in fold["disagreement_mm"])
+            apart = " -> ".join(shown(d) for d in fold["disagreement_mm"])
             lines.append(f"- Fold {index + 1}: {fold['rounds']} round(s), the segments moved "
-                         f"{', '.join(_mm(m) for m in fold['moved_mm'])} mm (RMS); "
+                         f"{', '.join(shown(m) for m in fold['moved_mm'])} mm (RMS); "
                          f"overlapping segments {apart} mm apart on their shared frames.")
         return lines
     if kind == "bone_signs":

@@ -262,6 +262,15 @@ class RunDirectory:
         entries = [p for p in self._entries() if p.name not in self.tolerated]
         if not entries:
             return
+        # A run replaces its folder's contents: another run kept inside it (hydra.run.dir
+        # of a folder in it) would go with them.
+        nested = [p for p in entries if p.is_dir() and any(
+            _describes_a_run(p / name) for name in (RESULTS_FILE, FAILURE_FILE))]
+        if nested:
+            raise RunDirectoryError(
+                f"run directory {self.path} holds another run ({nested[0]}); a run replaces "
+                f"its folder's contents, so move that run out or give hydra.run.dir another "
+                f"folder")
         names = {p.name for p in entries}
         if any(name in names and _describes_a_run(self.path / name)
                for name in (RESULTS_FILE, FAILURE_FILE)):

@@ -228,8 +228,7 @@ def fold_views(fold: Fold, models: FoldModels, inputs: Inputs, cfg: ExperimentCo
     tracks = {name: inputs.keypoint_tracks[name] for name in fold.test
               if name in inputs.keypoint_tracks}
     return KeypointViews(tracks, models.camera_model, functools.partial(
-        view_tracks, cfg.keypoints, float(cfg.fps),
-        {name: track.n_frames for name, track in tracks.items()}))
+        view_tracks, cfg.keypoints, float(cfg.fps), dict(tracks)))
 
 
 def fold_context(fold: Fold, models: FoldModels, inputs: Inputs, cfg: ExperimentConfig,

@@ -19,7 +19,7 @@ import numpy as np
 
 from bayesmotion.data.clip import Clip
 from bayesmotion.errors import ConfigError
-from bayesmotion.keypoints.formats import read_detections
+from bayesmotion.keypoints.formats import Detections, read_detections
 from bayesmotion.keypoints.tracking import (
     KeypointTrack,
     choosing_frame,
@@ -33,12 +33,16 @@ log = logging.getLogger(__name__)
 def read_track(options: Any, fps: float, path: str, person: str,
                point: list[float] | None, camera: Any = None,
                n_frames: int | None = None, frame: int | None = None,
-               key: str = "keypoints") -> KeypointTrack:
+               key: str = "keypoints", frames_of: np.ndarray | None = None) -> KeypointTrack:
     """The detections at ``path`` (in the ``keypoints`` config's format and layout), one
     person followed, resampled to the experiment's ``fps`` (the nearest detected frame in
-    time); ``n_frames`` cuts or pads (frames without detections) to a given length.
-    ``key``: where the path and person options sit in the config, for the errors."""
+    time); ``n_frames`` cuts or pads (frames without detections) to a given length;
+    ``frames_of``: another view's frame numbers, which these detections are matched with
+    first (:func:`on_frames`). ``key``: where the path and person options sit in the
+    config, for the errors."""
     detections = _read(options, path, camera)
+    if frames_of is not None:
+        detections = on_frames(detections, frames_of)
     name = Path(str(path)).stem or "keypoints"
     track = follow_person(detections, name, str(person), point, frame=frame, key=key)
     return _resampled(track, options, fps, path, camera, n_frames)
@@ -64,7 +68,8 @@ def _read(options: Any, path: str, camera: Any):
         image_size = camera.image_size()
     return read_detections(path, str(options.format), options.layout,
                            max_frames=int(options.max_frames),
-                           image_size=None if image_size is None else tuple(image_size))
+                           image_size=None if image_size is None else tuple(image_size),
+                           confidence_scale=float(options.confidence_scale))
 
 
 def _resampled(track: KeypointTrack, options: Any, fps: float, path: str, camera: Any,
@@ -91,7 +96,7 @@ def _resampled(track: KeypointTrack, options: Any, fps: float, path: str, camera
              "experiment's %g fps; layout %s", path, track.n_frames, rate, track.name, found,
              count, fps, track.layout.name)
     return KeypointTrack(track.name, track.layout, pixels, confidence, chosen, float(fps),
-                         track.source)
+                         track.source, track.recording_numbers)
 
 
 #: Detections further outside the image than this share of its size count as outside.
@@ -128,17 +133,46 @@ def check_image_extent(pixels: np.ndarray, size: tuple[int, int], path: str) -> 
                     100 * outside.mean(), size[0], size[1], extent[0], extent[1])
 
 
-def view_tracks(options: Any, fps: float, lengths: dict[str, int], path: str, person: str,
-                point: list[float] | None, camera: Any = None,
+def on_frames(detections: Detections, numbers: np.ndarray) -> Detections:
+    """``detections`` on the frames numbered ``numbers`` (the first view's), each frame
+    matched by its number, as :func:`~bayesmotion.keypoints.formats.fill_gaps` places
+    frames in time within one view: a camera whose files start later (OpenPose's
+    ``--frame_first``, leading files removed) is not shifted against the others. Frames it
+    has no file for are empty. Recordings that share no number (ids of their own) are
+    matched in their order, with a warning."""
+    own, numbers = np.asarray(detections.frame_numbers), np.asarray(numbers)
+    count = min(len(own), len(numbers))
+    if np.array_equal(own[:count], numbers[:count]):
+        return detections                   # in step already: frame i is frame i
+    where = {int(n): i for i, n in enumerate(own)}
+    rows = np.array([where.get(int(n), -1) for n in numbers])
+    if (rows < 0).all():
+        log.warning("keypoints %s: its frames are numbered %d to %d and the first view's "
+                    "%d to %d; sharing no number, they are matched in their order",
+                    detections.source, own.min(), own.max(), numbers.min(), numbers.max())
+        return detections
+    points = np.full((len(numbers),) + detections.points.shape[1:], np.nan)
+    points[..., 2] = 0.0
+    points[rows >= 0] = detections.points[rows[rows >= 0]]
+    log.warning("keypoints %s: its frames (numbered %d to %d) are matched with the first "
+                "view's (%d to %d) by number, %d of them in common: a frame's number is its "
+                "time (files renumbered after trimming would not be)", detections.source,
+                own.min(), own.max(), numbers.min(), numbers.max(), int((rows >= 0).sum()))
+    return dataclasses.replace(detections, points=points, frame_numbers=numbers.copy())
+
+
+def view_tracks(options: Any, fps: float, first: dict[str, KeypointTrack], path: str,
+                person: str, point: list[float] | None, camera: Any = None,
                 frame: int | None = None, *, key: str) -> dict[str, KeypointTrack]:
-    """A second view's track of every test sequence (the one user's recording), as long as
-    the first view's; ``key``: the view's options in the config (``observations.NAME``)."""
-    if len(lengths) != 1:
+    """A second view's track of every test sequence (the one user's recording), its frames
+    matched by number with the first view's (``first``, by sequence) and as long;
+    ``key``: the view's options in the config (``observations.NAME``)."""
+    if len(first) != 1:
         raise ConfigError("observations", "a second view's detections (path) belong to "
                                           "the one recording of keypoints.path")
-    (sequence, n_frames), = lengths.items()
-    return {sequence: read_track(options, fps, path, person, point, camera, n_frames, frame,
-                                 key=key)}
+    (sequence, track), = first.items()
+    return {sequence: read_track(options, fps, path, person, point, camera, track.n_frames,
+                                 frame, key=key, frames_of=track.recording_numbers)}
 
 
 def camera_named(selected: Any, name: str | None, key: str = "camera.name") -> Any:

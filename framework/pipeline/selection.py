@@ -201,6 +201,10 @@ def _check_keypoint_files(cfg: ExperimentConfig) -> None:
     check_person_options(str(options.person), options.person_point)
     if options.layout is not None:
         layout_named(options.layout)
+    if options.image_size is not None and len(options.image_size) != 2:
+        raise ConfigError("keypoints.image_size", f"the image's width and height in pixels "
+                                                  f"(two numbers), got "
+                                                  f"{list(options.image_size)}")
     if options.path:
         check_detections_path(options.path, str(options.format))
 

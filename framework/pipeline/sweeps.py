@@ -185,7 +185,7 @@ def launcher_thread_limit() -> int | None:
     """The BLAS thread count the launcher chose for this job through the environment."""
     for name in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
         value = os.environ.get(name, "").strip()
-        if value.isdigit() and int(value) > 0:
+        if value.isascii() and value.isdigit() and int(value) > 0:
             return int(value)
     return None
 

@@ -73,7 +73,7 @@ def serve(model: StudioModel, host: str = "127.0.0.1", port: int = 8080,
     @app.get("/studio/frame/{index}")
     def frame(index: str) -> Response:
         frames = workspace.model.source.frames
-        if not index.isdigit() or int(index) >= len(frames):
+        if not (index.isascii() and index.isdigit()) or int(index) >= len(frames):
             return Response("no such frame", status_code=404, media_type="text/plain")
         if cached_for[0] != workspace.generation:     # another video is served now
             cache.clear()

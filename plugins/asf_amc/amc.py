@@ -93,7 +93,7 @@ def parse_amc_bytes(path: Path | str, data: bytes, dof_counts: Mapping[str, int]
     for number, text in lines[start:]:
         tokens = text.split()
         head = tokens[0]
-        if len(tokens) == 1 and head.isdigit():
+        if len(tokens) == 1 and head.isascii() and head.isdigit():
             if len(head) > MAX_FRAME_DIGITS:
                 raise DataError(path, f"frame number '{head[:20]}...' is too long",
                                 line=number)

@@ -424,7 +424,8 @@ def _parse_bone(path: Path, cursor: _Lines) -> Bone:
     bone_id = None
     if "id" in fields:
         number, tokens = fields["id"]
-        if len(tokens) != 1 or not tokens[0].lstrip("+-").isdigit():
+        digits = tokens[0].lstrip("+-") if len(tokens) == 1 else ""
+        if not (digits.isascii() and digits.isdigit()):
             raise DataError(path, f"bone id must be one integer, got '{' '.join(tokens)[:40]}'",
                             line=number)
         bone_id = int(tokens[0])
