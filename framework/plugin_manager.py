@@ -17,6 +17,7 @@ import importlib
 import importlib.metadata
 import logging
 import os
+import re
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -136,12 +137,28 @@ class PluginRegistry:
             other = self._plugins[cls.kind][cls.name]
             problem = (f"{cls.kind} name '{cls.name}' is already provided by "
                        f"{other.distribution} ({other.module})")
+        if problem is None and cls.kind == "exporter":
+            problem = self._extension_problem(cls)
         if problem is not None:
             self.broken.append(BrokenPlugin(str(label), distribution, problem))
             log.debug("plugin %s from %s is broken: %s", label, distribution, problem)
             return
         self._plugins[cls.kind][cls.name] = PluginInfo(
             cls.kind, cls.name, cls, distribution, module or cls.__module__)
+
+    def _extension_problem(self, cls: type) -> str | None:
+        """Why an exporter's file extension cannot be its own: not lower case with its
+        dot, or one another exporter writes (a file's extension chooses its exporter)."""
+        extension = getattr(cls, "extension", None)
+        if not isinstance(extension, str) or not re.fullmatch(r"\.[a-z0-9]+(\.[a-z0-9]+)*",
+                                                              extension):
+            return (f"exporter extension {extension!r} is not a lower-case file extension "
+                    f"with its dot, such as '.trc'")
+        for other in self._plugins["exporter"].values():
+            if other.cls.extension == extension:
+                return (f"exporter extension '{extension}' is already written by exporter "
+                        f"'{other.name}' from {other.distribution}")
+        return None
 
     def get(self, kind: str, name: str) -> type[Plugin]:
         """The plugin class of ``kind`` called ``name``; unknown names list the available."""

@@ -213,10 +213,20 @@ class GmmPrior(Prior):
         from sklearn.mixture import GaussianMixture as SkGaussianMixture
 
         cfg = self.config
-        return SkGaussianMixture(
-            n_components=count, covariance_type=covariance_type.value,
-            reg_covar=float(cfg.reg_covar), n_init=int(cfg.n_init),
-            max_iter=int(cfg.max_iter), random_state=int(cfg.seed)).fit(whitened)
+        try:
+            return SkGaussianMixture(
+                n_components=count, covariance_type=covariance_type.value,
+                reg_covar=float(cfg.reg_covar), n_init=int(cfg.n_init),
+                max_iter=int(cfg.max_iter), random_state=int(cfg.seed)).fit(whitened)
+        except ValueError as exc:
+            if "ill-defined empirical covariance" not in str(exc):
+                raise
+            # A component on too few segments (or on a flat direction) has a singular
+            # covariance unless reg_covar keeps it away from zero.
+            raise ConfigError(
+                "prior.reg_covar", f"{count} components cannot be fitted with reg_covar="
+                f"{float(cfg.reg_covar):g}: some covariance is singular; raise reg_covar "
+                f"(1e-6 by default), or lower mixture_components or n_components") from None
 
     def _factorise(self) -> None:
         """Cholesky factors of the whitened covariances, from the public state.

@@ -42,6 +42,10 @@ log = logging.getLogger(__name__)
 FIELDS = ("sequence", "frame", "marker", "x", "z", "std")
 
 
+#: A spring's standard deviation, in the config and in a springs file alike.
+STD_RANGE = (1e-9, 1e6)
+
+
 @dataclass(frozen=True)
 class Spring:
     sequence: str
@@ -63,7 +67,7 @@ class SpringsConfig(PluginConfig):
     every_n_frames: int = number(0, ge=0, le=100_000)
     markers: list[str] = field(default_factory=list)
     # Standard deviation (metres) of drawn springs, and of file springs without a `std`.
-    std: float = number(0.01, ge=1e-9, le=1e6)
+    std: float = number(0.01, ge=STD_RANGE[0], le=STD_RANGE[1])
     # The camera the springs were clicked in (as the orthographic observation's).
     azimuth_deg: float = number(0.0, ge=-360, le=360)
     # x and z (and std) in metres of the image plane, or in pixels of a video (x the
@@ -82,8 +86,10 @@ def _spring(record: Mapping[str, object], path: Path, line: int, default_std: fl
                         line=line)
     std = record.get("std")
     std = default_std if std in (None, "") else input_files.finite_number(std, "std", path, line)
-    if not std > 0:
-        raise DataError(path, f"std must be positive, got {std}", line=line)
+    if not STD_RANGE[0] <= std <= STD_RANGE[1]:
+        # the config's range: a spring of 1e-300 would overflow the energy's square
+        raise DataError(path, f"std must be in [{STD_RANGE[0]:g}, {STD_RANGE[1]:g}] (in "
+                              f"the springs' units), got {std:g}", line=line)
     return Spring(str(record["sequence"]), int(frame), str(record["marker"]),
                   input_files.finite_number(record["x"], "x", path, line),
                   input_files.finite_number(record["z"], "z", path, line),
@@ -106,13 +112,16 @@ def read_springs(path: Path | str, default_std: float) -> list[Spring]:
             if not isinstance(item, dict):
                 raise DataError(path, f"spring {index} is not an object", line=index)
             springs.append(_spring(item, path, index, default_std))
-        return springs
+        return _once_each(springs, path)
     # csv's own line splitting (\n, \r\n): str.splitlines would also split inside a
     # cell at the Unicode line separators, and shift every later line number.
     rows = list(csv.reader(io.StringIO(text, newline="")))
     if not rows:
         raise DataError(path, "the springs file is empty")
     header = [name.strip().lower() for name in rows[0]]
+    twice = sorted({name for name in header if header.count(name) > 1})
+    if twice:
+        raise DataError(path, f"the header names {', '.join(twice)} twice", line=1)
     unknown = [name for name in header if name not in FIELDS]
     if unknown or not set(FIELDS[:5]) <= set(header):
         raise DataError(path, f"the header must name the columns {', '.join(FIELDS[:5])} "
@@ -127,6 +136,20 @@ def read_springs(path: Path | str, default_std: float) -> list[Spring]:
         row = row + [""] * (len(header) - len(row))    # trailing optional cells left out
         springs.append(_spring(dict(zip(header, (c.strip() for c in row))), path,
                                line_number, default_std))
+    return _once_each(springs, path)
+
+
+def _once_each(springs: list[Spring], path: Path) -> list[Spring]:
+    """``springs``, refused where one marker of one frame is pulled twice (the later would
+    silently replace the earlier): a marker has one spring per frame."""
+    first: dict[tuple[str, int, str], int] = {}
+    for spring in springs:
+        key = (spring.sequence, spring.frame, spring.marker)
+        if key in first:
+            raise DataError(path, f"'{spring.sequence}' frame {spring.frame}: marker "
+                                  f"'{spring.marker}' has a spring on line {first[key]} "
+                                  f"already (one a marker and frame)", line=spring.line)
+        first[key] = spring.line
     return springs
 
 
@@ -193,7 +216,15 @@ class SpringsObservation(Observation):
         this sequence), else those it draws from the truth (every ``every_n_frames``
         frames on ``markers``, with ``std`` noise in its units)."""
         if self.config.path or self._given:
-            return [s for s in self.springs() if s.sequence == clip.name]
+            springs = [s for s in self.springs() if s.sequence == clip.name]
+            others = sorted({s.sequence for s in self.springs()} - {clip.name})
+            if others:
+                log.warning("springs %s: %d spring(s) of other sequences (%s) are not "
+                            "'%s''s and are left out", self.config.path,
+                            len(self.springs()) - len(springs), ", ".join(others[:5]),
+                            clip.name)
+            self.check_springs(springs, {clip.name: clip.n_frames}, clip.marker_names)
+            return springs
         step = int(self.config.every_n_frames)
         if step <= 0:
             return []
@@ -295,6 +326,26 @@ class SpringsObservation(Observation):
         values = np.where(mask, clean + rng.standard_normal(clean.shape) * cfg.std, np.nan)
         return ObservationBatch(values, mask & np.isfinite(values))
 
+    def check_springs(self, springs: list[Spring], frames: Mapping[str, int],
+                      marker_names: tuple[str, ...] | list[str]) -> None:
+        """Refuse, naming the file's line, a spring of a sequence not among ``frames``
+        (sequence -> frame count; empty: any), of an unknown marker, or on a frame the
+        sequence does not have: what a run refuses, and the studio alike."""
+        for spring in springs:
+            if frames and spring.sequence not in frames:
+                raise DataError(self.config.path, f"unknown sequence '{spring.sequence}'; "
+                                                  f"the test sequences are "
+                                                  f"{', '.join(frames)}", line=spring.line)
+            if spring.marker not in marker_names:
+                raise DataError(self.config.path, f"unknown marker '{spring.marker}'; the "
+                                                  f"markers are {', '.join(marker_names)}",
+                                line=spring.line)
+            if spring.sequence in frames and spring.frame >= frames[spring.sequence]:
+                raise DataError(self.config.path, f"frame {spring.frame} is out of range: "
+                                                  f"'{spring.sequence}' has frames 0 to "
+                                                  f"{frames[spring.sequence] - 1}",
+                                line=spring.line)
+
     def observe(self, test: SegmentSet, rng: np.random.Generator,
                 frames: Mapping[str, int]) -> ObservationBatch:
         """The file's springs on the test segments (drawn ones without a file)."""
@@ -303,20 +354,7 @@ class SpringsObservation(Observation):
         layout = test.layout
         springs = self.springs()
         where = {name: i for i, name in enumerate(layout.marker_names)}
-        for spring in springs:
-            if frames and spring.sequence not in frames:
-                raise DataError(self.config.path, f"unknown sequence '{spring.sequence}'; "
-                                                  f"the test sequences are "
-                                                  f"{', '.join(frames)}", line=spring.line)
-            if spring.marker not in where:
-                raise DataError(self.config.path, f"unknown marker '{spring.marker}'; the "
-                                                  f"markers are {', '.join(layout.marker_names)}",
-                                line=spring.line)
-            if spring.sequence in frames and spring.frame >= frames[spring.sequence]:
-                raise DataError(self.config.path, f"frame {spring.frame} is out of range: "
-                                                  f"'{spring.sequence}' has frames 0 to "
-                                                  f"{frames[spring.sequence] - 1}",
-                                line=spring.line)
+        self.check_springs(springs, frames, layout.marker_names)
         n, size = len(test), layout.n_frames * layout.n_markers * 2
         values = np.full((n, size), np.nan)
         std = np.ones((n, size))

@@ -236,3 +236,14 @@ def test_a_file_where_the_run_folder_would_be_names_the_key(tmp_path):
                                    f"a file stands where the folder would be made; choose "
                                    f"another hydra.run.dir")
     assert blocker.read_text() == "mine"
+
+
+def test_a_module_of_several_plugins_is_blamed_as_all_of_them():
+    from types import SimpleNamespace
+
+    from bayesmotion.cli.main import plugin_modules
+
+    infos = [SimpleNamespace(module="lab_plugins", name=name, distribution="lab 1.0")
+             for name in ("raising_prior", "raising_metric")]
+    assert plugin_modules(infos) == {"lab_plugins": "'raising_prior' or 'raising_metric' "
+                                                    "from lab 1.0"}

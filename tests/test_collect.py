@@ -164,3 +164,30 @@ def test_bad_input_is_one_clear_line(case, fragments, sweep, tmp_path, monkeypat
     assert not (sweep / "summary.csv").exists()
     with pytest.raises(DataError):
         collect(target)
+
+
+def test_the_jobs_an_earlier_sweep_left_in_the_folder_are_left_out_and_said(
+        sweep, monkeypatch, capsys):
+    import os
+    import time
+
+    for num in (0, 1, 2, 3):       # the first sweep: four jobs, the last one failed
+        make_job(sweep, str(num), ["experiment=quick", f"seed={num}"],
+                 **({"failure": {"error": "bad", "status": "failed"}} if num == 3 else
+                    {"results_data": results(100.0 + num, 1.0)}))
+    an_hour_ago = time.time() - 3600
+    for job in sweep.iterdir():
+        for record in job.glob("*.json"):
+            os.utime(record, (an_hour_ago, an_hour_ago))
+    with pytest.raises(DataError, match="every job folder is older than the sweep's "
+                                        "multirun.yaml"):
+        collect(sweep)
+    for num in (0, 1):             # the second sweep into the folder: two jobs, both fine
+        (sweep / str(num) / "results.json").write_text(json.dumps(results(50.0 + num, 1.0)))
+    table = collect(sweep)
+    assert [row["job"] for row in table.rows] == ["0", "1"] and table.n_failed == 0
+    assert [row["bayes.mpjpe_depth_aligned_mm"] for row in table.rows] == [50.0, 51.0]
+    assert table.earlier == ["2", "3"]
+    code, _, err = run_collect(monkeypatch, capsys, str(sweep))
+    assert code == 0 and "2 jobs, 0 failed; left out 2 job folder(s) of an earlier sweep " \
+        "into this folder (2, 3)" in err

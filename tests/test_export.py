@@ -4,6 +4,7 @@ atomically."""
 from __future__ import annotations
 
 import csv
+import json
 import os
 from pathlib import Path
 
@@ -238,3 +239,13 @@ def test_c3d_writer_failing_half_way(tmp_path, markers, monkeypatch):
 def test_creates_the_folder(tmp_path, markers):
     path = write_markers(tmp_path / "a" / "b" / "m.csv", markers, NAMES, FPS)
     assert path.is_file()
+
+
+def test_an_exporter_that_makes_no_folder_writes_into_the_runs_sequences(tmp_path):
+    from conftest import run_cli
+
+    done = run_cli(["experiment=quick", "outputs.formats=[plain]", "analysis.figures=false"],
+                   tmp_path / "run", plugins="plain_exporter")
+    assert done.returncode == 0, done.stderr
+    written = json.loads((tmp_path / "run" / "sequences" / "walk.plain.json").read_text())
+    assert written["frames"] > 0 and written["fps"] == 20.0

@@ -300,7 +300,8 @@ FAULTS = [
     # run folder that cannot be made, a second writer, somebody else's folder.
     Fault("full_disk", [], "prior.npz: File too large",
           limits={resource.RLIMIT_FSIZE: 100_000}),
-    Fault("unwritable_run_dir", [], "a_file/run: Not a directory", after="absent",
+    Fault("unwritable_run_dir", [], "a_file/run: Not a directory: a folder on the way is a "
+                                    "file; choose another hydra.run.dir", after="absent",
           make=_a_file_in_the_way, run_dir="{tmp}/a_file/run"),
     Fault("second_writer", [], "is in use by another run", after="untouched"),
     Fault("somebody_elses_folder", [], "holds files that are not a bayesmotion run "

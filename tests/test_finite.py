@@ -55,3 +55,28 @@ def test_results_that_strict_json_cannot_hold_are_refused():
     results = {"metrics": {"bayes": {"mpjpe_mm": 12.5}}, "n": 3}
     check_results(results)
     json.dumps(results, allow_nan=False)
+
+
+def test_a_prior_with_a_mode_of_no_variance_is_refused_naming_it():
+    """A coordinate the training never moves, with a prior that adds nothing to its
+    variance (docs/plugins.md's example with min_variance=0): refused when fitted, not a
+    singular matrix in the solve or a NaN in the report."""
+    from types import SimpleNamespace
+
+    from bayesmotion.errors import NumericalError
+    from bayesmotion.interfaces import GaussianMixture
+    from bayesmotion.pipeline.fold_step import check_prior
+
+    def fitted(variances):
+        mixture = GaussianMixture(np.ones(1), np.zeros((1, 3)), np.diag(variances)[None])
+        return SimpleNamespace(name="independent_gaussian", mean_=np.zeros(3),
+                               basis_=np.eye(3), learnt_arrays=dict,
+                               capabilities=frozenset({"gaussian_mixture"}),
+                               gaussian_mixture=lambda: mixture)
+
+    check_prior(fitted([1.0, 2.0, 3.0]), 0)
+    with pytest.raises(NumericalError, match=r"prior 'independent_gaussian' fitted for fold "
+                                             r"1: gaussian_mixture\(\).covariances\[0\] is not "
+                                             r"positive definite \(its smallest variance 0 on "
+                                             r"mode 1\)"):
+        check_prior(fitted([1.0, 0.0, 3.0]), 0)

@@ -342,6 +342,16 @@ def test_bad_configs_name_the_key(options, key):
     assert info.value.key == key and key in str(info.value)
 
 
+def test_a_singular_component_without_reg_covar_names_the_key():
+    # reg_covar=0 is in range, yet a component on a few repeated segments is singular:
+    # scikit-learn's error becomes one line naming what to change
+    x = np.repeat(anisotropic(n=12), 4, axis=0)
+    with pytest.raises(ConfigError) as info:
+        prior(n_components=DIM, mixture_components=3, reg_covar=0.0).fit(x)
+    assert info.value.key == "prior.reg_covar" and "some covariance is singular; raise " \
+        "reg_covar" in str(info.value)
+
+
 def test_string_options_from_python_are_accepted():
     x = anisotropic()
     p = prior(n_components=DIM, mixture_components=2, covariance_type="tied",

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from bayesmotion import MetricContext, SegmentLayout
+from bayesmotion.errors import PluginError
 from bayesmotion.pipeline.evaluation import metric_summary
 from bayesmotion.plugins.mpjpe import (
     DepthAlignedMpjpe,
@@ -112,5 +113,5 @@ def test_keys_follow_name_and_unit_and_a_wrong_shape_is_refused():
     assert Mpjpe.key() == "mpjpe_mm" and Ratio.key() == "ratio"
     t = truth()
     layout = SegmentLayout(t.shape[1], tuple(f"m{i}" for i in range(t.shape[2])))
-    with pytest.raises(ValueError, match="metric 'ratio' returned shape \\(5,\\) for 4"):
+    with pytest.raises(PluginError, match="metric 'ratio' returned shape \\(5,\\) for 4"):
         metric_summary([Ratio()], t, t, np.array(["a"] * 4), MetricContext(layout, VIEW))

@@ -62,6 +62,17 @@ def test_broken_plugins_are_reported_and_the_rest_still_load(helper_path):
     assert BUILTINS <= {(i.kind, i.name) for i in registry}
 
 
+def test_an_exporter_may_not_take_an_extension_another_writes(helper_path):
+    registry = discover({**os.environ, "BAYESMOTION_PLUGINS": "exporter_extension_plugin"})
+    reasons = {b.name: b.reason for b in registry.broken}
+    assert reasons["second_csv"] == ("exporter extension '.csv' is already written by "
+                                     "exporter 'csv' from " + registry.info("exporter", "csv")
+                                     .distribution)
+    assert "'XYZ' is not a lower-case file extension" in reasons["shouting"]
+    assert registry.get("exporter", "tsv_like").extension == ".tsv"
+    assert registry.get("exporter", "csv").__name__ == "CsvExporter"
+
+
 BROKEN_EVERY_WAY = {
     "unstorable": "UnstorableSolver.Config cannot be used as a config: ValidationError",
     "bad_capabilities": "BadCapabilitiesSolver.capabilities must be a set of strings, got "

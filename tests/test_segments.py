@@ -176,3 +176,32 @@ def test_blend_weights_are_linear_in_the_overlap_and_uncovered_frames_are_nan():
     np.testing.assert_allclose(out[5:10, 0, :], overlap[:, None].repeat(3, axis=1))
     assert np.isnan(out[15:]).all()
     assert layout.dim == 30
+
+
+def test_a_track_of_centred_segments_is_scored_against_the_truth_blended_alike():
+    """segments.normalize=center: each segment loses its own centroid, so the blended track
+    has no world position; its truth is the truth's segments blended the same way (a track
+    of perfect estimates then scores 0), not the clip's markers in the world."""
+    from types import SimpleNamespace
+
+    from bayesmotion.config.schema import Normalization
+    from bayesmotion.pipeline.fold_step import track_truths
+    from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+    from bayesmotion.segments.cutting import SegmentSet, cut_segments, normalize_segments
+    from bayesmotion.segments.sequences import assemble_all
+
+    walk = DeepMimicSource(DeepMimicConfig(plugin="deepmimic", clips=["walk"])).load(20.0)[0]
+    cut = cut_segments([walk], 10, 5)
+    centred = SegmentSet(normalize_segments(cut.segments, cut.layout, "center"), cut.sequence,
+                         cut.start, cut.layout)
+    observation = SimpleNamespace(unseen_offset=lambda: None)
+    world = SimpleNamespace(segments=SimpleNamespace(normalize=Normalization.none))
+    assert track_truths(centred, [walk], world, observation)["walk"] is walk.markers
+    config = SimpleNamespace(segments=SimpleNamespace(normalize=Normalization.center))
+    truth = track_truths(centred, [walk], config, observation)["walk"]
+    perfect = assemble_all(centred.segments, centred.sequence, centred.start, centred.layout,
+                           {"walk": walk.n_frames}, None)["walk"]
+    covered = np.isfinite(perfect).all(axis=(1, 2))
+    np.testing.assert_allclose(truth[covered], perfect[covered], atol=1e-12)
+    assert np.abs(np.nanmean(truth, axis=(0, 1))).max() < 0.05      # near the origin
+    assert np.linalg.norm(np.nanmean(walk.markers, axis=(0, 1))) > 0.5   # the world's is not

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -134,7 +135,16 @@ def test_clicks_in_pixels_become_the_points_the_camera_draws_there(tmp_path, dat
     ("sequence,frame,marker,x,z\nwalk,1.5,left_hand,0,1\n", "line 2: frame must be a whole"),
     ("sequence,frame,marker,x,z\nwalk,1,left_hand,0,nan\n", "line 2: z is not finite"),
     ("sequence,frame,marker,x\nwalk,1,left_hand,0\n", "line 1: the header must name"),
-    ("sequence,frame,marker,x,z,std\nwalk,1,left_hand,0,1,-2\n", "line 2: std must be positive"),
+    ("sequence,frame,marker,x,z,std\nwalk,1,left_hand,0,1,-2\n", "line 2: std must be in "
+                                                                  "[1e-09, 1e+06]"),
+    ("sequence,frame,marker,x,z\nwalk,1,left_hand,0,1\nwalk,1,left_hand,0,2\n",
+     "line 3: 'walk' frame 1: marker 'left_hand' has a spring on line 2 already"),
+    ("sequence,frame,marker,x,z,x\nwalk,1,left_hand,0,1,2\n", "line 1: the header names x "
+                                                             "twice"),
+    ("sequence,frame,marker,x,z,std\nwalk,1,left_hand,0,1,1e-300\n", "line 2: std must be in "
+                                                                     "[1e-09, 1e+06] (in the "
+                                                                     "springs' units), got "
+                                                                     "1e-300"),
     ("sequence,frame,marker,x,z\nwalk,1,left_hand,0\n", "line 2: missing z"),
     ("sequence,frame,marker,x,z\nwalk,1,left_hand,0,1,2\n", "line 2: 6 values"),
 ])
@@ -142,7 +152,7 @@ def test_bad_springs_files_name_the_line(tmp_path, data, content, message):
     _, test = data
     path = tmp_path / "bad.csv"
     path.write_text(content)
-    with pytest.raises(DataError, match=message):
+    with pytest.raises(DataError, match=re.escape(message)):
         springs(path=str(path)).observe(test, np.random.default_rng(0), {"walk": 26})
 
 

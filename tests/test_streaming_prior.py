@@ -237,6 +237,25 @@ def test_fit_prior_streams_what_the_batch_fits_and_counts_the_same(clips, normal
     assert_same_prior(stacked, batch)
 
 
+@pytest.mark.parametrize("fit_chunk", [None, 23])
+def test_a_marker_missing_everywhere_is_named_not_a_segment_count(clips, fit_chunk):
+    from bayesmotion.errors import ConfigError
+
+    clips = list(clips[:3])
+    hand = clips[0].marker_names.index("left_hand")
+    for index, clip in enumerate(clips):
+        markers = clip.markers.copy()
+        markers[:, hand] = np.nan        # never seen: every training segment has a hole
+        clips[index] = Clip(clip.name, markers, clip.fps, clip.marker_names, clip.sticks)
+    layout = cut_segments(clips, 10, 5).layout
+    with pytest.raises(ConfigError) as refused:
+        fit_prior(prior(n_components=5), PlainSolver(), clips, ANGLES, fit_config(fit_chunk),
+                  layout, np.random.default_rng(0))
+    assert refused.value.key == "markers.set"
+    assert "left out, 0 left to fit the prior on (2 at least): left_hand missing in every " \
+        "frame of the training clips; choose a marker set without them" in str(refused.value)
+
+
 def composed(*overrides):
     store_schema()
     REGISTRY.store_configs()

@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import pytest
 
+from bayesmotion.errors import ConfigError, DataError
 from bayesmotion.plugins.springs import read_springs
 from bayesmotion.studio import exports
 from bayesmotion.studio.access import SessionFiles, is_loopback
@@ -378,3 +379,53 @@ def test_an_unreadable_video_leaves_the_saved_springs_alone(tmp_path):
     assert "broken.mp4" in done.stderr and "Traceback" not in done.stderr
     assert (folder / "springs.csv").read_bytes() == saved
     assert sorted(p.name for p in folder.iterdir()) == ["springs.csv"]
+
+
+def test_a_port_in_use_is_refused_before_the_estimate(tmp_path):
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        done = studio_cli(["--port", str(port)], tmp_path)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert f"config key '--port': 127.0.0.1:{port} cannot be served" in done.stderr
+    assert "estimating" not in done.stderr and not (tmp_path / "outputs").exists()
+
+
+def test_reopening_with_the_first_clicks_resumes_the_saved_session(tmp_path, caplog):
+    """The user guide's command, run again: the session saved since (its corrections) is
+    resumed, not overwritten by the clicks it began from; another video of the same name
+    is refused that folder; a file's spring on a frame the video lacks is refused as a
+    run refuses it."""
+    from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+
+    from conftest import user_video
+
+    walk = DeepMimicSource(DeepMimicConfig(plugin="deepmimic", clips=["walk"])).load(20.0)[0]
+    video, clicks = user_video(tmp_path, walk)
+    given = QUICK + [f"observations.springs.path={clicks}"]
+    folder = tmp_path / "session"
+    first = StudioModel(load_source(str(video), given, folder))
+    first.place(12, "left_hand", 40.0, 50.0)                     # a correction, saved
+    saved = (folder / "springs.csv").read_text()
+    with caplog.at_level("WARNING"):
+        again = StudioModel(load_source(str(video), given, folder))
+    assert "resuming the session saved in" in caplog.text
+    assert (12, "left_hand") in {(s.frame, s.marker) for s in again.springs()}
+    assert (folder / "springs.csv").read_text() == saved
+    # another my_walk.mp4 elsewhere: not this session's
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    (other / video.name).write_bytes(video.read_bytes())
+    with pytest.raises(ConfigError, match=r"--output.*holds the session of .*my_walk.mp4, "
+                                          r"not of .*elsewhere/my_walk.mp4"):
+        load_source(str(other / video.name), QUICK, folder)
+    # a spring beyond the video's 26 frames: refused, naming the file's line
+    late = tmp_path / "late.csv"
+    late.write_text(clicks.read_text() + "my_walk,400,pelvis,80.0,60.0\n")
+    with pytest.raises(DataError, match=r"late.csv, line 20: frame 400 is out of range: "
+                                        r"'my_walk' has frames 0 to 25"):
+        load_source(str(video), QUICK + [f"observations.springs.path={late}"],
+                    tmp_path / "late")

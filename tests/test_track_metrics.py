@@ -104,3 +104,12 @@ def test_the_runs_tracks_weigh_each_sequence_by_its_frames():
         "video": {}})                                   # a sequence without a truth
     assert overall == {"mpjpe_mm": 12.5, "posterior_std_mm": 5.0, "frames": 40}
     assert track_metric_overall({"video": {}}) == {}
+
+
+def test_tracks_no_format_wrote_are_not_called_exported():
+    from bayesmotion.outputs.report import tracks_label
+
+    assert tracks_label({"config": {"outputs": {"formats": ["npz", "bvh"]}}}) == \
+        "exported tracks"
+    assert tracks_label({"config": {"outputs": {"formats": []}}}) == \
+        "blended tracks, not exported"

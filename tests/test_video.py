@@ -305,3 +305,19 @@ def test_frame_delays_are_expanded_within_the_frame_cap(tmp_path):
     with pytest.raises(DataError, match=r"delays.gif: 6 frames of 8x6 pixels would need "
                                         r"0.0 GiB as float64, more than the 0.0 GiB allowed"):
         read_frames(path, max_frames=6, max_bytes=6 * 8 * 6 * 8 - 1)
+
+
+@pytest.mark.parametrize("fps", [10.0, 30.0])
+def test_a_folder_of_images_is_one_image_per_frame_at_the_experiments_rate(tmp_path, fps):
+    """A folder has no rate: image k is frame k at whatever rate the experiment runs (a
+    spring clicked on image 10 belongs to frame 10), not a 20 fps recording resampled."""
+    from bayesmotion.pipeline.video_input import video_clip
+
+    folder = tmp_path / "images"
+    folder.mkdir()
+    for k in range(13):
+        cv2.imwrite(str(folder / f"frame{k}.png"), np.full((16, 24), 10 * k, np.uint8))
+    clip, frames = video_clip(str(folder), fps, ("a",), ())
+    assert clip.n_frames == len(frames) == 13 and clip.fps == fps
+    np.testing.assert_allclose(frames.mean(axis=(1, 2)) * 255.0, 10.0 * np.arange(13),
+                               atol=1e-9)

@@ -63,6 +63,8 @@ class SweepTable:
     constant: list[str]                     # the overrides every job shares, as given
     columns: list[str]
     rows: list[dict[str, Cell]] = field(default_factory=list)
+    #: Job folders an earlier sweep into the same folder left (not tabulated).
+    earlier: list[str] = field(default_factory=list)
 
     @property
     def n_failed(self) -> int:
@@ -182,10 +184,28 @@ def _job_row(job_dir: Path) -> tuple[list[str], dict[str, Cell]]:
     return overrides, row
 
 
+def _from_an_earlier_sweep(job_dir: Path, started: float) -> bool:
+    """Whether the job's record (results.json or failure.json) is older than the sweep
+    (``started``: its multirun.yaml's time, which Hydra writes as a sweep starts): a job of
+    an earlier sweep into the same folder that this one had fewer jobs than, or did not
+    reach. A job still running has no record and is this sweep's."""
+    times = [path.stat().st_mtime for path in (job_dir / RESULTS_FILE, job_dir / FAILURE_FILE)
+             if path.is_file()]
+    return bool(times) and max(times) + 1.0 < started       # 1 s: coarse clocks
+
+
 def collect(sweep_dir: Path | str) -> SweepTable:
-    """Read every job of the sweep in ``sweep_dir`` into one table (see the module doc)."""
+    """Read every job of the sweep in ``sweep_dir`` into one table (see the module doc);
+    the folders an earlier sweep into the same folder left are listed apart."""
     sweep_dir = Path(sweep_dir)
     jobs = find_jobs(sweep_dir)
+    started = (sweep_dir / MULTIRUN_FILE).stat().st_mtime
+    earlier = [job for job in jobs if _from_an_earlier_sweep(job, started)]
+    jobs = [job for job in jobs if job not in earlier]
+    if not jobs:
+        raise DataError(sweep_dir, f"every job folder is older than the sweep's "
+                                   f"{MULTIRUN_FILE} (an earlier sweep's); has this one "
+                                   f"run yet?")
     parsed = []
     for job_dir in jobs:
         given, row = _job_row(job_dir)
@@ -204,7 +224,12 @@ def collect(sweep_dir: Path | str) -> SweepTable:
     metric_columns = [c for c in result_columns if not c.startswith("timings.")]
     timing_columns = [c for c in result_columns if c.startswith("timings.")]
     columns = [JOB, *swept, STATUS, *metric_columns, *timing_columns]
-    table = SweepTable(sweep_dir, swept, constant, columns)
+    table = SweepTable(sweep_dir, swept, constant, columns,
+                       earlier=[job.relative_to(sweep_dir).as_posix() for job in earlier])
+    if earlier:
+        log.info("%s: left out %d job folder(s) an earlier sweep into the same folder left "
+                 "(older than its %s): %s", sweep_dir, len(earlier), MULTIRUN_FILE,
+                 ", ".join(table.earlier))
     for job_dir, overrides, row in parsed:
         table.rows.append({JOB: job_dir.relative_to(sweep_dir).as_posix(),
                            **{key: overrides.get(key) for key in swept}, **row})

@@ -143,8 +143,10 @@ def collect_command(argv: list[str]) -> int:
     table = collect(args.sweep_dir)
     output = write_csv(table, output_path)
     print(printable(markdown_table(table), keep_newlines=True))
-    print(printable(f"bayesmotion collect: {len(table.rows)} jobs, {table.n_failed} failed; "
-                    f"wrote {output}"), file=sys.stderr)
+    earlier = (f"; left out {len(table.earlier)} job folder(s) of an earlier sweep into "
+               f"this folder ({', '.join(table.earlier)})" if table.earlier else "")
+    print(printable(f"bayesmotion collect: {len(table.rows)} jobs, {table.n_failed} failed"
+                    f"{earlier}; wrote {output}"), file=sys.stderr)
     return 0
 
 
@@ -250,8 +252,10 @@ def _run_hydra(registry: PluginRegistry) -> int:
         # Hydra makes the run's (the sweep's) folder before the run can judge it.
         key = ("hydra.sweep.dir" if any(a in ("-m", "--multirun") for a in sys.argv[1:])
                else "hydra.run.dir")
-        raise ConfigError(key, f"{exc.filename}: a file stands where the folder would be "
-                               f"made; choose another {key}") from None
+        where = ("a file stands where the folder would be made"
+                 if isinstance(exc, FileExistsError) else
+                 "Not a directory: a folder on the way is a file")
+        raise ConfigError(key, f"{exc.filename}: {where}; choose another {key}") from None
     except RecursionError:          # Hydra's override parser on lists nested thousands deep
         raise ConfigError("overrides", "nested too deeply to parse (lists or dicts inside "
                                        "one another thousands of times)") from None
@@ -268,7 +272,7 @@ def _run_hydra(registry: PluginRegistry) -> int:
 def _announce(results: dict | None, run_dir: Path) -> float | None:
     """Print the run's last line: its headline metric, as the report shows it, and where
     its outputs are; the metric's value (None without one)."""
-    from bayesmotion.outputs.report import shown
+    from bayesmotion.outputs.report import shown, tracks_label
 
     if results is None:
         return None
@@ -283,7 +287,8 @@ def _announce(results: dict | None, run_dir: Path) -> float | None:
         return None
     unit = f" {first['unit']}" if first["unit"] else ""
     tracks = (results.get("track_metrics") or {}).get(first["key"])
-    per_frame = "" if tracks is None else f" ({shown(tracks)} per frame of the exported tracks)"
+    per_frame = ("" if tracks is None else
+                 f" ({shown(tracks)} per frame of the {tracks_label(results)})")
     print(printable(f"bayesmotion: {first['label']} {shown(value)}{unit}{per_frame}; outputs "
                     f"in {run_dir}"))
     return value
@@ -297,8 +302,16 @@ def plugin_modules(registry: PluginRegistry | None) -> dict[str, str]:
     if registry is None:
         return {}
     own = f"bayesmotion {bayesmotion.__version__}"
-    return {info.module: f"'{info.name}' from {info.distribution}" for info in registry
-            if info.distribution != own}
+    names: dict[str, list[str]] = {}
+    origin: dict[str, str] = {}
+    for info in registry:
+        if info.distribution != own:
+            names.setdefault(info.module, []).append(f"'{info.name}'")
+            origin[info.module] = info.distribution
+    # A module may provide several plugins: each is named, since the module is all the
+    # traceback tells.
+    return {module: f"{' or '.join(listed)} from {origin[module]}"
+            for module, listed in names.items()}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -51,6 +51,27 @@ def parse(argv: list[str]) -> argparse.Namespace:
     return args
 
 
+def check_port_free(host: str, port: int) -> None:
+    """Refuse a port something already listens on (another studio: its address would be
+    printed as this one's), as the server would bind it (``SO_REUSEADDR``: a port a studio
+    just closed is free)."""
+    import socket
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except OSError as exc:
+        raise ConfigError("--host", f"{host}: {exc.strerror or exc}") from None
+    family, kind, proto, _, address = infos[0]
+    with socket.socket(family, kind, proto) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(address)
+        except OSError as exc:
+            raise ConfigError("--port", f"{host}:{port} cannot be served "
+                                        f"({exc.strerror or exc}; another studio?); choose "
+                                        f"another --port") from None
+
+
 def studio_command(argv: list[str]) -> int:
     """Estimate PATH's motion, then serve the page until interrupted; exit status 0."""
     args = parse(argv)
@@ -65,6 +86,7 @@ def studio_command(argv: list[str]) -> int:
     from bayesmotion.studio.server import serve
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    check_port_free(args.host, args.port)      # before the estimate, not after it
     overrides = args.overrides
     print(f"bayesmotion studio: estimating {args.path or 'the synthetic walk'} ...",
           file=sys.stderr, flush=True)

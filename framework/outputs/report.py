@@ -14,6 +14,13 @@ def shown(value: float | None) -> str:
     return f"{value:.1f}" if abs(value) >= 1 or value == 0 else f"{value:.3f}"
 
 
+def tracks_label(results: dict) -> str:
+    """What ``track_metrics`` scored: the exported tracks, or, with no format written
+    (``outputs.formats=[]``), the blended tracks, which then are in no file."""
+    formats = ((results.get("config") or {}).get("outputs") or {}).get("formats", [None])
+    return "exported tracks" if formats else "blended tracks, not exported"
+
+
 def _percent(share: float) -> str:
     """A share as a percentage, small ones to a tenth or as below it (0.003 is "0.3%",
     not "0%")."""
@@ -75,7 +82,8 @@ def render(results: dict) -> str:
                      + " |")
     tracks = results.get("track_metrics")
     if tracks and results["metrics"]:
-        lines.append(f"| exported tracks, each of their {tracks['frames']} frames once | "
+        lines.append(f"| {tracks_label(results)}, each of their {tracks['frames']} frames "
+                     f"once | "
                      + " | ".join(shown(tracks.get(d["key"])) for d in definitions) + " |")
     names = list(results["metrics"])
     if not names:

@@ -78,6 +78,8 @@ def write_sequence_outputs(state: RunState, run_dir: Path) -> tuple[dict, list[P
     options = state.cfg.outputs
     view = state.observation.view_direction()
     folder = run_dir / "sequences"
+    if state.exporters:
+        folder.mkdir(parents=True, exist_ok=True)       # an exporter writes into it
     summary: dict[str, dict] = {}
     figures: list[Path] = []
     model = None

@@ -13,7 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
-from bayesmotion.errors import NumericalError
+from bayesmotion.errors import NumericalError, PluginError
 from bayesmotion.finite import first_nonfinite
 from bayesmotion.interfaces import Metric, MetricContext
 from bayesmotion.pipeline.state import PRIMARY_ESTIMATOR, RunState
@@ -25,8 +25,8 @@ def _per_segment(metric: Metric, estimate: np.ndarray, truth: np.ndarray,
     checked to be one per segment."""
     values = np.asarray(metric.per_segment(estimate, truth, context), dtype=float)
     if values.shape != (len(estimate),):
-        raise ValueError(f"metric '{metric.name}' returned shape {values.shape} for "
-                         f"{len(estimate)} segments; it must give one value per segment")
+        raise PluginError(f"metric '{metric.name}' returned shape {values.shape} for "
+                          f"{len(estimate)} segments; it must give one value per segment")
     return values
 
 
@@ -43,8 +43,8 @@ def metric_summary(metrics: Sequence[Metric], estimate: np.ndarray, truth: np.nd
         if per_joint is not None:
             per_joint = np.asarray(per_joint, dtype=float)
             if per_joint.shape != (len(estimate), context.layout.n_markers):
-                raise ValueError(f"metric '{metric.name}' returned per-joint values of shape "
-                                 f"{per_joint.shape}, expected (N, M)")
+                raise PluginError(f"metric '{metric.name}' returned per-joint values of "
+                                  f"shape {per_joint.shape}, expected (N, M)")
             seen = np.isfinite(per_joint)
             counts = seen.sum(axis=0)
             means = np.where(counts > 0, np.where(seen, per_joint, 0.0).sum(axis=0)

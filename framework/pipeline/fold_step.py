@@ -199,8 +199,23 @@ def run_fold(index: int, fold: Fold, test: SegmentSet, seed: np.random.SeedSeque
         timings["sequence_s"] = timings.get("sequence_s", 0.0) + time.perf_counter() - tick
     return FoldResult(index, fold, prior, n_train, test, batch, solution, analysis, estimates,
                       dropped, context, extra, agreement, posterior_std, signs, whole,
-                      views_dropped, {clip.name: clip.markers for clip in test_clips},
+                      views_dropped, track_truths(test, test_clips, cfg, observation),
                       restart, extra_restarts, views.each())
+
+
+def track_truths(test: SegmentSet, test_clips: list[Clip], cfg: ExperimentConfig,
+                 observation: Observation) -> dict[str, np.ndarray]:
+    """What each test sequence's blended track is scored against: the clip's markers, or,
+    where the segments are normalised (``segments.normalize=center``: each its own
+    centroid removed), the truth's segments blended as the estimates' are, so that a track
+    of centred segments is not scored against the world's positions."""
+    if cfg.segments.normalize.value == "none":
+        return {clip.name: clip.markers for clip in test_clips}
+    from bayesmotion.segments.sequences import assemble_all
+
+    frames = {clip.name: clip.n_frames for clip in test_clips}
+    return assemble_all(test.segments, test.sequence, test.start, test.layout, frames,
+                        observation.unseen_offset())
 
 
 def laplace_posterior(prior: Prior, observation: Observation, batch: ObservationBatch,
@@ -296,6 +311,18 @@ def check_prior(prior: Prior, fold: int) -> None:
         mixture = prior.gaussian_mixture()
         for name in ("weights", "means", "covariances"):
             check_array(getattr(mixture, name), f"{what}: gaussian_mixture().{name}")
+        for index, covariance in enumerate(np.asarray(mixture.covariances)):
+            try:
+                np.linalg.cholesky(0.5 * (covariance + covariance.T))
+            except np.linalg.LinAlgError:
+                # A mode of zero variance (a coordinate the training never moves) makes the
+                # posterior's algebra singular: refused here, with its name, not later.
+                variances = np.diag(covariance)
+                raise NumericalError(
+                    f"{what}: gaussian_mixture().covariances[{index}] is not positive "
+                    f"definite (its smallest variance {variances.min():.3g} on mode "
+                    f"{int(np.argmin(variances))}): a prior needs every mode's variance "
+                    f"above zero") from None
 
 
 def fit_prior(prior: Prior, solver: Solver, clips: list[Clip], angles: list[float],
@@ -316,6 +343,8 @@ def fit_prior(prior: Prior, solver: Solver, clips: list[Clip], angles: list[floa
     chunk_rows = options.fit_chunk
     if chunk_rows is None:
         train, dropped = without_nan(cut(augment_by_rotation(clips, angles), options))
+        if dropped and len(train) < 2:
+            raise missing_markers_error(clips, dropped, len(train))
         prior.fit(train.segments, rng)
         solver.prepare(train.segments, layout)
         return len(train), dropped
@@ -355,11 +384,33 @@ def fit_prior(prior: Prior, solver: Solver, clips: list[Clip], angles: list[floa
                                                     f"segments.fit_chunk larger") from exc
         n_train += len(chunk)
     if n_train < 2:
+        if dropped:
+            raise missing_markers_error(clips, dropped, n_train)
         raise ConfigError("segments", f"the prior needs at least 2 training segments, got "
                                       f"{n_train}")
     if needs_train:
         solver.prepare(train.segments, layout)
     return n_train, dropped
+
+
+def missing_markers_error(clips: list[Clip], dropped: int, kept: int) -> ConfigError:
+    """Why (almost) no training segment is whole: the markers the training clips miss in
+    every frame, else those they miss most, so that the user can choose a marker set
+    without them."""
+    names = clips[0].marker_names
+    missing = np.mean(np.concatenate(
+        [~np.isfinite(clip.markers).all(axis=-1) for clip in clips], axis=0), axis=0)
+    everywhere = [n for n, share in zip(names, missing) if share == 1.0]
+    if everywhere:
+        what = f"{', '.join(everywhere)} missing in every frame of the training clips"
+    else:
+        worst = np.argsort(-missing)[:3]
+        what = "markers missing in some frames (most often " + ", ".join(
+            f"{names[i]} in {100 * missing[i]:.0f}%" for i in worst if missing[i] > 0) + ")"
+    return ConfigError("markers.set", f"{dropped} training segment(s) have a marker missing "
+                                      f"and are left out, {kept} left to fit the prior on "
+                                      f"(2 at least): {what}; choose a marker set without "
+                                      f"them (bayesmotion plugins lists the sets)")
 
 
 def prediction_agreement(primary: Observation, batch: ObservationBatch,

@@ -74,7 +74,9 @@ class FoldResult:
     # (bayesmotion.pipeline.keypoint_views), where keypoints.consensus judged any.
     view_consensus: dict[str, Any] | None = None
     # Each test sequence's true markers (T, M, 3) as this fold scored them: the test
-    # source's clip, its bones rescaled to the training mean under markers.normalize_bones.
+    # source's clip, its bones rescaled to the training mean under markers.normalize_bones;
+    # under segments.normalize=center its centred segments blended as the estimates are
+    # (bayesmotion.pipeline.fold_step.track_truths).
     test_markers: dict[str, np.ndarray] = field(default_factory=dict)
     # sequences.inference=blend_restart: how far each round moved the segments and how far
     # apart overlapping ones were (bayesmotion.pipeline.blend_restart.RestartReport).

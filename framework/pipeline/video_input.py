@@ -77,7 +77,10 @@ def video_clip(path: str, fps: float, marker_names: tuple[str, ...],
 
     from bayesmotion.imaging.video_files import MAX_FRAMES, read_frames
 
-    frames, video_fps = read_frames(path, max_frames=max_frames, max_bytes=max_bytes)
+    # A folder of images (or a video whose file states no rate) has one image per frame of
+    # the experiment: read at its rate, so that image k is frame k (a spring's frame).
+    frames, video_fps = read_frames(path, fps, max_frames=max_frames, max_bytes=max_bytes)
+    n_read = len(frames)
     limit = MAX_FRAMES if max_frames is None else int(max_frames)
     duration = len(frames) / video_fps
     count = int(min(np.ceil(duration * fps - 1e-9), limit))
@@ -91,7 +94,7 @@ def video_clip(path: str, fps: float, marker_names: tuple[str, ...],
     name = Path(path).stem
     markers = np.full((len(frames), len(marker_names), 3), np.nan)
     log.info("video %s: %d frames at %g fps, %d at the experiment's %g fps", path,
-             len(picks), video_fps, len(frames), fps)
+             n_read, video_fps, len(frames), fps)
     return Clip(name, markers, float(fps), tuple(marker_names), tuple(sticks), str(path),
                 {"video_fps": float(video_fps)}), frames
 

@@ -44,6 +44,48 @@ log = logging.getLogger(__name__)
 
 #: Where the studio keeps a session's springs and exports, under the output folder.
 SPRINGS_FILE = "springs.csv"
+#: Beside the springs: the video (its resolved path and frame count) the session is of.
+SESSION_FILE = "session.json"
+
+
+def _source_of(clip: Clip) -> dict[str, Any]:
+    origin = str(clip.origin)
+    resolved = str(Path(origin).resolve()) if origin and Path(origin).exists() else origin
+    return {"source": resolved, "sequence": clip.name, "frames": int(clip.n_frames)}
+
+
+def record_session_source(folder: Path, clip: Clip) -> None:
+    """Write which video (or synthetic sequence) the session in ``folder`` is of."""
+    from bayesmotion.outputs.atomic import write_json
+
+    record = _source_of(clip)
+    path = Path(folder) / SESSION_FILE
+    if not path.is_file() or load_session_source(path) != record:
+        write_json(path, record)
+
+
+def load_session_source(path: Path) -> dict[str, Any] | None:
+    """The session record at ``path``; None where it cannot be read (then not judged)."""
+    import json
+
+    try:
+        record = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) else None
+
+
+def check_session_source(folder: Path, clip: Clip) -> None:
+    """Refuse to resume the session in ``folder`` for a video other than the one it was
+    made on (two videos of one name share ``outputs/studio/NAME``)."""
+    recorded = load_session_source(Path(folder) / SESSION_FILE)
+    if recorded is None:
+        return
+    current = _source_of(clip)
+    if recorded.get("source") != current["source"]:
+        raise ConfigError("--output", f"{folder} holds the session of {recorded.get('source')}"
+                                      f", not of {current['source']}; give this one a "
+                                      f"folder of its own (--output DIR)")
 #: A guessed camera puts the figure's height over this fraction of the image height.
 GUESSED_HEIGHT_FRACTION = 0.6
 
@@ -229,8 +271,18 @@ def load_source(path: str | None = None, overrides: list[str] | None = None,
         Path("outputs") / "studio" / (name_hint or _first_test_name(first))
     saved = folder / SPRINGS_FILE
     extra = []
-    if saved.is_file() and not any(o.startswith(f"{key}.path=") for o in user):
-        log.info("studio: resuming the springs saved in %s", saved)
+    if saved.is_file():
+        # The saved session wins over the file it started from: that file's springs are in
+        # it, and so are the corrections made since, which reading the file again would
+        # overwrite.
+        given = [o for o in user if o.startswith(f"{key}.path=")]
+        if given:
+            log.warning("studio: resuming the session saved in %s; %s is not read again "
+                        "(the session began from it). To begin anew from it, give --output "
+                        "another folder", saved, given[-1].split("=", 1)[1])
+            user = [o for o in user if not o.startswith(f"{key}.path=")]
+        else:
+            log.info("studio: resuming the springs saved in %s", saved)
         extra.append(f"{key}.path={_quoted(str(saved))}")
     raw = compose(base + user + extra, registry)
     cfg = check_config(raw, registry)
@@ -253,6 +305,8 @@ def load_source(path: str | None = None, overrides: list[str] | None = None,
     name = sequence or str(test.sequence[0])
     train_clips, test_clips = inputs.fold_clips(fold)
     clip = next(c for c in test_clips if c.name == name)
+    if saved.is_file():
+        check_session_source(folder, clip)
     prior = models.prior.make()
     fit_prior(prior, models.solver, train_clips,
               [float(a) for a in cfg.segments.augment_angles_deg], cfg.segments,

@@ -297,5 +297,10 @@ class StudioModel:
                       time.perf_counter() - started, self.score())
 
     def save(self) -> Path:
-        """Write every spring to the session's springs file (whole, or not at all)."""
+        """Write every spring to the session's springs file (whole, or not at all), and
+        which video the session is of beside it, so that another video of the same name
+        is not opened with this one's springs."""
+        from bayesmotion.studio.loading import record_session_source
+
+        record_session_source(self.source.output_dir, self.clip)
         return self.source.springs_model.save_springs(self.springs_path, self.springs())
