@@ -62,6 +62,10 @@ def write_c3d(path: Path, markers: np.ndarray, names: tuple[str, ...], fps: floa
         # ezc3d writes POINT:FRAMES as a 16-bit count: longer files would be cut on reading.
         raise ConfigError("export.path", f"a C3D file counts at most 65535 frames, got "
                                          f"{n_frames}; write .npz or .csv, or split it")
+    if not (np.isfinite(fps) and 0 < fps < float(np.finfo(np.float32).max)):
+        # POINT:RATE is a float32: a rate beyond it would be written as inf
+        raise ConfigError("export.path", f"a C3D file's rate is a float32: {fps:g} fps does "
+                                         f"not fit")
     millimetres = markers * C3D_SCALE
     if np.nanmax(np.abs(millimetres), initial=0.0) >= np.finfo(np.float32).max:
         raise ConfigError("export.path", "markers too large for a float32 C3D file")

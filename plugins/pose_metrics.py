@@ -151,7 +151,9 @@ class Mpjve(_DistanceMetric):
     (mm per frame)."""
 
     name: ClassVar[str] = "mpjve"
-    label: ClassVar[str] = "MPJVE (per frame)"
+    label: ClassVar[str] = "MPJVE"
+    shown_unit: ClassVar[str] = "mm/frame"
+    differences: ClassVar[int] = 1
 
     def pair(self, estimate, truth, context):
         return np.diff(estimate, axis=1), np.diff(truth, axis=1)
@@ -162,7 +164,9 @@ class AccelerationError(_DistanceMetric):
     squared); zero for an estimate off by any motion of constant velocity."""
 
     name: ClassVar[str] = "acceleration_error"
-    label: ClassVar[str] = "acceleration error (per frame squared)"
+    label: ClassVar[str] = "acceleration error"
+    shown_unit: ClassVar[str] = "mm/frame²"
+    differences: ClassVar[int] = 2
 
     def pair(self, estimate, truth, context):
         return np.diff(estimate, n=2, axis=1), np.diff(truth, n=2, axis=1)

@@ -40,6 +40,11 @@ MAX_MARKERS = 10_000
 READER_VERSION = 1
 
 
+#: What writers put in a missing marker's cells besides nothing: OpenSim writes NaN as
+#: ``nan`` (C's printf: ``-nan``, MSVC's ``nan(ind)``).
+MISSING_WORDS = ("nan", "-nan", "+nan", "nan(ind)", "-nan(ind)")
+
+
 @dataclass
 class TrcConfig(FileSourceConfig):
     # The file's up axis: "y" (OpenSim, Pose2Sim, OpenCap) or "z" (kept as it is).
@@ -107,7 +112,7 @@ def parse_trc(text: str, path: Path) -> tuple[np.ndarray, tuple[str, ...], float
                                       f"{3 * n_markers} coordinates and no line end: the "
                                       f"file is cut off", line=number)
         coordinates += [""] * (3 * n_markers - len(coordinates))
-        row = [math.nan if not c.strip()
+        row = [math.nan if not c.strip() or c.strip().lower() in MISSING_WORDS
                else input_files.finite_number(c, "a coordinate", path, number)
                for c in coordinates]
         rows.append(row)
@@ -169,7 +174,9 @@ def write_trc(path: Path, markers: np.ndarray, names: tuple[str, ...], fps: floa
     for frame in range(count):
         cells = ["" if not np.isfinite(v) else repr(float(v))
                  for v in points[frame].reshape(-1)]
-        text.write(f"{frame + 1}\t{frame / fps!r}\t" + "\t".join(cells) + "\n")
+        # A tab after the last cell, as OpenSim's own writer does: its reader drops an
+        # empty last cell, so a row ending in a missing marker would be a cell short.
+        text.write(f"{frame + 1}\t{frame / fps!r}\t" + "\t".join(cells) + "\t\n")
     data = text.getvalue().encode("utf-8")
     return atomic_write(Path(path), lambda stream: stream.write(data))
 

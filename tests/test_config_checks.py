@@ -253,3 +253,17 @@ def test_a_key_error_without_hydras_override_text_still_names_the_closest_key():
     message = str(hydra_error(wrapped))
     assert message == ("config key 'prior.n_componets': no such key in 'prior'; did you "
                        "mean prior.n_components?")
+
+
+def test_a_key_the_preset_set_says_so_and_one_typed_does_not():
+    from bayesmotion.config.checks import preset_note
+
+    unknown = ConfigError("source.clips", "no such key in 'source'")
+    noted = preset_note(unknown, ["experiment=quick", "source=bvh", "source.paths=[a.bvh]"],
+                        ["source", "prior"])
+    assert noted.key == "source.clips" and str(noted).endswith(
+        "(the key is set by experiment=quick, configs/experiment/quick.yaml: choose the data "
+        "without that preset, or a plugin that has the key)")
+    for typed in (["experiment=quick", "source=bvh", "source.clips=[walk]"],   # typed itself
+                  ["source=bvh"]):                                         # no preset
+        assert preset_note(unknown, typed, ["source"]) is unknown

@@ -248,7 +248,8 @@ def test_the_default_run_table_quotes_the_default_run(tmp_path):
             f"{first['rigid_depth_share']:.0%} a rigid translation along the line of sight",
         "direction the view leaves most uncertain (top eigenvector of Q)":
             f"{findings['most_uncertain_axis_rigid_depth_share_mean']:.0%} a rigid depth "
-            f"translation, posterior std {findings['most_uncertain_axis_std_m_mean']:.2f} m",
+            f"translation, posterior std {1000 * findings['most_uncertain_axis_std_m_mean']:.0f} "
+            f"mm a marker",
         "depth-aligned MPJPE, Bayesian (Eq. 5)":
             f"{metrics['bayes']['mpjpe_depth_aligned_mm']:.0f} mm",
         "depth-aligned MPJPE, likelihood only (Fig. 5c)":

@@ -175,6 +175,8 @@ def test_c3d_limits(tmp_path):
         write_markers(tmp_path / "m.c3d", np.zeros((2, 1, 3)), ["tête"], 30.0)
     with pytest.raises(ConfigError, match="65535"):
         write_markers(tmp_path / "m.c3d", np.ones((65536, 1, 3)), ["a"], 30.0)
+    with pytest.raises(ConfigError, match="rate is a float32: 1e\\+300 fps does not fit"):
+        write_markers(tmp_path / "m.c3d", np.ones((2, 1, 3)), ["a"], 1e300)
     assert list(tmp_path.iterdir()) == []
     write_markers(tmp_path / "m.npz", np.zeros((2, 1, 3)), ["tête"], 30.0)   # fine there
 

@@ -117,3 +117,22 @@ def test_a_run_trained_and_tested_on_common_markers_with_bone_normalisation(cli)
     for fold in set(folds.tolist()):
         spread = lengths[folds == fold].std(axis=(0, 1))
         assert spread.max() < 1e-9
+
+
+def test_vicon_labels_with_a_subject_prefix_map_as_without_it():
+    """Vicon Nexus writes Bob:LASI (C3D's SUBJECTS:LABEL_PREFIXES): mapped to common as the
+    bare labels are; names of two subjects, or without one prefix, are not stripped."""
+    from bayesmotion.data.clip import Clip
+    from bayesmotion.data.marker_selection import without_subject_prefix
+    from bayesmotion.plugin_manager import discover
+
+    labels = ("LFHD RFHD LBHD RBHD C7 LSHO LELB LWRA LWRB RSHO RELB RWRA RWRB LASI RASI LPSI "
+              "RPSI LKNE LANK LTOE RKNE RANK RTOE").split()
+    markers = np.random.default_rng(0).uniform(0.1, 1.5, (4, len(labels), 3))
+    common = discover().marker_set("common")
+    bare = common.apply(Clip("pig", markers, 100.0, tuple(labels), ()))
+    prefixed = common.apply(Clip("pig", markers, 100.0, tuple(f"Bob:{n}" for n in labels), ()))
+    np.testing.assert_array_equal(prefixed.markers, bare.markers)
+    assert prefixed.marker_names == bare.marker_names
+    assert without_subject_prefix(("Bob:LASI", "Ann:RASI")) is None
+    assert without_subject_prefix(("Bob:LASI", "RASI")) is None

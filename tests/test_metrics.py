@@ -115,3 +115,29 @@ def test_keys_follow_name_and_unit_and_a_wrong_shape_is_refused():
     layout = SegmentLayout(t.shape[1], tuple(f"m{i}" for i in range(t.shape[2])))
     with pytest.raises(PluginError, match="metric 'ratio' returned shape \\(5,\\) for 4"):
         metric_summary([Ratio()], t, t, np.array(["a"] * 4), MetricContext(layout, VIEW))
+
+
+def test_a_segment_a_metric_cannot_score_is_left_out_of_its_means(caplog):
+    """A segment whose truth misses the root (a marker gap) has no root-aligned MPJPE: the
+    means are over the segments scored, not NaN; a metric that scores none is left out."""
+    from bayesmotion.plugins.pose_metrics import RootAlignedMpjpe
+
+    rng = np.random.default_rng(0)
+    layout = SegmentLayout(10, ("pelvis", "chest", "neck", "head_top"))
+    truth = rng.normal(size=(3, 10, 4, 3))
+    estimate = truth + 0.01 * rng.normal(size=truth.shape)
+    truth[1, :, 0] = np.nan                           # segment 1: no pelvis
+    metric = RootAlignedMpjpe()
+    each = metric.per_segment(estimate, truth, MetricContext(layout))
+    assert np.isnan(each[1]) and np.isfinite(each[[0, 2]]).all()
+    summary = metric_summary([metric], estimate, truth, np.array(["a", "a", "b"]),
+                             MetricContext(layout))
+    key = metric.key()
+    assert summary[key] == pytest.approx(each[[0, 2]].mean(), rel=1e-12)
+    assert summary["per_sequence"]["a"][key] == pytest.approx(each[0], rel=1e-12)
+    assert summary["per_sequence"]["a"]["segments"] == 2
+    truth[:, :, 0] = np.nan                           # no pelvis anywhere: nothing scored
+    with caplog.at_level("WARNING"):
+        none = metric_summary([metric], estimate, truth, np.array(["a", "a", "b"]),
+                              MetricContext(layout))
+    assert key not in none and "could score no segment" in caplog.text

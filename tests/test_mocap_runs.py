@@ -154,3 +154,43 @@ def test_data_info_describes_a_calibration_as_a_run_takes_it(tmp_path):
     done = data_cli("info", str(broken))
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert "broken.toml" in done.stderr
+
+
+def test_the_bvh_a_run_writes_reads_back_in_metres_with_its_scale(tmp_path):
+    """bayesmotion's BVH is in centimetres, which the file cannot say (a BVH is read as
+    CMU's 0.0564 m a unit): --scale 0.01 reads it back where the run's track is."""
+    from conftest import run_cli
+
+    done = run_cli(["experiment=quick", "outputs.formats=[npz,bvh]", "outputs.figure_fit=true",
+                    "analysis.figures=false"],
+                   tmp_path / "run")
+    assert done.returncode == 0, done.stderr
+    bvh, track = tmp_path / "run" / "sequences" / "walk.bvh", tmp_path / "run" / "sequences"
+    out = tmp_path / "back.npz"
+    assert data_cli("convert", str(bvh), str(out), "--markers", "deepmimic", "--scale",
+                    "0.01").returncode == 0
+    with np.load(out) as back, np.load(track / "walk.npz") as run:
+        names = list(back["names"])
+        pelvis = back["markers"][:, names.index("pelvis")]
+        truth = run["markers"][:len(pelvis), list(run["names"]).index("pelvis")]
+    fit = json.loads((tmp_path / "run" / "results.json").read_text())
+    rms = fit["sequences"]["walk"]["figure_fit_rms_mm"] / 1000.0
+    assert np.nanmax(np.abs(pelvis - truth)) < 5 * rms + 1e-3       # metres, not 5.64x
+    done = data_cli("info", str(bvh), "--scale", "0")
+    assert done.returncode == 2 and "config key '--scale': must be metres per file unit" in \
+        done.stderr
+
+
+def test_info_on_a_file_whose_points_are_all_missing_says_so(tmp_path):
+    from bayesmotion.plugins.c3d_export import write_c3d
+
+    markers = np.full((5, 2, 3), np.nan)
+    markers[:2, 0] = [0.1, 0.2, 0.3]                 # seen on two frames only
+    write_c3d(tmp_path / "gaps.c3d", markers, ("a", "b"), 50.0)
+    write_c3d(tmp_path / "gone.c3d", np.full((5, 2, 3), np.nan), ("a", "b"), 50.0)
+    gaps, gone = data_cli("info", str(tmp_path / "gaps.c3d")), data_cli(
+        "info", str(tmp_path / "gone.c3d"))
+    assert gaps.returncode == gone.returncode == 0, gaps.stderr + gone.stderr
+    assert "Warning" not in gaps.stderr + gone.stderr
+    assert "height:    0.000 m" in gaps.stdout and "height:    n/a (no frame has a point)" in \
+        gone.stdout

@@ -144,3 +144,11 @@ def test_the_metrics_are_installed_plugins():
     names = set(discover().names("metric"))
     assert {"mpjpe_root_aligned", "pa_mpjpe", "n_mpjpe", "mpjve",
             "acceleration_error"} <= names
+
+
+def test_velocity_and_acceleration_errors_say_their_units_and_keep_their_keys():
+    from bayesmotion.outputs.results import metric_definitions
+    from bayesmotion.plugins.pose_metrics import AccelerationError, Mpjve
+
+    shown = {d["key"]: d["unit"] for d in metric_definitions([Mpjve(), AccelerationError()])}
+    assert shown == {"mpjve_mm": "mm/frame", "acceleration_error_mm": "mm/frame²"}

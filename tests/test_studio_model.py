@@ -255,22 +255,28 @@ def test_resuming_a_session_reads_its_saved_springs(source, model):
     np.testing.assert_allclose(again.track(), model.track(), atol=1e-3, equal_nan=True)
 
 
-@pytest.mark.slow
-def test_a_session_replays_as_a_batch_run(source, model, tmp_path):
-    """The command the page prints, run as a batch run on the saved springs, gives the
-    track a session solved from scratch on them gives."""
+def replayed(model: StudioModel, tmp_path, sequence: str) -> np.ndarray:
+    """The track of the batch run the page's command makes, run in ``tmp_path/run``."""
     import shlex
 
-    for frame, marker in ((20, "left_hand"), (4, "right_ankle"), (11, "head_top")):
-        model.place(frame, marker, *true_pixel(model, frame, marker))
-    command = shlex.split(model.source.replay)
+    command = shlex.split(model.replay_command())
     assert command[0] == "bayesmotion"
     done = subprocess.run([sys.executable, "-m", "bayesmotion", *command[1:],
                            f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True,
                           text=True, cwd=tmp_path, timeout=300)
     assert done.returncode == 0, done.stderr
-    with np.load(tmp_path / "run" / "sequences" / "walk.npz") as data:
-        batch = data["markers"]
+    with np.load(tmp_path / "run" / "sequences" / f"{sequence}.npz") as data:
+        return data["markers"]
+
+
+@pytest.mark.slow
+def test_a_session_replays_as_a_batch_run(source, model, tmp_path):
+    """The command the page prints, run as a batch run on the saved springs, gives the
+    track a session solved from scratch on them gives."""
+
+    for frame, marker in ((20, "left_hand"), (4, "right_ankle"), (11, "head_top")):
+        model.place(frame, marker, *true_pixel(model, frame, marker))
+    batch = replayed(model, tmp_path, "walk")
     fresh = StudioModel(load_source(None, QUICK, source.output_dir)).track()
     assert batch.shape == fresh.shape                    # the whole clip; NaN where no
     np.testing.assert_allclose(batch, fresh, atol=1e-6)  # segment covers a frame
@@ -314,8 +320,10 @@ def test_a_users_video_without_clicks_starts_from_a_guessed_camera(tmp_path):
 
 
 def test_opening_another_video_replaces_the_session_or_changes_nothing(source, model,
-                                                                      tmp_path):
+                                                                      tmp_path, monkeypatch):
     from bayesmotion.studio.workspace import Workspace
+
+    monkeypatch.chdir(tmp_path)              # the opened video's outputs/studio/NAME
 
     from conftest import user_video
 
@@ -429,3 +437,50 @@ def test_reopening_with_the_first_clicks_resumes_the_saved_session(tmp_path, cap
                                         r"'my_walk' has frames 0 to 25"):
         load_source(str(video), QUICK + [f"observations.springs.path={late}"],
                     tmp_path / "late")
+
+
+@pytest.mark.slow
+def test_a_users_video_replays_with_the_camera_the_session_left(tmp_path):
+    """A guessed camera, moved to a picked person, with springs off frame 0: the command the
+    page prints states that camera, so the batch run gives the page's track; reopening the
+    session sees the video through it again."""
+    import shlex
+
+    from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+
+    from conftest import user_video
+
+    walk = DeepMimicSource(DeepMimicConfig(plugin="deepmimic", clips=["walk"])).load(20.0)[0]
+    video, _ = user_video(tmp_path, walk)
+    folder = tmp_path / "session"
+    model = StudioModel(load_source(str(video), QUICK, folder))
+    for frame, marker, pixel in ((5, "left_hand", (60.0, 70.0)), (12, "head_top", (82.0, 20.0)),
+                                 (20, "right_ankle", (75.0, 115.0))):
+        model.place(frame, marker, *pixel)
+    guessed = model.camera
+    model.pick_person(70.0, 64.0)
+    assert model.camera != guessed
+    assert f"video.pixels_per_metre={model.camera.pixels_per_metre!r}" in shlex.split(
+        model.replay_command())
+    batch = replayed(model, tmp_path, "my_walk")
+    np.testing.assert_allclose(batch, model.track(), atol=1e-6)
+    reopened = StudioModel(load_source(str(video), QUICK, folder))
+    assert reopened.camera == model.camera
+    np.testing.assert_allclose(reopened.track(), model.track(), atol=1e-6)
+
+
+def test_two_videos_of_one_name_get_session_folders_of_their_own(tmp_path, monkeypatch):
+    import json
+
+    from bayesmotion.studio.loading import SESSION_FILE, default_session_folder
+
+    monkeypatch.chdir(tmp_path)
+    first, second = tmp_path / "a" / "walk.mp4", tmp_path / "b" / "walk.mp4"
+    assert default_session_folder("walk", str(first)) == tmp_path.joinpath(
+        "outputs", "studio", "walk").relative_to(tmp_path)
+    folder = tmp_path / "outputs" / "studio" / "walk"
+    folder.mkdir(parents=True)
+    (folder / SESSION_FILE).write_text(json.dumps({"source": str(first.resolve())}))
+    assert default_session_folder("walk", str(first)).name == "walk"      # its own again
+    assert default_session_folder("walk", str(second)).name == "walk_2"   # not the other's
+    assert default_session_folder("walk", None).name == "walk"            # synthetic

@@ -113,3 +113,23 @@ def test_tracks_no_format_wrote_are_not_called_exported():
         "exported tracks"
     assert tracks_label({"config": {"outputs": {"formats": []}}}) == \
         "blended tracks, not exported"
+
+
+def test_velocity_and_acceleration_errors_of_a_track_count_every_difference_once():
+    """Scored in pieces of the segments' length, a track still has each of its frame
+    differences counted once (pieces overlap by the differences' order): the same as the
+    field's whole-track MPJVE and acceleration error."""
+    from bayesmotion import MetricContext, SegmentLayout
+    from bayesmotion.pipeline.evaluation import track_metric_summary
+    from bayesmotion.plugins.pose_metrics import AccelerationError, Mpjve
+
+    rng = np.random.default_rng(3)
+    truth = np.cumsum(rng.normal(0.0, 0.01, (37, 4, 3)), axis=0)
+    track = truth + rng.normal(0.0, 0.005, truth.shape)
+    context = MetricContext(SegmentLayout(10, ("a", "b", "c", "d")))
+    scored = track_metric_summary([Mpjve(), AccelerationError()], track, truth, context)
+    for key, order in (("mpjve_mm", 1), ("acceleration_error_mm", 2)):
+        whole = np.linalg.norm(np.diff(track, n=order, axis=0) - np.diff(truth, n=order, axis=0),
+                               axis=-1).mean() * 1000.0
+        assert scored[key] == pytest.approx(whole, rel=1e-12)
+    assert scored["frames"] == 37

@@ -140,3 +140,23 @@ def test_damaged_files_parse_or_raise_data_error(workdir, data):
     assert positions.ndim == 3 and positions.shape[1:] == (len(motion.names), 3)
     assert positions.shape[0] >= 1 and not np.isinf(positions).any()
     assert motion.fps > 0 and np.isfinite(motion.fps)
+
+
+def test_rows_end_as_opensims_and_its_nan_cells_are_markers_not_seen(tmp_path, walk):
+    """OpenSim's reader drops an empty last cell, so each row ends in a tab (as OpenSim's
+    writer does) and a missing last marker keeps the row's length; and OpenSim writes a
+    missing marker's cells as nan, which is a marker not seen, not a bad number."""
+    from bayesmotion.plugins.trc import write_trc
+
+    markers = walk.markers[:4].copy()
+    markers[1, -1] = np.nan                               # the last marker missing
+    path = write_trc(tmp_path / "w.trc", markers, walk.marker_names, walk.fps)
+    rows = path.read_text().split("\n")[6:10]
+    assert all(row.endswith("\t") and len(row.split("\t")) == 3 + 3 * len(walk.marker_names)
+               for row in rows)
+    kept = [cell for cell in rows[1].split("\t")[:-1]]    # as OpenSim keeps them
+    assert len(kept) == 2 + 3 * len(walk.marker_names) and kept[-3:] == ["", "", ""]
+    opensims = tmp_path / "opensim.trc"
+    opensims.write_text(POSE2SIM.replace("\t\t\t\n", "\tnan\tNaN\t-nan\n"))
+    motion = source().read_file(opensims)
+    assert np.isnan(motion.positions[1, 1]).all() and np.isfinite(motion.positions[2]).all()

@@ -125,3 +125,25 @@ def test_a_video_needs_its_path(cli):
     result = cli(["experiment=video"])
     assert result.returncode == 2
     assert "video.path" in result.stderr
+
+
+def test_a_stated_scale_and_centre_fix_a_real_videos_camera():
+    """video.pixels_per_metre with video.centre_m: the camera as given (what the studio's
+    replay states), whatever the clicks; a centre that is not two numbers names its key."""
+    from types import SimpleNamespace
+
+    from bayesmotion.errors import ConfigError
+    from bayesmotion.pipeline.video_input import fit_camera
+    from bayesmotion.plugins.deepmimic.source import DeepMimicConfig, DeepMimicSource
+
+    train = DeepMimicSource(DeepMimicConfig(plugin="deepmimic", clips=["run"])).load(20.0)
+    clicks = {"head_top": (80.0, 20.0), "left_ankle": (70.0, 110.0)}
+    stated = SimpleNamespace(pixels_per_metre=61.5, centre_m=[0.25, 0.875])
+    camera = fit_camera(clicks, 160, 128, 0.0, stated, train)
+    assert camera.pixels_per_metre == 61.5 and camera.centre == (0.25, 0.875)
+    fitted = fit_camera(clicks, 160, 128, 0.0, SimpleNamespace(pixels_per_metre=61.5,
+                                                              centre_m=None), train)
+    assert fitted.centre != (0.25, 0.875)
+    with pytest.raises(ConfigError, match="video.centre_m.*two numbers, got \\[0.25\\]"):
+        fit_camera(clicks, 160, 128, 0.0, SimpleNamespace(pixels_per_metre=61.5,
+                                                         centre_m=[0.25]), train)

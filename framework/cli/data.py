@@ -1,7 +1,7 @@
 """``bayesmotion-data``: motion files for people who just need the files.
 
-    bayesmotion-data info FILE
-    bayesmotion-data convert IN OUT [--fps FPS] [--markers SET]
+    bayesmotion-data info FILE [--scale M]
+    bayesmotion-data convert IN OUT [--fps FPS] [--markers SET] [--scale M]
 
 ``info`` also describes a calibration file (``camera.path``: .toml, .yml, .yaml, .xml): each
 camera, and whether its world looks z-up and in metres, as a run will want it.
@@ -9,7 +9,9 @@ camera, and whether its world looks z-up and in metres, as a run will want it.
 The input format is chosen by extension among the installed source plugins that read
 single files (``bayesmotion plugins`` lists them: .bvh, .amc, .c3d, DeepMimic .txt, ...);
 the output format by OUT's extension: ``.npz`` (one ``markers (T, M, 3)`` array in metres,
-z up, with ``names`` and ``fps``), ``.csv`` or ``.c3d``. A bad file gives one line naming
+z up, with ``names`` and ``fps``), ``.csv``, ``.c3d`` or ``.trc``. ``--scale``: metres per
+unit of a file that does not state its units (a BVH is read as CMU's; bayesmotion's own BVH
+is in centimetres, ``--scale 0.01``). A bad file gives one line naming
 the file and line or frame, and exit status 2; nothing is written then.
 """
 
@@ -43,8 +45,9 @@ EXIT_USAGE = console.EXIT_USAGE
 MAX_FPS = 1000.0
 
 
-def source_for(path: Path, registry: PluginRegistry) -> Source:
-    """An instance of the source plugin that reads files with ``path``'s extension."""
+def source_for(path: Path, registry: PluginRegistry, scale: float | None = None) -> Source:
+    """An instance of the source plugin that reads files with ``path``'s extension;
+    ``scale``: metres per file unit where the file does not say (--scale)."""
     suffix = path.suffix.lower()
     readers = {ext: info for info in registry if info.kind == "source"
                for ext in getattr(info.cls, "file_extensions", ())}
@@ -58,15 +61,21 @@ def source_for(path: Path, registry: PluginRegistry) -> Source:
         config.paths = [str(path)]
     if hasattr(config, "cache"):
         config.cache = False
+    if scale is not None:
+        if not hasattr(config, "scale"):
+            raise ConfigError("--scale", f"{cls.name} files state their own units; --scale "
+                                         f"is for those that do not (BVH, TRC)")
+        config.scale = float(scale)
     return cls(config)
 
 
 def read_clip(path: Path, fps: float | None, marker_set: str | None,
-              registry: PluginRegistry) -> Clip:
+              registry: PluginRegistry, scale: float | None = None) -> Clip:
     """The motion file ``path`` read by the source plugin that takes its extension, at ``fps``
-    (None: the file's own rate), mapped to ``marker_set`` if one is named."""
+    (None: the file's own rate), in metres (``scale``: per file unit, where the format's
+    own rule would be wrong), mapped to ``marker_set`` if one is named."""
     regular_file(path, "motion file")
-    clip = source_for(path, registry).load_file(path, fps)
+    clip = source_for(path, registry, scale).load_file(path, fps)
     if marker_set:
         clip = registry.marker_set(marker_set).apply(clip)
     return clip
@@ -76,7 +85,11 @@ def describe(clip: Clip, registry: PluginRegistry) -> str:
     """The facts of a clip a user asks for first: frames, rate, points, duration, units."""
     markers = clip.markers
     finite = np.isfinite(markers).all(axis=-1)
-    heights = np.nanmax(markers[..., 2], axis=1) - np.nanmin(markers[..., 2], axis=1)
+    seen = finite.any(axis=1)                    # frames with a point (all may be missing)
+    heights = (np.nanmax(markers[seen][..., 2], axis=1) - np.nanmin(markers[seen][..., 2], axis=1)
+               if seen.any() else np.empty(0))
+    height = (f"{np.median(heights):.3f} m (median vertical extent per frame)" if len(heights)
+              else "n/a (no frame has a point)")
     matches = [f"{name} (naming {ms.naming_for(clip.marker_names)})"
                for name, (ms, _) in sorted(registry.marker_sets.items())
                if ms.naming_for(clip.marker_names)]
@@ -88,7 +101,7 @@ def describe(clip: Clip, registry: PluginRegistry) -> str:
         f"points:    {clip.n_markers}: {', '.join(clip.marker_names)}",
         f"sticks:    {len(clip.sticks)}",
         f"missing:   {100 * (1 - finite.mean()):.1f}% of marker positions",
-        f"height:    {np.nanmedian(heights):.3f} m (median vertical extent per frame)",
+        f"height:    {height}",
         f"marker sets it maps to: {', '.join(matches) if matches else 'none'}",
     ]
     return "\n".join(lines)
@@ -138,15 +151,25 @@ def build_parser() -> argparse.ArgumentParser:
     info = commands.add_parser("info", help="frames, rate, points, duration and units of a "
                                             "motion file; the cameras of a calibration file")
     info.add_argument("file", type=Path)
+    scale_help = ("metres per file unit, for a file that does not state its units (a BVH "
+                  "is taken as CMU's, 0.0564 m; the BVH bayesmotion writes is in centimetres: "
+                  "--scale 0.01)")
+    info.add_argument("--scale", type=float, default=None, metavar="M", help=scale_help)
     convert = commands.add_parser("convert", help="a motion file to marker positions "
-                                                  "(.npz, .csv or .c3d)")
+                                                  "(.npz, .csv, .c3d or .trc)")
     convert.add_argument("input", type=Path, metavar="IN")
     convert.add_argument("output", type=Path, metavar="OUT")
     convert.add_argument("--fps", type=float, default=None,
                          help="resample to this rate (default: the file's)")
     convert.add_argument("--markers", default=None, metavar="SET",
                          help="map to a marker set (e.g. common); default: the file's points")
+    convert.add_argument("--scale", type=float, default=None, metavar="M", help=scale_help)
     return parser
+
+
+def _check_scale(scale: float | None) -> None:
+    if scale is not None and not (math.isfinite(scale) and 0 < scale <= 1e6):
+        raise ConfigError("--scale", f"must be metres per file unit in (0, 1e6], got {scale}")
 
 
 @contextlib.contextmanager
@@ -177,14 +200,17 @@ def main(argv: list[str] | None = None) -> int:
                 text = describe_calibration(args.file)
                 print(printable(text, keep_newlines=True))
             elif args.command == "info":
-                text = describe(read_clip(args.file, None, None, registry), registry)
+                _check_scale(args.scale)
+                text = describe(read_clip(args.file, None, None, registry, args.scale),
+                                registry)
                 print(printable(text, keep_newlines=True))
             else:
                 if args.fps is not None and not (math.isfinite(args.fps)
                                                  and 0 < args.fps <= MAX_FPS):
                     raise ConfigError("--fps", f"must be in (0, {MAX_FPS:g}], got {args.fps}")
+                _check_scale(args.scale)
                 with _keyed({"markers.set": "--markers"}):
-                    clip = read_clip(args.input, args.fps, args.markers, registry)
+                    clip = read_clip(args.input, args.fps, args.markers, registry, args.scale)
                 with _keyed({"export.path": "OUT", "outputs.formats": "OUT"}):
                     written = write_clip(clip, args.output, registry)
                 print(printable(f"wrote {written}: {clip.n_frames} frames of "

@@ -206,7 +206,7 @@ def _run_hydra(registry: PluginRegistry) -> int:
     from omegaconf import DictConfig
     from omegaconf.errors import OmegaConfBaseException
 
-    from bayesmotion.config.checks import group_options, hydra_error
+    from bayesmotion.config.checks import group_options, hydra_error, preset_note
     from bayesmotion.config.schema import store_schema
     from bayesmotion.outputs.run_directory import register_resolvers
     from bayesmotion.pipeline import sweeps
@@ -246,8 +246,11 @@ def _run_hydra(registry: PluginRegistry) -> int:
     try:
         experiment()
     except (HydraException, OmegaConfBaseException) as exc:
-        raise hydra_error(exc, group_options(registry),
-                          {b.name: b.reason for b in registry.broken}) from None
+        error = hydra_error(exc, group_options(registry),
+                            {b.name: b.reason for b in registry.broken})
+        if isinstance(error, ConfigError):
+            error = preset_note(error, sys.argv[1:], group_options(registry))
+        raise error from None
     except (FileExistsError, NotADirectoryError) as exc:
         # Hydra makes the run's (the sweep's) folder before the run can judge it.
         key = ("hydra.sweep.dir" if any(a in ("-m", "--multirun") for a in sys.argv[1:])

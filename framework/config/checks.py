@@ -296,3 +296,22 @@ REQUIRED_RESOLVER = "bayesmotion.required"
 def required_value(key: str) -> str:
     """Raise the error of a value the preset needs and the command line did not give."""
     raise ConfigError(key, f"this experiment needs it: add {key}=...")
+
+
+def preset_note(error: ConfigError, overrides: Iterable[str],
+                groups: Iterable[str] = ()) -> ConfigError:
+    """``error`` about a key the user did not type, which an ``experiment=NAME`` preset
+    among ``overrides`` set, saying so (with ``experiment=quick source=bvh`` the preset's
+    ``source.clips`` is no option of bvh's); any other error as it is. ``groups``: the
+    config groups, whose choice (``source=bvh``) types none of their options."""
+    groups = set(groups) | {"experiment"}
+    words = [str(o) for o in overrides]
+    preset = next((w.split("=", 1)[1] for w in words
+                   if w.lstrip("+").split("=", 1)[0] == "experiment" and "=" in w), None)
+    typed = [key for key in (w.lstrip("+~").split("=", 1)[0] for w in words)
+             if key not in groups]
+    if not preset or any(error.key == k or error.key.startswith(f"{k}.") for k in typed):
+        return error
+    return ConfigError(error.key, f"{error.reason} (the key is set by experiment={preset}, "
+                                  f"configs/experiment/{preset}.yaml: choose the data without "
+                                  f"that preset, or a plugin that has the key)")

@@ -115,6 +115,10 @@ class VideoConfig:
     margin: float = number(0.1, ge=0, lt=0.5)
     # A real video's scale; null estimates it from the springs on frame 0 (units=pixels).
     pixels_per_metre: Optional[float] = number(None, gt=0, le=1e6)
+    # The point of the image plane (camera-right, height; metres) at the image's centre;
+    # null places the springs on frame 0 where the training figures stand (else (0, 1)).
+    # With pixels_per_metre it fixes the camera: what the studio's replay command states.
+    centre_m: Optional[list[float]] = number(None, ge=-1e6, le=1e6, max_items=2)
     # Write the video's frames as an MP4 beside the figures.
     write_mp4: bool = True
     # A user's video is read up to this many frames (the rest is left out, with a warning)

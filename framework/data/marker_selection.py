@@ -110,14 +110,20 @@ class MarkerSet:
         return None
 
     def apply(self, clip: Clip) -> Clip:
-        """The clip's markers of this set (a marker from several points is their mean)."""
-        naming = self.naming_for(clip.marker_names)
+        """The clip's markers of this set (a marker from several points is their mean); the
+        points may carry one subject's prefix, as Vicon Nexus writes them (``Bob:LASI``)."""
+        point_names = tuple(clip.marker_names)
+        naming = self.naming_for(point_names)
+        if naming is None:
+            unprefixed = without_subject_prefix(point_names)
+            if unprefixed is not None and self.naming_for(unprefixed) is not None:
+                point_names, naming = unprefixed, self.naming_for(unprefixed)
         if naming is None:
             raise ConfigError("markers.set", f"clip '{clip.name}' ({clip.origin or 'no file'}) "
                                              f"has none of the namings of marker set "
                                              f"'{self.name}' ({', '.join(self.namings)}); its "
                                              f"points are: {', '.join(clip.marker_names)}")
-        where = {name: i for i, name in enumerate(clip.marker_names)}
+        where = {name: i for i, name in enumerate(point_names)}
         columns = []
         for marker in self.markers:
             origin = self.namings[naming][marker]
@@ -126,3 +132,12 @@ class MarkerSet:
         return Clip(clip.name, np.stack(columns, axis=1), clip.fps, self.markers,
                     self.stick_indices, clip.origin,
                     dict(clip.metadata, marker_set=self.name, naming=naming))
+
+
+def without_subject_prefix(names: Sequence[str]) -> tuple[str, ...] | None:
+    """``names`` without the one subject prefix they all carry (``Bob:LASI`` -> ``LASI``,
+    C3D's SUBJECTS:LABEL_PREFIXES), or None where they do not all carry the same one."""
+    prefixes = {name.split(":", 1)[0] for name in names if ":" in name}
+    if len(prefixes) != 1 or not all(":" in name for name in names):
+        return None
+    return tuple(name.split(":", 1)[1] for name in names)

@@ -65,12 +65,19 @@ class Metric(Plugin):
 
     Class attributes: ``label`` (how tables and figures name it, ``"MPJPE"``) and ``unit``
     (``"mm"``, ``""`` for a ratio); results.json keys the values ``NAME_UNIT``
-    (``mpjpe_mm``), or ``NAME`` without a unit.
+    (``mpjpe_mm``), or ``NAME`` without a unit. ``shown_unit``: the unit tables, figures
+    and results.json's ``metric_definitions`` state, where the key's is not all of it
+    (``"mm/frame"`` for a velocity error keyed ``mpjve_mm``); None: ``unit``.
     """
 
     kind: ClassVar[str] = "metric"
     label: ClassVar[str] = ""
     unit: ClassVar[str] = "mm"
+    shown_unit: ClassVar[str | None] = None
+    #: The order of the frame differences the metric averages (a velocity error 1, an
+    #: acceleration error 2; 0: per frame): a whole track is scored in pieces that overlap
+    #: by this many frames, so that each difference counts once.
+    differences: ClassVar[int] = 0
 
     @classmethod
     def key(cls) -> str:

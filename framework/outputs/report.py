@@ -68,8 +68,9 @@ def render(results: dict) -> str:
             f"- The direction the view leaves most uncertain (the top eigenvector of the "
             f"posterior covariance) is "
             f"{findings['most_uncertain_axis_rigid_depth_share_mean']:.0%} "
-            f"a rigid translation along the line of sight on average, with a posterior "
-            f"standard deviation of {findings['most_uncertain_axis_std_m_mean']:.2f} m.",
+            f"a rigid translation along the line of sight on average; one posterior "
+            f"standard deviation along it moves a marker by "
+            f"{1000 * findings['most_uncertain_axis_std_m_mean']:.0f} mm.",
             "",
         ]
     definitions = results.get("metric_definitions") or []

@@ -112,7 +112,8 @@ def estimate_arrays(state: RunState) -> dict[str, np.ndarray]:
 def metric_definitions(metrics) -> list[dict]:
     """results.json's ``metric_definitions``: per metric of the run, in order (the first is
     the headline), its plugin name, its key in ``metrics``, its label and unit."""
-    return [{"name": m.name, "key": m.key(), "label": m.label or m.name, "unit": m.unit}
+    return [{"name": m.name, "key": m.key(), "label": m.label or m.name,
+             "unit": m.shown_unit if m.shown_unit is not None else m.unit}
             for m in metrics]
 
 
@@ -143,9 +144,9 @@ def _findings(posterior: list[dict], metrics: dict, headline_key: str | None) ->
         # The direction the view leaves most uncertain (top eigenvector of Q), in every fold.
         "most_uncertain_axis_rigid_depth_share_mean": float(np.mean(
             [p["posterior_principal_axes"][0]["rigid_depth_share"] for p in posterior])),
+        # How far one posterior std along that direction moves a marker (RMS, metres).
         "most_uncertain_axis_std_m_mean": float(np.mean(
-            [np.sqrt(p["posterior_principal_axes"][0]["posterior_variance"])
-             for p in posterior])),
+            [p["posterior_principal_axes"][0]["marker_std_m"] for p in posterior])),
     }
     if "likelihood_only" in metrics and "bayes" in metrics and headline_key \
             and headline_key in metrics["bayes"] and headline_key in metrics["likelihood_only"]:

@@ -1,7 +1,8 @@
 """Scoring a run's estimates with its metric plugins, overall and per sequence.
 
 Every metric (:class:`bayesmotion.Metric`) gives one value per test segment; here they are
-averaged over all segments and per sequence, for every estimator, into results.json's
+averaged over the segments it scored (a segment it cannot score, its value NaN, is left
+out) overall and per sequence, for every estimator, into results.json's
 ``metrics``: ``{estimator: {KEY: mean, ..., "per_sequence": {sequence: {KEY: mean, ...,
 "segments": n}}}}``, KEY the metric's :meth:`~bayesmotion.Metric.key` (``mpjpe_mm``).
 """
@@ -9,6 +10,7 @@ averaged over all segments and per sequence, for every estimator, into results.j
 from __future__ import annotations
 
 import dataclasses
+import logging
 from typing import Sequence
 
 import numpy as np
@@ -17,6 +19,8 @@ from bayesmotion.errors import NumericalError, PluginError
 from bayesmotion.finite import first_nonfinite
 from bayesmotion.interfaces import Metric, MetricContext
 from bayesmotion.pipeline.state import PRIMARY_ESTIMATOR, RunState
+
+log = logging.getLogger(__name__)
 
 
 def _per_segment(metric: Metric, estimate: np.ndarray, truth: np.ndarray,
@@ -28,6 +32,13 @@ def _per_segment(metric: Metric, estimate: np.ndarray, truth: np.ndarray,
         raise PluginError(f"metric '{metric.name}' returned shape {values.shape} for "
                           f"{len(estimate)} segments; it must give one value per segment")
     return values
+
+
+def _finite_mean(values: np.ndarray) -> float | None:
+    """The mean over the segments a metric scored (finite values); None where it scored
+    none."""
+    scored = values[np.isfinite(values)]
+    return float(scored.mean()) if len(scored) else None
 
 
 def metric_summary(metrics: Sequence[Metric], estimate: np.ndarray, truth: np.ndarray,
@@ -51,13 +62,21 @@ def metric_summary(metrics: Sequence[Metric], estimate: np.ndarray, truth: np.nd
                              / np.maximum(counts, 1), np.nan)
             joints[metric.key()] = {name: (None if not np.isfinite(v) else float(v))
                                     for name, v in zip(context.layout.marker_names, means)}
+    unscored = [key for key, v in values.items() if not np.isfinite(v).any()]
+    if unscored:
+        # A metric may leave a segment out (NaN: the markers it aligns on are missing);
+        # one that can score none is left out of the summary, not a NaN in it.
+        log.warning("metric(s) %s could score no segment (the markers they need are "
+                    "missing) and are left out", ", ".join(unscored))
+        values = {key: v for key, v in values.items() if key not in unscored}
     per_sequence = {}
     for name in dict.fromkeys(sequence.tolist()):
         rows = sequence == name
-        entry = {key: float(v[rows].mean()) for key, v in values.items()}
+        entry = {key: _finite_mean(v[rows]) for key, v in values.items()}
+        entry = {key: v for key, v in entry.items() if v is not None}
         entry["segments"] = int(rows.sum())
         per_sequence[name] = entry
-    summary: dict = {key: float(v.mean()) for key, v in values.items()}
+    summary: dict = {key: _finite_mean(v) for key, v in values.items()}
     summary["per_sequence"] = per_sequence
     if joints:
         summary["per_joint"] = joints
@@ -106,9 +125,10 @@ def track_metric_summary(metrics: Sequence[Metric], track: np.ndarray, truth: np
     mean weights a clip's middle above its ends; the field scores each frame of the output
     once. Each run of consecutive estimated frames is cut into pieces of the segments'
     length (the last of a run shorter), the metrics score the pieces, and each piece's
-    value is weighted by its frames: for a metric that averages over frames, the mean over
-    the frames themselves (one over frame-to-frame differences loses those across pieces;
-    a piece too short to have any is left out of it).
+    value is weighted by what it averages: its frames, or for a metric of frame
+    differences (:attr:`~bayesmotion.Metric.differences`) its differences, the pieces
+    overlapping by the differences' order so that none across two pieces is lost (a piece
+    too short to have any is left out of it).
     """
     track, truth = np.asarray(track, dtype=float), np.asarray(truth, dtype=float)
     counted = np.isfinite(track).all(axis=(1, 2))
@@ -116,24 +136,31 @@ def track_metric_summary(metrics: Sequence[Metric], track: np.ndarray, truth: np
         return {}
     length = context.layout.n_frames
     edges = np.flatnonzero(np.diff(np.concatenate([[0], counted.astype(int), [0]])))
-    by_length: dict[int, list[int]] = {}
-    for first, end in zip(edges[::2], edges[1::2]):
-        for start in range(first, end, length):
-            by_length.setdefault(min(length, end - start), []).append(start)
     totals: dict[str, list[float]] = {}
-    for size, starts in by_length.items():
-        rows = np.asarray(starts)[:, None] + np.arange(size)
-        std = None if posterior_std is None else np.asarray(posterior_std, float)[rows]
-        piece_context = MetricContext(dataclasses.replace(context.layout, n_frames=size),
-                                      context.view_direction, std)
-        for metric in metrics:
-            if "posterior" in metric.capabilities and std is None:
+    for order in sorted({int(m.differences) for m in metrics}):
+        if not 0 <= order < length:
+            raise PluginError(f"metric(s) of frame differences of order {order}: a "
+                              f"segment of {length} frames has none")
+        ordered = [m for m in metrics if int(m.differences) == order]
+        by_length: dict[int, list[int]] = {}
+        for first, end in zip(edges[::2], edges[1::2]):
+            for start in range(first, max(end - order, first + 1), length - order):
+                by_length.setdefault(min(length, end - start), []).append(start)
+        for size, starts in by_length.items():
+            if size <= order:
                 continue
-            values = _per_segment(metric, track[rows], truth[rows], piece_context)
-            scored = np.isfinite(values)
-            total = totals.setdefault(metric.key(), [0.0, 0.0])
-            total[0] += float(np.sum(values[scored]) * size)
-            total[1] += float(scored.sum() * size)
+            rows = np.asarray(starts)[:, None] + np.arange(size)
+            std = None if posterior_std is None else np.asarray(posterior_std, float)[rows]
+            piece_context = MetricContext(dataclasses.replace(context.layout, n_frames=size),
+                                          context.view_direction, std)
+            for metric in ordered:
+                if "posterior" in metric.capabilities and std is None:
+                    continue
+                values = _per_segment(metric, track[rows], truth[rows], piece_context)
+                scored = np.isfinite(values)
+                total = totals.setdefault(metric.key(), [0.0, 0.0])
+                total[0] += float(np.sum(values[scored]) * (size - order))
+                total[1] += float(scored.sum() * (size - order))
     summary: dict = {key: value / weight for key, (value, weight) in totals.items() if weight}
     summary["frames"] = int(counted.sum())
     return summary

@@ -46,7 +46,12 @@ class PosteriorAnalysis:
         axes = []
         for index in np.argsort(-eigenvalues)[:count]:
             direction = basis @ eigenvectors[:, index]
+            # One standard deviation along the axis (a unit vector of the D coordinates)
+            # moves a marker by sqrt(variance / (L M)) on average (RMS): for a rigid
+            # translation, by exactly that.
             axes.append({"posterior_variance": float(eigenvalues[index]),
+                         "marker_std_m": float(np.sqrt(max(eigenvalues[index], 0.0) / (
+                             layout.n_frames * layout.n_markers))),
                          "rigid_depth_share": float(
                              rigid_depth_share(direction[:, None], layout, view_direction)[0])})
         return {

@@ -17,7 +17,13 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from bayesmotion.capabilities import check_combination
-from bayesmotion.config.checks import check_known_keys, check_values, closest, hydra_error
+from bayesmotion.config.checks import (
+    check_known_keys,
+    check_values,
+    closest,
+    hydra_error,
+    preset_note,
+)
 from bayesmotion.config.schema import ExperimentConfig
 from bayesmotion.errors import ConfigError, PluginError
 from bayesmotion.interfaces import CONFIG_GROUPS, Observation, Plugin, PluginConfig
@@ -47,7 +53,10 @@ def check_config(cfg: DictConfig, registry: PluginRegistry) -> ExperimentConfig:
     passes on: a key that no config dataclass has (``+prior.n_componets=30``) and any number
     that is not finite or lies outside its declared bounds are refused, naming the key."""
     names = {info.cls.Config: f"{info.kind} '{info.name}'" for info in registry}
-    check_known_keys(cfg, names=names)
+    try:
+        check_known_keys(cfg, names=names)
+    except ConfigError as error:
+        raise _with_preset(error) from None
     try:
         values = OmegaConf.to_object(cfg)
     except OmegaConfBaseException as exc:
@@ -57,6 +66,18 @@ def check_config(cfg: DictConfig, registry: PluginRegistry) -> ExperimentConfig:
                                     "(the defaults list's experiment_schema)")
     check_values(values)
     return values
+
+
+def _with_preset(error: ConfigError) -> ConfigError:
+    """:func:`~bayesmotion.config.checks.preset_note` with the running job's overrides."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        hydra = HydraConfig.get()
+        overrides, groups = list(hydra.overrides.task), set(hydra.runtime.choices)
+    except (ValueError, AttributeError):            # composed outside a Hydra run
+        return error
+    return preset_note(error, overrides, groups)
 
 
 def select_plugins(cfg: ExperimentConfig, registry: PluginRegistry

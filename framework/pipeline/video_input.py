@@ -137,6 +137,14 @@ def fit_camera(points: dict[str, tuple[float, float]], width: int, height: int,
         scale = max(bounds)
     if not (np.isfinite(scale) and scale > 0):
         raise ConfigError("video.pixels_per_metre", f"must be positive, got {scale}")
+    given = getattr(video_cfg, "centre_m", None)
+    if given is not None:
+        if len(given) != 2:
+            raise ConfigError("video.centre_m", f"the image centre's point of the image plane "
+                                                f"(right, height) in metres: two numbers, got "
+                                                f"{list(given)}")
+        return ImageCamera(azimuth_deg, width, height, float(scale),
+                           (float(given[0]), float(given[1])))
     clicked = [names.index(n) for n in points]
     if not clicked:
         return ImageCamera(azimuth_deg, width, height, float(scale))

@@ -54,11 +54,26 @@ def _source_of(clip: Clip) -> dict[str, Any]:
     return {"source": resolved, "sequence": clip.name, "frames": int(clip.n_frames)}
 
 
-def record_session_source(folder: Path, clip: Clip) -> None:
-    """Write which video (or synthetic sequence) the session in ``folder`` is of."""
+#: The overrides that fix a real video's camera (no fitting): what a replay states.
+CAMERA_KEYS = ("video.pixels_per_metre", "video.centre_m")
+
+
+def camera_overrides(camera: ImageCamera) -> list[str]:
+    """``video.pixels_per_metre=...`` and ``video.centre_m=[...]`` for ``camera``, exact
+    to the last bit (``repr``) so that a replay rebuilds the very camera."""
+    return [f"video.pixels_per_metre={float(camera.pixels_per_metre)!r}",
+            f"video.centre_m=[{float(camera.centre[0])!r},{float(camera.centre[1])!r}]"]
+
+
+def record_session_source(folder: Path, clip: Clip,
+                          camera: ImageCamera | None = None) -> None:
+    """Write which video (or synthetic sequence) the session in ``folder`` is of, and the
+    camera a user's video is seen through (``camera``), which a reopened session takes."""
     from bayesmotion.outputs.atomic import write_json
 
     record = _source_of(clip)
+    if camera is not None:
+        record["camera"] = camera_overrides(camera)
     path = Path(folder) / SESSION_FILE
     if not path.is_file() or load_session_source(path) != record:
         write_json(path, record)
@@ -73,6 +88,26 @@ def load_session_source(path: Path) -> dict[str, Any] | None:
     except (OSError, ValueError):
         return None
     return record if isinstance(record, dict) else None
+
+
+def default_session_folder(name: str, video: str | None) -> Path:
+    """``outputs/studio/NAME``, or, where that holds the session of another video of the
+    same name (``video``, a user's), the first of ``NAME_2``, ``NAME_3``, ... that is this
+    video's or free: two videos named alike keep their springs apart."""
+    base = Path("outputs") / "studio" / name
+    if video is None:
+        return base
+    current = str(Path(video).resolve())
+    for index in range(1, 10_000):
+        folder = base if index == 1 else base.with_name(f"{name}_{index}")
+        recorded = load_session_source(folder / SESSION_FILE)
+        if recorded is None or recorded.get("source") == current:
+            if index > 1:
+                log.info("studio: %s holds another video's session; this one's is %s", base,
+                         folder)
+            return folder
+    raise ConfigError("--output", f"{base}_2 to _9999 all hold other videos' sessions; give "
+                                  f"this one a folder (--output DIR)")
 
 
 def check_session_source(folder: Path, clip: Clip) -> None:
@@ -114,7 +149,10 @@ class StudioSource:
     person); ``image_model`` and ``springs_model`` the two observation models, unbound;
     ``springs_key`` where the springs model sits in the config (``observations.LABEL``),
     ``initial_springs`` the springs it starts with (its file's, or drawn from the truth);
-    ``replay`` the command line that runs the saved springs as a batch run.
+    ``replay`` the command line that runs the saved springs as a batch run; for a user's
+    video (``camera_in_replay``) the session's camera is added to it as it is when the
+    command is shown (:meth:`replay_command`), since the studio may have guessed it, moved
+    it to a picked person, or fitted it to frame-0 springs moved since.
     """
 
     clip: Clip
@@ -139,6 +177,13 @@ class StudioSource:
     replay: str
     initial_springs: list = field(default_factory=list)
     seed: int = 0
+    camera_in_replay: bool = False
+
+    def replay_command(self, camera: ImageCamera) -> str:
+        """``replay``, with ``camera`` stated where it is a user's video's."""
+        if not self.camera_in_replay:
+            return self.replay
+        return f"{self.replay} {' '.join(camera_overrides(camera))}"
 
     def context(self, camera: ImageCamera, start: int = 0, stop: int | None = None
                 ) -> ObservationContext:
@@ -267,8 +312,8 @@ def load_source(path: str | None = None, overrides: list[str] | None = None,
     first = check_config(compose(base + user, registry), registry)
     key = springs_entry(select_plugins(first, registry))
     name_hint = sequence or (Path(path).stem if kind == "video" else None)
-    folder = Path(output_dir) if output_dir is not None else \
-        Path("outputs") / "studio" / (name_hint or _first_test_name(first))
+    folder = Path(output_dir) if output_dir is not None else default_session_folder(
+        name_hint or _first_test_name(first), path if kind == "video" else None)
     saved = folder / SPRINGS_FILE
     extra = []
     if saved.is_file():
@@ -284,6 +329,17 @@ def load_source(path: str | None = None, overrides: list[str] | None = None,
         else:
             log.info("studio: resuming the springs saved in %s", saved)
         extra.append(f"{key}.path={_quoted(str(saved))}")
+    if saved.is_file() and kind == "video" and not any(
+            o.startswith(tuple(f"{k}=" for k in CAMERA_KEYS)) for o in user):
+        recorded = load_session_source(folder / SESSION_FILE) or {}
+        camera_words = recorded.get("camera")
+        if isinstance(camera_words, list) and all(isinstance(w, str) and
+                                                  w.startswith(tuple(f"{k}=" for k in
+                                                                     CAMERA_KEYS))
+                                                  for w in camera_words):
+            log.info("studio: the session's camera, as it was left: %s",
+                     " ".join(camera_words))
+            extra += camera_words
     raw = compose(base + user + extra, registry)
     cfg = check_config(raw, registry)
     if cfg.segments.normalize.value != "none":
@@ -337,7 +393,10 @@ def load_source(path: str | None = None, overrides: list[str] | None = None,
     springs_model.bind(ObservationContext(renderer=models.renderer, camera=camera,
                                           frames={clip.name: frames}))
     initial = springs_model.initial_springs(clip, np.random.default_rng(int(cfg.seed)))
-    replay = " ".join(["bayesmotion", *base, *user,
+    real_video = inputs.video_frames is not None
+    stated = [o for o in user if not (real_video and o.startswith(
+        tuple(f"{k}=" for k in CAMERA_KEYS)))]    # the session's camera is added when shown
+    replay = " ".join(["bayesmotion", *base, *stated,
                        f"{key}.path={_quoted(str(saved))}"])
     return StudioSource(
         clip=clip, frames=np.asarray(frames), camera=camera, train_clips=train_clips,
@@ -348,7 +407,8 @@ def load_source(path: str | None = None, overrides: list[str] | None = None,
         exporters=[e.make() for e in exporters], segment_length=int(cfg.segments.length),
         stride=int(cfg.segments.stride), cover_end=bool(cfg.segments.cover_end),
         fps=float(cfg.fps), spring_std_px=float(std),
-        output_dir=folder, replay=replay, initial_springs=initial, seed=int(cfg.seed))
+        output_dir=folder, replay=replay, initial_springs=initial, seed=int(cfg.seed),
+        camera_in_replay=real_video)
 
 
 def _first_test_name(cfg: Any) -> str:

@@ -205,7 +205,13 @@ class StudioModel:
             except BaseException:
                 self.camera = previous
                 raise
+            self.save()                          # the session's camera goes with it
             return self.last
+
+    def replay_command(self) -> str:
+        """The batch run that gives this session's track: its springs as saved, and for a
+        user's video the camera the session sees it through now."""
+        return self.source.replay_command(self.camera)
 
     # ------------------------------------------------------------------ inside
     def _check_frame(self, frame: Any) -> int:
@@ -302,5 +308,6 @@ class StudioModel:
         is not opened with this one's springs."""
         from bayesmotion.studio.loading import record_session_source
 
-        record_session_source(self.source.output_dir, self.clip)
+        record_session_source(self.source.output_dir, self.clip,
+                              self.camera if self.source.camera_in_replay else None)
         return self.source.springs_model.save_springs(self.springs_path, self.springs())

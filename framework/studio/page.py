@@ -226,8 +226,7 @@ class StudioPage:
                         'data-testid="open-path" dense').style("width: 420px")
                     ui.button("open", on_click=self.open_other) \
                         .props('data-testid="open" dense')
-                ui.label(f"Springs are saved in {model.springs_path}; replay them as a "
-                         f"batch run with: {model.source.replay}") \
+                self.replay_label = ui.label(self._replay_text()) \
                     .props('data-testid="replay"').classes("text-caption text-grey-8") \
                     .style(f"max-width: {DISPLAY_WIDTH}px")
             with ui.column():
@@ -270,14 +269,20 @@ class StudioPage:
         self.image.content = overlay_svg(model, self.frame, self.drag, self.selected)
         score, metric = model.last.score, model.source.metric
         self.score_label.text = ("no truth to score against" if score is None else
-                                 f"{metric.label} {score:.1f} {metric.unit}".rstrip())
+                                 f"{metric.label} {score:.1f} "
+                                 f"{metric.shown_unit or metric.unit}".rstrip())
         self.revision_label.text = f"revision {model.revision}"
         last = model.last
         self.timing_label.text = (f"{last.segments} segment(s) solved in "
                                   f"{last.seconds:.3f} s")
         self.undo_button.set_enabled(model.can_undo)
         self.redo_button.set_enabled(model.can_redo)
+        self.replay_label.text = self._replay_text()       # a picked person moves the camera
         self._draw_figure()
+
+    def _replay_text(self) -> str:
+        return (f"Springs are saved in {self.model.springs_path}; replay them as a batch run "
+                f"with: {self.model.replay_command()}")
 
     def _draw_figure(self) -> None:
         model = self.model
