@@ -308,9 +308,10 @@ def preset_note(error: ConfigError, overrides: Iterable[str],
     words = [str(o) for o in overrides]
     preset = next((w.split("=", 1)[1] for w in words
                    if w.lstrip("+").split("=", 1)[0] == "experiment" and "=" in w), None)
-    typed = [key for key in (w.lstrip("+~").split("=", 1)[0] for w in words)
-             if key not in groups]
-    if not preset or any(error.key == k or error.key.startswith(f"{k}.") for k in typed):
+    keys = [w.lstrip("+~").split("=", 1)[0] for w in words]
+    typed = any(error.key == k or (k not in groups and error.key.startswith(f"{k}."))
+                for k in keys)
+    if not preset or typed or not error.reason.startswith("no such key"):
         return error
     return ConfigError(error.key, f"{error.reason} (the key is set by experiment={preset}, "
                                   f"configs/experiment/{preset}.yaml: choose the data without "

@@ -35,10 +35,19 @@ def _per_segment(metric: Metric, estimate: np.ndarray, truth: np.ndarray,
 
 
 def _finite_mean(values: np.ndarray) -> float | None:
-    """The mean over the segments a metric scored (finite values); None where it scored
-    none."""
-    scored = values[np.isfinite(values)]
+    """The mean over the segments a metric scored (NaN: one it left out,
+    :func:`_left_out`); None where it scored none."""
+    scored = values[~np.isnan(values)]
     return float(scored.mean()) if len(scored) else None
+
+
+def _left_out(values: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """``values (N,)`` with NaN kept only where the metric could not score a segment
+    because its truth misses markers (a gap: the metric leaves it out); a NaN or an
+    infinity of a segment whose truth is whole is numbers gone wrong (an estimate that
+    overflowed), made infinite so that the run reports it rather than leaving it out."""
+    whole = np.isfinite(truth).all(axis=tuple(range(1, truth.ndim)))
+    return np.where(whole & ~np.isfinite(values), np.inf, values)
 
 
 def metric_summary(metrics: Sequence[Metric], estimate: np.ndarray, truth: np.ndarray,
@@ -49,7 +58,7 @@ def metric_summary(metrics: Sequence[Metric], estimate: np.ndarray, truth: np.nd
     for metric in metrics:
         if "posterior" in metric.capabilities and context.posterior_std is None:
             continue
-        values[metric.key()] = _per_segment(metric, estimate, truth, context)
+        values[metric.key()] = _left_out(_per_segment(metric, estimate, truth, context), truth)
         per_joint = metric.per_joint(estimate, truth, context)
         if per_joint is not None:
             per_joint = np.asarray(per_joint, dtype=float)
@@ -62,7 +71,7 @@ def metric_summary(metrics: Sequence[Metric], estimate: np.ndarray, truth: np.nd
                              / np.maximum(counts, 1), np.nan)
             joints[metric.key()] = {name: (None if not np.isfinite(v) else float(v))
                                     for name, v in zip(context.layout.marker_names, means)}
-    unscored = [key for key, v in values.items() if not np.isfinite(v).any()]
+    unscored = [key for key, v in values.items() if np.isnan(v).all()]
     if unscored:
         # A metric may leave a segment out (NaN: the markers it aligns on are missing);
         # one that can score none is left out of the summary, not a NaN in it.
