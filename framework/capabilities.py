@@ -12,7 +12,7 @@ silently never matching. The checks then refuse an impossible combination before
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Iterable, Mapping
+from typing import Any, Iterable, Mapping
 
 from bayesmotion.errors import CapabilityError
 from bayesmotion.interfaces import KINDS, Plugin
@@ -131,11 +131,13 @@ class Vocabulary:
         return None
 
 
-def combination_problems(selected: Mapping[str, type[Plugin]]) -> list[str]:
+def combination_problems(selected: Mapping[str, type[Plugin]],
+                         registry: Any = None) -> list[str]:
     """Every unmet requirement among the selected plugins (kind -> class), as sentences.
 
     A plugin's ``requires`` maps another kind to the capabilities it needs from the plugin
-    selected for that kind. Each problem names both plugins and the missing capabilities.
+    selected for that kind. Each problem names both plugins and the missing capabilities,
+    and, given the ``registry``, the installed plugins of that kind that have them.
     """
     problems = []
     for kind, cls in selected.items():
@@ -151,7 +153,7 @@ def combination_problems(selected: Mapping[str, type[Plugin]]) -> list[str]:
                 problems.append(
                     f"{kind} '{cls.name}' cannot work with {other_kind} '{other.name}': "
                     f"it needs {_listing(missing)}, which '{other.name}' does not declare "
-                    f"(it declares: {offered})")
+                    f"(it declares: {offered})" + _having(registry, other_kind, needed))
         for other_kind, refused in getattr(cls, "refuses", {}).items():
             other = selected.get(other_kind)
             clash = frozenset(refused) & frozenset(getattr(other, "capabilities", ()))
@@ -162,9 +164,22 @@ def combination_problems(selected: Mapping[str, type[Plugin]]) -> list[str]:
     return problems
 
 
-def check_combination(selected: Mapping[str, type[Plugin]]) -> None:
-    """Raise :class:`CapabilityError` naming every unmet requirement, if there is one."""
-    problems = combination_problems(selected)
+def _having(registry: Any, kind: str, needed: Iterable[str]) -> str:
+    """``; installed KINDs that have them: A, B`` (what to choose instead), or nothing."""
+    if registry is None:
+        return ""
+    try:
+        names = [name for name in registry.names(kind)
+                 if frozenset(needed) <= frozenset(registry.get(kind, name).capabilities)]
+    except Exception:          # noqa: BLE001 - a hint only: never hide the refusal itself
+        return ""
+    return f"; installed {kind} plugins that have them: {', '.join(names)}" if names else ""
+
+
+def check_combination(selected: Mapping[str, type[Plugin]], registry: Any = None) -> None:
+    """Raise :class:`CapabilityError` naming every unmet requirement, if there is one (with
+    ``registry``, the plugins that would meet it)."""
+    problems = combination_problems(selected, registry)
     if problems:
         raise CapabilityError("impossible plugin combination: " + "; ".join(problems))
 

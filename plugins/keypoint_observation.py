@@ -35,6 +35,7 @@ from bayesmotion import (
     FigureReference,
     Observation,
     ObservationBatch,
+    ObservationError,
     PluginConfig,
     SegmentLayout,
     SegmentSet,
@@ -184,7 +185,17 @@ class KeypointsObservation(Observation):
             raise ConfigError("camera", f"camera '{camera.name}' has no weak-perspective "
                                         f"approximation (image_axes), or the observation "
                                         f"was not bound to training figures")
-        scale, offset = fit_weak_perspective(axes, reference)
+        try:
+            scale, offset = fit_weak_perspective(axes, reference)
+        except ConfigError as error:
+            if error.key != "camera.pixels_per_metre":
+                raise
+            # The perspective camera has no scale to give: what is missing is detections.
+            raise ObservationError(
+                f"observation '{self.name}': no frame has both ends of a long limb detected "
+                f"(the start's weak-perspective stand-in needs one to fix its scale); "
+                f"detect more keypoints, or lower observation.min_confidence "
+                f"({self.config.min_confidence:g})") from None
         # Linear and Gaussian, as a stand-in is used (closed-form starts, bone_signs).
         stand_in = AffineKeypointsObservation(
             dataclasses.replace(self.config, noise=KeypointNoise.gaussian))

@@ -247,3 +247,16 @@ def test_a_module_of_several_plugins_is_blamed_as_all_of_them():
              for name in ("raising_prior", "raising_metric")]
     assert plugin_modules(infos) == {"lab_plugins": "'raising_prior' or 'raising_metric' "
                                                     "from lab 1.0"}
+
+
+def test_an_unknown_key_inside_an_option_names_the_part_that_is_unknown(tmp_path):
+    from conftest import run_cli
+
+    done = run_cli(["experiment=quick", "+observation@observations.springs=springs",
+                    "observations.springs.keypoints.path=x.csv"], tmp_path / "run")
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    line = done.stderr.strip().splitlines()[-1]
+    assert line.startswith("bayesmotion: error: config key 'observations.springs.keypoints': "
+                           "no such key in 'observations.springs'; its keys are: "), line
+    assert "did you mean observations.springs.keypoints.path" not in line
+    assert "set by experiment=quick" not in line

@@ -265,5 +265,6 @@ def test_a_key_the_preset_set_says_so_and_one_typed_does_not():
         "(the key is set by experiment=quick, configs/experiment/quick.yaml: choose the data "
         "without that preset, or a plugin that has the key)")
     for typed in (["experiment=quick", "source=bvh", "source.clips=[walk]"],   # typed itself
+                  ["experiment=quick", "source.clips.more=[walk]"],        # typed below it
                   ["source=bvh"]):                                         # no preset
         assert preset_note(unknown, typed, ["source"]) is unknown

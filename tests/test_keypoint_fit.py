@@ -122,3 +122,16 @@ def test_the_figures_are_written_for_the_frames_that_have_both(tmp_path):
     assert [p.name for p in written] == ["view_keypoints.png", "view_reprojection.png"]
     for path in written:
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 5000
+
+
+def test_a_track_far_from_its_detections_is_told_about(caplog):
+    """The check of a lift that needs no truth: a median past 50 px (the wrong camera or
+    world, detections of another video) is a warning; a detector's few pixels are not."""
+    from bayesmotion.outputs.sequence_files import warn_if_far
+
+    with caplog.at_level("WARNING"):
+        warn_if_far({"median_px": 12.0, "p90_px": 21.0}, "cam02", "cam02")
+        assert not caplog.records
+        warn_if_far({"median_px": 416.0, "p90_px": 965.0}, "walk", "cam01")
+    assert "walk, seen through the camera of cam01, lands a median 416 px from its " \
+           "detections (90% within 965 px): check the camera" in caplog.text

@@ -648,3 +648,12 @@ def test_every_person_is_lifted_as_if_alone(tmp_path):
     assert (every["sequences"]["cam02_person1"]["reprojection"]["median_px"]
             == pytest.approx(alone["sequences"]["cam02"]["reprojection"]["median_px"],
                              abs=0.01))
+
+
+def test_detections_too_sparse_for_a_scale_say_so_not_a_key_the_camera_lacks(tmp_path):
+    """With 90% of the keypoints dropped no frame has a long limb's both ends: the start's
+    weak-perspective stand-in cannot fix its scale. The pinhole camera has no
+    pixels_per_metre to give, so the refusal is about the detections."""
+    _refused_in_one_line(["experiment=keypoints", "keypoints.synthetic.missing_fraction=0.9",
+                          "analysis.figures=false"], tmp_path / "run",
+                         "no frame has both ends of a long limb detected", before_loading=False)

@@ -204,3 +204,15 @@ def test_run_complete_gets_the_typed_run_state(cli):
     assert reported == {"folds": 4, "prior_k": [20] * 4,
                         "metrics": ["mpjpe_depth_aligned", "mpjpe"], "fps": 20.0,
                         "mpjpe": results["metrics"]["bayes"]["mpjpe_mm"]}
+
+
+def test_a_refused_combination_names_the_plugins_that_would_do():
+    registry = discover(os.environ)
+    selected = {"solver": registry.get("solver", "closed_form"),
+                "observation": registry.get("observation", "keypoints_2d")}
+    problem = next(p for p in combination_problems(selected, registry)
+                   if p.startswith("solver 'closed_form' cannot work with observation"))
+    assert "it needs 'linear', which 'keypoints_2d' does not declare" in problem
+    assert problem.endswith("installed observation plugins that have them: "
+                            "keypoints_2d_affine, orthographic, springs")
+    assert not any("installed" in p for p in combination_problems(selected))   # no registry

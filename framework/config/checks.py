@@ -261,6 +261,11 @@ def hydra_error(exc: BaseException, known_options: Mapping[str, Iterable[str]] |
         known = ([item.name for item in dataclasses.fields(object_type)]
                  if isinstance(object_type, type) and dataclasses.is_dataclass(object_type)
                  else [])
+        missing = re.search(r"Key '([^']+)' not in", str(keyed) if keyed is not None else "")
+        parts = full_key.split(".")
+        if missing and missing.group(1) in parts[:-1]:
+            # observations.cam03.keypoints.path: the unknown key is 'keypoints', not 'path'
+            full_key = ".".join(parts[:parts.index(missing.group(1)) + 1])
         if known:
             return _unknown_key_error(full_key, f"'{full_key.rsplit('.', 1)[0]}'"
                                       if "." in full_key else "the experiment's config",
@@ -309,8 +314,8 @@ def preset_note(error: ConfigError, overrides: Iterable[str],
     preset = next((w.split("=", 1)[1] for w in words
                    if w.lstrip("+").split("=", 1)[0] == "experiment" and "=" in w), None)
     keys = [w.lstrip("+~").split("=", 1)[0] for w in words]
-    typed = any(error.key == k or (k not in groups and error.key.startswith(f"{k}."))
-                for k in keys)
+    typed = any(error.key == k or k.startswith(f"{error.key}.")
+                or (k not in groups and error.key.startswith(f"{k}.")) for k in keys)
     if not preset or typed or not error.reason.startswith("no such key"):
         return error
     return ConfigError(error.key, f"{error.reason} (the key is set by experiment={preset}, "

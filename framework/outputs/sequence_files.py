@@ -70,6 +70,24 @@ def sequence_tracks(state: RunState, name: str = "bayes") -> dict[str, tuple[np.
     return tracks
 
 
+#: A track whose keypoints land a median further than this from the detections (pixels)
+#: was lifted through the wrong camera or world, or from other pixels: said in the log
+#: (a detector's own error is a few pixels; Pose2Sim's demo lifts to 3 to 12).
+FAR_PX = 50.0
+
+
+def warn_if_far(reprojection: dict, sequence: str, view: str) -> None:
+    """Warn when the exported track, seen through its camera, lands far from its
+    detections: the one check of a lift from real footage that needs no truth."""
+    median = reprojection.get("median_px")
+    if median is not None and median > FAR_PX:
+        log.warning("%s, seen through the camera of %s, lands a median %.0f px from its "
+                    "detections (90%% within %.0f px): check the camera (camera.path, "
+                    "camera.name, camera.up, camera.unit_m, its pose) and that the "
+                    "detections are of this video", sequence, view, median,
+                    reprojection.get("p90_px") or median)
+
+
 def write_sequence_outputs(state: RunState, run_dir: Path) -> tuple[dict, list[Path]]:
     """Write every test sequence's track, figure and (for video) Fig. 7 and MP4; return the
     numbers for results.json and the figure files written."""
@@ -132,6 +150,8 @@ def write_sequence_outputs(state: RunState, run_dir: Path) -> tuple[dict, list[P
         views = [(label, fit) for label, fit in views if fit is not None]
         if views:
             item["reprojection"] = views[0][1].summary()
+            for label, fit in views:
+                warn_if_far(fit.summary(), sequence, label)
             if len(views) > 1:
                 item["reprojection_views"] = {label: fit.summary() for label, fit in views}
             figures += write_keypoint_figures(views[0][1], tuple(state.layout.sticks),

@@ -100,11 +100,12 @@ def select_plugins(cfg: ExperimentConfig, registry: PluginRegistry
             raise ConfigError(kind, f"an experiment needs a {kind}; choose one with "
                                     f"{kind}=NAME (available: {', '.join(registry.names(kind))})")
     classes = {kind: s.cls for kind, s in selected.items()}
-    check_combination(classes)
+    check_combination(classes, registry)
     selected.update(_named_plugins(cfg.sources, "sources", "source", registry))
     further = _named_plugins(cfg.observations, "observations", "observation", registry)
     for part in further.values():
-        check_combination({**classes, "observation": part.cls})  # every part meets the solver
+        # every part meets the solver
+        check_combination({**classes, "observation": part.cls}, registry)
     selected.update(further)
     return selected
 
