@@ -121,6 +121,8 @@ def check_session_source(folder: Path, clip: Clip) -> None:
         raise ConfigError("--output", f"{folder} holds the session of {recorded.get('source')}"
                                       f", not of {current['source']}; give this one a "
                                       f"folder of its own (--output DIR)")
+
+
 #: A guessed camera puts the figure's height over this fraction of the image height.
 GUESSED_HEIGHT_FRACTION = 0.6
 
