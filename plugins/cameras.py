@@ -38,7 +38,7 @@ from bayesmotion import (
     level_world,
     number,
 )
-from bayesmotion.imaging.weak_perspective import fit_weak_perspective
+from bayesmotion.imaging.weak_perspective import NoScaleSeen, fit_weak_perspective
 
 log = logging.getLogger(__name__)
 
@@ -173,8 +173,11 @@ class WeakPerspectiveCamera(AffineCamera):
         return azimuth_rotation(self.config.azimuth_deg)[:2]
 
     def fit(self, reference: FigureReference) -> None:
-        self.scale_, self.offset_ = fit_weak_perspective(self._rows(), reference,
-                                                         self.config.pixels_per_metre)
+        try:
+            self.scale_, self.offset_ = fit_weak_perspective(self._rows(), reference,
+                                                             self.config.pixels_per_metre)
+        except NoScaleSeen as unseen:
+            raise ConfigError("camera.pixels_per_metre", f"{unseen}: give the scale") from None
         log.info("weak perspective: %.1f pixels per metre, offset (%.1f, %.1f) px",
                  self.scale_, *self.offset_)
 

@@ -174,7 +174,7 @@ class KeypointsObservation(Observation):
         """The weak-perspective stand-in: the camera's image axes at the scale and offset
         the detections show (:func:`~bayesmotion.imaging.weak_perspective.
         fit_weak_perspective`), lens distortion left out; the same noise."""
-        from bayesmotion.imaging.weak_perspective import fit_weak_perspective
+        from bayesmotion.imaging.weak_perspective import NoScaleSeen, fit_weak_perspective
 
         camera = self._camera()
         axes = camera.image_axes()
@@ -187,9 +187,7 @@ class KeypointsObservation(Observation):
                                         f"was not bound to training figures")
         try:
             scale, offset = fit_weak_perspective(axes, reference)
-        except ConfigError as error:
-            if error.key != "camera.pixels_per_metre":
-                raise
+        except NoScaleSeen:
             # The perspective camera has no scale to give: what is missing is detections.
             raise ObservationError(
                 f"observation '{self.name}': no frame has both ends of a long limb detected "

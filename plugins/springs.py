@@ -216,13 +216,13 @@ class SpringsObservation(Observation):
         this sequence), else those it draws from the truth (every ``every_n_frames``
         frames on ``markers``, with ``std`` noise in its units)."""
         if self.config.path or self._given:
-            springs = [s for s in self.springs() if s.sequence == clip.name]
-            others = sorted({s.sequence for s in self.springs()} - {clip.name})
+            every = self.springs()
+            springs = [s for s in every if s.sequence == clip.name]
+            others = sorted({s.sequence for s in every} - {clip.name})
             if others:
                 log.warning("springs %s: %d spring(s) of other sequences (%s) are not "
                             "'%s''s and are left out", self.config.path,
-                            len(self.springs()) - len(springs), ", ".join(others[:5]),
-                            clip.name)
+                            len(every) - len(springs), ", ".join(others[:5]), clip.name)
             self.check_springs(springs, {clip.name: clip.n_frames}, clip.marker_names)
             return springs
         step = int(self.config.every_n_frames)

@@ -107,7 +107,7 @@ def parse_trc(text: str, path: Path) -> tuple[np.ndarray, tuple[str, ...], float
                 raise DataError(path, f"{len(coordinates)} coordinates: a marker without "
                                       f"all three of x, y, z (the file cut off?)",
                                 line=number)
-            if number == len(lines) and not text.endswith(("\n", "\r")):
+            if number == len(lines):             # the last line, with no line end
                 raise DataError(path, f"the last frame has {len(coordinates)} of its "
                                       f"{3 * n_markers} coordinates and no line end: the "
                                       f"file is cut off", line=number)

@@ -254,6 +254,26 @@ def csv_text(table: SweepTable) -> str:
     return buffer.getvalue()
 
 
+def output_problem(path: Path) -> str | None:
+    """Why ``path`` may not be (over)written with a sweep's table, if it may not: a run's
+    own record, or a file other than a table this command wrote (nothing a user or a run
+    wrote is replaced by a summary)."""
+    if path.name in (RESULTS_FILE, FAILURE_FILE):
+        return "is the name of a run's own record; choose another file (FILE.csv)"
+    if path.is_dir():
+        return "is a folder; give a file (FILE.csv)"
+    if path.exists():
+        try:
+            with path.open(encoding="utf-8") as stream:
+                header = stream.readline()
+        except (OSError, UnicodeDecodeError):
+            header = ""
+        if not header.startswith(f"{JOB},"):
+            return ("exists and is not a table bayesmotion collect wrote; it is left as it "
+                    "is: choose another file")
+    return None
+
+
 def write_csv(table: SweepTable, path: Path | str) -> Path:
     """Write the table as CSV, atomically (a reader never sees half a file)."""
     path = write_text(path, csv_text(table))

@@ -81,18 +81,22 @@ def read_clip(path: Path, fps: float | None, marker_set: str | None,
     return clip
 
 
+def _vertical_extents(markers: np.ndarray) -> np.ndarray:
+    """Each frame's height span ``(T,)`` of ``markers (T, M, 3)``, frames with a point."""
+    heights = markers[..., 2]
+    return np.nanmax(heights, axis=1) - np.nanmin(heights, axis=1)
+
+
 def describe(clip: Clip, registry: PluginRegistry) -> str:
     """The facts of a clip a user asks for first: frames, rate, points, duration, units."""
     markers = clip.markers
     finite = np.isfinite(markers).all(axis=-1)
-    seen = finite.any(axis=1)                    # frames with a point (all may be missing)
-    heights = (np.nanmax(markers[seen][..., 2], axis=1) - np.nanmin(markers[seen][..., 2], axis=1)
-               if seen.any() else np.empty(0))
+    heights = _vertical_extents(markers[finite.any(axis=1)])   # frames with a point
     height = (f"{np.median(heights):.3f} m (median vertical extent per frame)" if len(heights)
               else "n/a (no frame has a point)")
-    matches = [f"{name} (naming {ms.naming_for(clip.marker_names)})"
-               for name, (ms, _) in sorted(registry.marker_sets.items())
-               if ms.naming_for(clip.marker_names)]
+    namings = {name: ms.naming_for(clip.marker_names)
+               for name, (ms, _) in sorted(registry.marker_sets.items())}
+    matches = [f"{name} (naming {naming})" for name, naming in namings.items() if naming]
     lines = [
         f"file:      {clip.origin}",
         f"frames:    {clip.n_frames} at {clip.fps:g} fps",

@@ -100,31 +100,9 @@ def _print_matrix(registry: PluginRegistry, stream=None) -> None:
               + "  " + printable(verdict), file=stream)
 
 
-def _not_a_summary(path: Path) -> str | None:
-    """Why ``path`` may not be (over)written with a sweep's table, if it may not: a run's
-    own record, or a file other than a table this command wrote (nothing a user or a run
-    wrote is replaced by a summary)."""
-    from bayesmotion.outputs.run_directory import FAILURE_FILE, RESULTS_FILE
-
-    if path.name in (RESULTS_FILE, FAILURE_FILE):
-        return "is the name of a run's own record; choose another file (FILE.csv)"
-    if path.is_dir():
-        return "is a folder; give a file (FILE.csv)"
-    if path.exists():
-        try:
-            with path.open(encoding="utf-8") as stream:
-                header = stream.readline()
-        except (OSError, UnicodeDecodeError):
-            header = ""
-        if not header.startswith("job,"):
-            return ("exists and is not a table bayesmotion collect wrote; it is left as it "
-                    "is: choose another file")
-    return None
-
-
 def collect_command(argv: list[str]) -> int:
     """``bayesmotion collect``: tabulate a sweep's jobs; returns the exit status."""
-    from bayesmotion.cli.collect import collect, markdown_table, write_csv
+    from bayesmotion.cli.collect import collect, markdown_table, output_problem, write_csv
 
     parser = console.OneLineParser(
         prog="bayesmotion collect",
@@ -137,7 +115,7 @@ def collect_command(argv: list[str]) -> int:
                         help="where to write the CSV (default: SWEEP_DIR/summary.csv)")
     args = parser.parse_args(argv)
     output_path = args.output or args.sweep_dir / "summary.csv"
-    problem = _not_a_summary(output_path)
+    problem = output_problem(output_path)
     if problem:
         parser.error(f"--output {output_path}: {problem}")
     table = collect(args.sweep_dir)

@@ -99,8 +99,7 @@ class MarkerSet:
     def stick_indices(self) -> tuple[tuple[int, int], ...]:
         return tuple((self._index[a], self._index[b]) for a, b in self.sticks)
 
-    def naming_for(self, names: Sequence[str]) -> str | None:
-        """The first naming whose every point is among ``names``, or None."""
+    def _naming_among(self, names: Sequence[str]) -> str | None:
         available = set(names)
         for naming, origins in self.namings.items():
             needed = {p for origin in origins.values()
@@ -109,20 +108,31 @@ class MarkerSet:
                 return naming
         return None
 
+    def matching(self, names: Sequence[str]) -> tuple[str, tuple[str, ...]] | None:
+        """The first naming whose every point is among ``names``, and the names as it
+        matched them: as given, or without the one subject prefix they all carry, as Vicon
+        Nexus writes them (``Bob:LASI``); None where none matches."""
+        for candidate in (tuple(names), without_subject_prefix(names)):
+            naming = None if candidate is None else self._naming_among(candidate)
+            if naming is not None:
+                return naming, candidate
+        return None
+
+    def naming_for(self, names: Sequence[str]) -> str | None:
+        """The naming :meth:`matching` finds for ``names``, or None."""
+        matched = self.matching(names)
+        return None if matched is None else matched[0]
+
     def apply(self, clip: Clip) -> Clip:
-        """The clip's markers of this set (a marker from several points is their mean); the
-        points may carry one subject's prefix, as Vicon Nexus writes them (``Bob:LASI``)."""
-        point_names = tuple(clip.marker_names)
-        naming = self.naming_for(point_names)
-        if naming is None:
-            unprefixed = without_subject_prefix(point_names)
-            if unprefixed is not None and self.naming_for(unprefixed) is not None:
-                point_names, naming = unprefixed, self.naming_for(unprefixed)
-        if naming is None:
+        """The clip's markers of this set (a marker from several points is their mean),
+        its points named as :meth:`matching` matches them."""
+        matched = self.matching(clip.marker_names)
+        if matched is None:
             raise ConfigError("markers.set", f"clip '{clip.name}' ({clip.origin or 'no file'}) "
                                              f"has none of the namings of marker set "
                                              f"'{self.name}' ({', '.join(self.namings)}); its "
                                              f"points are: {', '.join(clip.marker_names)}")
+        naming, point_names = matched
         where = {name: i for i, name in enumerate(point_names)}
         columns = []
         for marker in self.markers:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bayesmotion.errors import ConfigError
+from bayesmotion.errors import ConfigError, ObservationError
 from bayesmotion.interfaces.camera import FigureReference
 
 #: Limbs shorter than this (metres) in the typical figure say nothing about the scale ...
@@ -29,9 +29,15 @@ MIN_LIMB_M = 0.05
 LONG_LIMB_FRACTION = 0.5
 
 
+class NoScaleSeen(ObservationError):
+    """The detections show no long limb with both ends, so they fix no scale: what to do
+    about it is the caller's to say (a camera's own scale option, more detections)."""
+
+
 def fit_weak_perspective(axes: np.ndarray, reference: FigureReference,
                          scale: float | None = None) -> tuple[float, np.ndarray]:
-    """``(s, c (2,))`` for image axes ``axes (2, 3)``; a given ``scale`` is kept."""
+    """``(s, c (2,))`` for image axes ``axes (2, 3)``; a given ``scale`` is kept. Without
+    one, :class:`NoScaleSeen` where the detections fix none."""
     pixels, points = reference.pixels, reference.points
     if scale is None:
         pairs = np.array(reference.limbs, dtype=np.int64).reshape(-1, 2)
@@ -45,8 +51,7 @@ def fit_weak_perspective(axes: np.ndarray, reference: FigureReference,
             if ratios.size else np.zeros(0)
         per_frame = per_frame[np.isfinite(per_frame) & (per_frame > 0)]
         if not len(per_frame):
-            raise ConfigError("camera.pixels_per_metre", "the detections show no limb with "
-                                                         "both ends: give the scale")
+            raise NoScaleSeen("the detections show no long limb with both ends")
         scale = float(np.median(per_frame))
     with np.errstate(invalid="ignore"):
         centroids = np.nanmean(pixels, axis=1)

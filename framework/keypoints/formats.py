@@ -527,10 +527,10 @@ def fill_gaps(frames: list[list[np.ndarray]], numbers: np.ndarray, path: Path,
 
 def scaled_confidences(points: np.ndarray, scale: float, path: Path) -> np.ndarray:
     """``points (T, P, J, 3)`` with their confidences divided by ``scale``
-    (``keypoints.confidence_scale``: 100 for percentages) and clipped to 1; a recording
+    (``keypoints.confidence_scale``: 100 for percentages) and clipped to 1, in place (the
+    reader's own array, up to :data:`MAX_VALUES` keypoints: not copied); a recording
     whose scaled confidences go past :data:`CONFIDENCE_OVERSHOOT` is warned about, since
     ``min_confidence`` and the confidence weighting then see every keypoint as certain."""
-    points = points.copy()
     confidence = points[..., 2] / float(scale)
     found = confidence > 0
     highest = float(confidence.max(initial=0.0))

@@ -149,11 +149,12 @@ def write_sequence_outputs(state: RunState, run_dir: Path) -> tuple[dict, list[P
                  for label, camera, tracks in fold.keypoint_views if sequence in tracks]
         views = [(label, fit) for label, fit in views if fit is not None]
         if views:
-            item["reprojection"] = views[0][1].summary()
-            for label, fit in views:
-                warn_if_far(fit.summary(), sequence, label)
+            reprojections = {label: fit.summary() for label, fit in views}
+            for label, reprojection in reprojections.items():
+                warn_if_far(reprojection, sequence, label)
+            item["reprojection"] = reprojections[views[0][0]]
             if len(views) > 1:
-                item["reprojection_views"] = {label: fit.summary() for label, fit in views}
+                item["reprojection_views"] = reprojections
             figures += write_keypoint_figures(views[0][1], tuple(state.layout.sticks),
                                               float(state.cfg.fps), run_dir / "figures",
                                               sequence)

@@ -34,7 +34,7 @@ def _per_segment(metric: Metric, estimate: np.ndarray, truth: np.ndarray,
     return values
 
 
-def _finite_mean(values: np.ndarray) -> float | None:
+def _scored_mean(values: np.ndarray) -> float | None:
     """The mean over the segments a metric scored (NaN: one it left out,
     :func:`_left_out`); None where it scored none."""
     scored = values[~np.isnan(values)]
@@ -81,11 +81,11 @@ def metric_summary(metrics: Sequence[Metric], estimate: np.ndarray, truth: np.nd
     per_sequence = {}
     for name in dict.fromkeys(sequence.tolist()):
         rows = sequence == name
-        entry = {key: _finite_mean(v[rows]) for key, v in values.items()}
+        entry = {key: _scored_mean(v[rows]) for key, v in values.items()}
         entry = {key: v for key, v in entry.items() if v is not None}
         entry["segments"] = int(rows.sum())
         per_sequence[name] = entry
-    summary: dict = {key: _finite_mean(v) for key, v in values.items()}
+    summary: dict = {key: _scored_mean(v) for key, v in values.items()}
     summary["per_sequence"] = per_sequence
     if joints:
         summary["per_joint"] = joints

@@ -48,14 +48,19 @@ SPRINGS_FILE = "springs.csv"
 SESSION_FILE = "session.json"
 
 
-def _source_of(clip: Clip) -> dict[str, Any]:
-    origin = str(clip.origin)
-    resolved = str(Path(origin).resolve()) if origin and Path(origin).exists() else origin
-    return {"source": resolved, "sequence": clip.name, "frames": int(clip.n_frames)}
+def _resolved(path: str) -> str:
+    """A video's path as sessions record it (absolute, links resolved), so that one video
+    is recognised however it was named."""
+    return str(Path(path).resolve()) if path and Path(path).exists() else path
 
 
 #: The overrides that fix a real video's camera (no fitting): what a replay states.
 CAMERA_KEYS = ("video.pixels_per_metre", "video.centre_m")
+
+
+def states_camera(override: str) -> bool:
+    """Whether the command-line ``override`` sets one of :data:`CAMERA_KEYS`."""
+    return override.startswith(tuple(f"{key}=" for key in CAMERA_KEYS))
 
 
 def camera_overrides(camera: ImageCamera) -> list[str]:
@@ -65,18 +70,15 @@ def camera_overrides(camera: ImageCamera) -> list[str]:
             f"video.centre_m=[{float(camera.centre[0])!r},{float(camera.centre[1])!r}]"]
 
 
-def record_session_source(folder: Path, clip: Clip,
-                          camera: ImageCamera | None = None) -> None:
-    """Write which video (or synthetic sequence) the session in ``folder`` is of, and the
-    camera a user's video is seen through (``camera``), which a reopened session takes."""
-    from bayesmotion.outputs.atomic import write_json
-
-    record = _source_of(clip)
+def session_record(clip: Clip, camera: ImageCamera | None = None) -> dict[str, Any]:
+    """What ``session.json`` holds: which video (or synthetic sequence) a session is of,
+    and the camera a user's video is seen through (``camera``), which a reopened session
+    takes."""
+    record: dict[str, Any] = {"source": _resolved(str(clip.origin)), "sequence": clip.name,
+                              "frames": int(clip.n_frames)}
     if camera is not None:
         record["camera"] = camera_overrides(camera)
-    path = Path(folder) / SESSION_FILE
-    if not path.is_file() or load_session_source(path) != record:
-        write_json(path, record)
+    return record
 
 
 def load_session_source(path: Path) -> dict[str, Any] | None:
@@ -97,7 +99,7 @@ def default_session_folder(name: str, video: str | None) -> Path:
     base = Path("outputs") / "studio" / name
     if video is None:
         return base
-    current = str(Path(video).resolve())
+    current = _resolved(video)
     for index in range(1, 10_000):
         folder = base if index == 1 else base.with_name(f"{name}_{index}")
         recorded = load_session_source(folder / SESSION_FILE)
@@ -110,17 +112,16 @@ def default_session_folder(name: str, video: str | None) -> Path:
                                   f"this one a folder (--output DIR)")
 
 
-def check_session_source(folder: Path, clip: Clip) -> None:
-    """Refuse to resume the session in ``folder`` for a video other than the one it was
-    made on (two videos of one name share ``outputs/studio/NAME``)."""
-    recorded = load_session_source(Path(folder) / SESSION_FILE)
+def check_session_source(recorded: dict[str, Any] | None, folder: Path, clip: Clip) -> None:
+    """Refuse to resume the session ``recorded`` in ``folder`` for a video other than the
+    one it was made on (two videos of one name share ``outputs/studio/NAME``)."""
     if recorded is None:
         return
-    current = _source_of(clip)
-    if recorded.get("source") != current["source"]:
+    current = _resolved(str(clip.origin))
+    if recorded.get("source") != current:
         raise ConfigError("--output", f"{folder} holds the session of {recorded.get('source')}"
-                                      f", not of {current['source']}; give this one a "
-                                      f"folder of its own (--output DIR)")
+                                      f", not of {current}; give this one a folder of its "
+                                      f"own (--output DIR)")
 
 
 #: A guessed camera puts the figure's height over this fraction of the image height.
@@ -331,13 +332,10 @@ def load_source(path: str | None = None, overrides: list[str] | None = None,
         else:
             log.info("studio: resuming the springs saved in %s", saved)
         extra.append(f"{key}.path={_quoted(str(saved))}")
-    if saved.is_file() and kind == "video" and not any(
-            o.startswith(tuple(f"{k}=" for k in CAMERA_KEYS)) for o in user):
-        recorded = load_session_source(folder / SESSION_FILE) or {}
+    recorded = load_session_source(folder / SESSION_FILE) if saved.is_file() else None
+    if recorded is not None and kind == "video" and not any(states_camera(o) for o in user):
         camera_words = recorded.get("camera")
-        if isinstance(camera_words, list) and all(isinstance(w, str) and
-                                                  w.startswith(tuple(f"{k}=" for k in
-                                                                     CAMERA_KEYS))
+        if isinstance(camera_words, list) and all(isinstance(w, str) and states_camera(w)
                                                   for w in camera_words):
             log.info("studio: the session's camera, as it was left: %s",
                      " ".join(camera_words))
@@ -363,8 +361,7 @@ def load_source(path: str | None = None, overrides: list[str] | None = None,
     name = sequence or str(test.sequence[0])
     train_clips, test_clips = inputs.fold_clips(fold)
     clip = next(c for c in test_clips if c.name == name)
-    if saved.is_file():
-        check_session_source(folder, clip)
+    check_session_source(recorded, folder, clip)
     prior = models.prior.make()
     fit_prior(prior, models.solver, train_clips,
               [float(a) for a in cfg.segments.augment_angles_deg], cfg.segments,
@@ -396,8 +393,8 @@ def load_source(path: str | None = None, overrides: list[str] | None = None,
                                           frames={clip.name: frames}))
     initial = springs_model.initial_springs(clip, np.random.default_rng(int(cfg.seed)))
     real_video = inputs.video_frames is not None
-    stated = [o for o in user if not (real_video and o.startswith(
-        tuple(f"{k}=" for k in CAMERA_KEYS)))]    # the session's camera is added when shown
+    # the session's camera is added when the command is shown
+    stated = [o for o in user if not (real_video and states_camera(o))]
     replay = " ".join(["bayesmotion", *base, *stated,
                        f"{key}.path={_quoted(str(saved))}"])
     return StudioSource(

@@ -31,9 +31,16 @@ import numpy as np
 from bayesmotion.data.clip import Clip
 from bayesmotion.errors import BayesmotionError
 from bayesmotion.interfaces import MetricContext
+from bayesmotion.outputs.atomic import write_json
 from bayesmotion.pipeline.session import Session
 from bayesmotion.segments.cutting import SegmentLayout
-from bayesmotion.studio.loading import SPRINGS_FILE, StudioSource, camera_on_person
+from bayesmotion.studio.loading import (
+    SESSION_FILE,
+    SPRINGS_FILE,
+    StudioSource,
+    camera_on_person,
+    session_record,
+)
 
 log = logging.getLogger(__name__)
 
@@ -71,6 +78,7 @@ class StudioModel:
                                          for s in source.initial_springs}
         self.range = (0, self.clip.n_frames)
         self.last = self._rebuild(start, self.clip.n_frames if stop is None else stop)
+        self._recorded: dict | None = None      # session.json as last written
         self.save()
 
     # ------------------------------------------------------------------ reading
@@ -306,8 +314,9 @@ class StudioModel:
         """Write every spring to the session's springs file (whole, or not at all), and
         which video the session is of beside it, so that another video of the same name
         is not opened with this one's springs."""
-        from bayesmotion.studio.loading import record_session_source
-
-        record_session_source(self.source.output_dir, self.clip,
-                              self.camera if self.source.camera_in_replay else None)
+        record = session_record(self.clip,
+                                self.camera if self.source.camera_in_replay else None)
+        if record != self._recorded:             # written when it changes, not every drag
+            write_json(self.source.output_dir / SESSION_FILE, record)
+            self._recorded = record
         return self.source.springs_model.save_springs(self.springs_path, self.springs())
